@@ -1,0 +1,44 @@
+# Every target sets up what it needs (the venv, the interfaces, the AVR toolchain).
+# See README.md. Variables: BAG=<bag folder> for `make analyze`, RUN=<name> for `make demo`.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+MISSION ?= src/vbs_bringup/vbs_bringup/missions/default_dive.yaml
+BAG ?=
+
+.PHONY: venv demo test lint report firmware analyze bench bench-control lock clean
+
+venv:
+	@scripts/setup_venv.sh
+
+demo: venv
+	$(PY) -m vbs_bringup.launcher --mission $(MISSION) --sim-time $(if $(RUN),--run-name $(RUN),)
+
+test: venv
+	scripts/run_tests.sh
+
+lint: venv
+	$(VENV)/bin/ruff check src tests bench
+
+report: venv
+	$(PY) -m vbs_sim.report --out report
+
+firmware:
+	scripts/setup_avr.sh
+	$(MAKE) -C src/vbs_drivers/firmware
+
+analyze: venv
+	@test -n "$(BAG)" || { echo "usage: make analyze BAG=runs/<run name>"; exit 2; }
+	$(PY) -m vbs_bringup.analyze $(BAG)
+
+bench: venv
+	$(PY) bench/run_all.py
+
+bench-control: venv
+	$(PY) bench/bench_control.py
+
+lock: venv
+	$(VENV)/bin/pip freeze --exclude-editable | grep -v '^vbs' > requirements/constraints.txt
+
+clean:
+	rm -rf build report bench/results

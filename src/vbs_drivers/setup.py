@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+package_name = 'vbs_drivers'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={package_name: ['config/*.yaml']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='VBS developers',
+    maintainer_email='vbs@example.org',
+    description='Driver of the VBS: limits and interlocks, sensor conversion, sim and serial (Arduino Uno) backends, firmware and its emulator harness.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'driver = vbs_drivers.nodes.driver_node:main',
+        ],
+    },
+)

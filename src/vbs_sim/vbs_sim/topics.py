@@ -1,0 +1,35 @@
+"""Names of the topics, services and actions of the VBS graph: the one definition that the
+nodes, the launcher, the recorder's tests and the README table use.
+
+All names but ``/clock`` and ``/diagnostics`` are relative, so the launcher puts the graph
+under a namespace (``/vbs`` by default) and two vehicles can share a ROS domain.
+"""
+
+# driver -> plant (sim backend) / the Uno (serial backend)
+PUMP_COMMAND = "pump/command"            # vbs_interfaces/PumpCommand
+VALVE_COMMAND = "valves/command"         # vbs_interfaces/ValveCommand
+# plant (sim backend) or serial backend -> driver and recorder
+UNO_TELEMETRY = "uno/telemetry"          # vbs_interfaces/UnoTelemetry, raw counts
+# plant ground truth (analysis only; a real vehicle has none)
+PLANT_PRESSURE = "plant/pressure"        # sensor_msgs/FluidPressure, absolute Pa at the port
+PLANT_STATE = "plant/state"              # vbs_interfaces/VehicleState
+PLANT_TANK = "plant/tank"                # vbs_interfaces/TankState
+# controller -> driver
+BALLAST_COMMAND = "ballast/command"      # vbs_interfaces/BallastCommand
+# driver -> controller and other stacks (engineering units)
+PRESSURE = "pressure"                    # sensor_msgs/FluidPressure, absolute Pa
+DEPTH = "depth"                          # geometry_msgs/PoseWithCovarianceStamped, z = -depth
+TANK = "tank"                            # vbs_interfaces/TankState from the flow sensor
+# controller
+CONTROLLER_STATUS = "controller/status"  # vbs_interfaces/ControllerStatus
+DEPTH_SETPOINT = "depth_setpoint"        # std_msgs/Float64 [m], + down
+SET_MODE = "set_mode"                    # vbs_interfaces/srv/SetMode
+EMERGENCY_SURFACE = "emergency_surface"  # std_srvs/srv/Trigger
+GO_TO_DEPTH = "go_to_depth"              # vbs_interfaces/action/GoToDepth
+# driver
+CALIBRATE = "calibrate"                  # vbs_interfaces/srv/Calibrate
+# global
+DIAGNOSTICS = "/diagnostics"             # diagnostic_msgs/DiagnosticArray
+CLOCK = "/clock"                         # rosgraph_msgs/Clock, when the plant drives sim time
+
+DEFAULT_NAMESPACE = "/vbs"

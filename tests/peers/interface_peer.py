@@ -1,0 +1,75 @@
+"""A second process for tests/test_interfaces_exchange.py: echoes every vbs_interfaces
+message type from ``echo_in/<Type>`` to ``echo_out/<Type>``, serves SetMode and Calibrate,
+and runs a GoToDepth action server that sends feedback and a result computed from the goal."""
+import sys
+
+import rclpy
+from rclpy.action import ActionServer
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+import vbs_interfaces.msg as vmsg
+from vbs_interfaces.action import GoToDepth
+from vbs_interfaces.srv import Calibrate, SetMode
+
+MESSAGE_TYPES = [
+    vmsg.BallastCommand, vmsg.PumpCommand, vmsg.ValveCommand, vmsg.TankState,
+    vmsg.VehicleState, vmsg.UnoTelemetry, vmsg.ControllerStatus,
+]
+
+
+class InterfacePeer(Node):
+    def __init__(self):
+        super().__init__("interface_peer")
+        self._echo_publishers = {}
+        for msg_type in MESSAGE_TYPES:
+            name = msg_type.__name__
+            pub = self.create_publisher(msg_type, f"echo_out/{name}", 10)
+            self._echo_publishers[name] = pub
+            self.create_subscription(msg_type, f"echo_in/{name}", pub.publish, 10)
+        self.create_service(SetMode, "set_mode", self._on_set_mode)
+        self.create_service(Calibrate, "calibrate", self._on_calibrate)
+        self._action = ActionServer(self, GoToDepth, "go_to_depth", self._on_goal)
+        self.get_logger().info("interface peer ready")
+
+    def _on_set_mode(self, request, response):
+        response.success = request.mode <= SetMode.Request.MODE_EMERGENCY_SURFACE
+        response.message = f"mode {request.mode}"
+        return response
+
+    def _on_calibrate(self, request, response):
+        response.success = True
+        response.values = [float(request.kind), request.known_volume_l * 2.0]
+        response.calibration_file = "/tmp/calibration.yaml"
+        return response
+
+    def _on_goal(self, goal_handle):
+        target = goal_handle.request.target_depth_m
+        for i in range(3):
+            feedback = GoToDepth.Feedback()
+            feedback.current_depth_m = target * (i + 1) / 3.0
+            feedback.depth_error_m = feedback.current_depth_m - target
+            feedback.phase = "travel"
+            goal_handle.publish_feedback(feedback)
+        goal_handle.succeed()
+        result = GoToDepth.Result()
+        result.success = True
+        result.final_depth_m = target
+        result.message = "echo"
+        return result
+
+
+def main():
+    rclpy.init(args=sys.argv)
+    node = InterfacePeer()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
