@@ -35,6 +35,7 @@ set(msg_files
   "msg/VehicleState.msg"
   "msg/UnoTelemetry.msg"
   "msg/ControllerStatus.msg"
+  "msg/ActuatorState.msg"
 )
 set(srv_files
   "srv/SetMode.srv"

@@ -14,7 +14,7 @@ from vbs_interfaces.srv import Calibrate, SetMode
 
 MESSAGE_TYPES = [
     vmsg.BallastCommand, vmsg.PumpCommand, vmsg.ValveCommand, vmsg.TankState,
-    vmsg.VehicleState, vmsg.UnoTelemetry, vmsg.ControllerStatus,
+    vmsg.VehicleState, vmsg.UnoTelemetry, vmsg.ControllerStatus, vmsg.ActuatorState,
 ]
 
 

@@ -20,6 +20,7 @@ BALLAST_COMMAND = "ballast/command"      # vbs_interfaces/BallastCommand
 PRESSURE = "pressure"                    # sensor_msgs/FluidPressure, absolute Pa
 DEPTH = "depth"                          # geometry_msgs/PoseWithCovarianceStamped, z = -depth
 TANK = "tank"                            # vbs_interfaces/TankState from the flow sensor
+ACTUATOR_STATE = "actuators/state"       # vbs_interfaces/ActuatorState, applied + est. energy
 # controller
 CONTROLLER_STATUS = "controller/status"  # vbs_interfaces/ControllerStatus
 DEPTH_SETPOINT = "depth_setpoint"        # std_msgs/Float64 [m], + down

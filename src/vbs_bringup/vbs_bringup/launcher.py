@@ -1,0 +1,266 @@
+"""Python launcher for the VBS graph: what `ros2 launch` would do, with no ros2 CLI.
+
+Starts the nodes as separate processes with one merged parameter file, prefixes and
+streams their logs (and keeps a log file per node), watches them, and shuts everything
+down cleanly on Ctrl-C, when a required node dies, or when the mission node finishes.
+Then it summarises the recorded run (bag + summary.json + plot under runs/<run name>/).
+
+    python -m vbs_bringup.launcher --mission default_dive --sim-time
+    python -m vbs_bringup.launcher --nodes plant,driver --real-time      # a subset
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from vbs_sim import topics
+
+CONFIG_DIR = Path(__file__).parent / "config"
+ALL_NODES = ("recorder", "plant", "driver", "depth_controller", "mission")
+COLORS = {"recorder": 35, "plant": 36, "driver": 33, "depth_controller": 32, "mission": 34,
+          "emulator": 31}
+SHUTDOWN_GRACE_S = 8.0   # [s] after SIGINT before SIGKILL
+
+
+@dataclass
+class NodeSpec:
+    """One process of the graph: the ROS package, its executable and its role."""
+    name: str
+    package: str
+    executable: str
+    required: bool = True      # its death stops the run
+    extra_args: list[str] = field(default_factory=list)
+
+    def command(self, namespace: str, params_file: Path) -> list[str]:
+        script = Path(sys.prefix) / "lib" / self.package / self.executable
+        exe = [str(script)] if script.exists() else [sys.executable, "-m", self._module()]
+        return [*exe, *self.extra_args, "--ros-args", "-r", f"__ns:={namespace}",
+                "-r", f"__node:={self.name}", "--params-file", str(params_file)]
+
+    def _module(self) -> str:
+        return {"plant": "vbs_sim.nodes.plant_node", "driver": "vbs_drivers.nodes.driver_node",
+                "depth_controller": "vbs_control.nodes.depth_controller_node",
+                "recorder": "vbs_bringup.nodes.recorder_node",
+                "mission": "vbs_bringup.nodes.mission_node"}[self.name]
+
+
+NODE_SPECS = {
+    "recorder": NodeSpec("recorder", "vbs_bringup", "recorder"),
+    "plant": NodeSpec("plant", "vbs_sim", "plant"),
+    "driver": NodeSpec("driver", "vbs_drivers", "driver"),
+    "depth_controller": NodeSpec("depth_controller", "vbs_control", "depth_controller"),
+    "mission": NodeSpec("mission", "vbs_bringup", "mission"),
+}
+
+
+def deep_merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for key, value in extra.items():
+        out[key] = deep_merge(out[key], value) if isinstance(value, dict) and isinstance(
+            out.get(key), dict) else value
+    return out
+
+
+def parse_value(text: str):
+    """A `-p name:=value` value, typed as YAML would type it."""
+    return yaml.safe_load(text)
+
+
+def build_parameters(args, run_dir: Path) -> dict:
+    params = yaml.safe_load((CONFIG_DIR / "graph.yaml").read_text())
+    for extra in args.params_file or []:
+        params = deep_merge(params, yaml.safe_load(Path(extra).read_text()) or {})
+    sim = args.time_mode == "sim"
+    mode = {
+        "/**": {"ros__parameters": {"use_sim_time": sim}},
+        "/**/plant": {"ros__parameters": {"publish_clock": sim, "lockstep": sim}},
+        "/**/recorder": {"ros__parameters": {"output": str(run_dir / "bag")}},
+        "/**/mission": {"ros__parameters": {"mission": str(args.mission),
+                                            "result_file": str(run_dir / "mission.json")}},
+    }
+    if args.profile:
+        mode["/**"]["ros__parameters"]["profile"] = args.profile
+    if args.backend:
+        mode["/**/driver"] = {"ros__parameters": {"backend": args.backend}}
+    params = deep_merge(params, mode)
+    for item in args.param or []:   # node.name:=value or name:=value (all nodes)
+        key, _, value = item.partition(":=")
+        node, _, name = key.rpartition(".")
+        scope = f"/**/{node}" if node else "/**"
+        params = deep_merge(params, {scope: {"ros__parameters": {name: parse_value(value)}}})
+    return params
+
+
+class Launcher:
+    def __init__(self, specs: list[NodeSpec], namespace: str, params_file: Path, log_dir: Path,
+                 env: dict[str, str]):
+        self.specs = specs
+        self.namespace = namespace
+        self.params_file = params_file
+        self.log_dir = log_dir
+        self.env = env
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._threads: list[threading.Thread] = []
+        self._print_lock = threading.Lock()
+        self.stop_reason = ""
+
+    def start(self):
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        for spec in self.specs:
+            cmd = spec.command(self.namespace, self.params_file)
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    env=self.env, start_new_session=True)
+            self.procs[spec.name] = proc
+            t = threading.Thread(target=self._pump_output, args=(spec.name, proc), daemon=True)
+            t.start()
+            self._threads.append(t)
+            self._say(f"started {spec.name} (pid {proc.pid})")
+
+    def _pump_output(self, name: str, proc: subprocess.Popen):
+        color = COLORS.get(name, 37)
+        tty = sys.stdout.isatty()
+        prefix = f"\033[{color}m[{name}]\033[0m " if tty else f"[{name}] "
+        with open(self.log_dir / f"{name}.log", "wb") as log:
+            for line in iter(proc.stdout.readline, b""):
+                log.write(line)
+                log.flush()
+                with self._print_lock:
+                    sys.stdout.write(prefix + line.decode(errors="replace"))
+                    sys.stdout.flush()
+
+    def _say(self, text: str):
+        with self._print_lock:
+            print(f"[launch] {text}", flush=True)
+
+    def watch(self, until: str | None) -> int:
+        """Block until `until` exits (its code is returned), a required node dies (1) or
+        Ctrl-C / SIGTERM (130)."""
+        stop = threading.Event()
+
+        def on_signal(signum, _frame):
+            self.stop_reason = signal.Signals(signum).name
+            stop.set()
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            while not stop.wait(0.1):
+                for spec in self.specs:
+                    code = self.procs[spec.name].poll()
+                    if code is None:
+                        continue
+                    if spec.name == until:
+                        self.stop_reason = f"{until} finished (exit {code})"
+                        return code
+                    if spec.required:
+                        self.stop_reason = f"{spec.name} died (exit {code})"
+                        return 1
+            return 130
+        finally:
+            for s, handler in old.items():
+                signal.signal(s, handler)
+
+    def shutdown(self):
+        """SIGINT everything but the recorder, then the recorder, so it sees the end."""
+        self._say(f"shutting down: {self.stop_reason or 'done'}")
+        others = [n for n in self.procs if n != "recorder"]
+        self._stop(others)
+        self._stop([n for n in self.procs if n == "recorder"])
+        for t in self._threads:
+            t.join(timeout=2.0)
+
+    def _stop(self, names: list[str]):
+        for name in names:
+            if self.procs[name].poll() is None:
+                try:
+                    os.killpg(self.procs[name].pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + SHUTDOWN_GRACE_S
+        for name in names:
+            proc = self.procs[name]
+            try:
+                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self._say(f"{name} did not stop on SIGINT: killing it")
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                proc.wait()
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m vbs_bringup.launcher", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--mission", default="default_dive",
+                   help="mission YAML path or bundled name (default: default_dive)")
+    t = p.add_mutually_exclusive_group()
+    t.add_argument("--sim-time", dest="time_mode", action="store_const", const="sim",
+                   help="simulated time in lockstep, as fast as the graph keeps up (default)")
+    t.add_argument("--real-time", dest="time_mode", action="store_const", const="real",
+                   help="wall-clock time")
+    p.set_defaults(time_mode="sim")
+    p.add_argument("--nodes", default=",".join(ALL_NODES),
+                   help=f"comma-separated subset of {','.join(ALL_NODES)}")
+    p.add_argument("--namespace", default=topics.DEFAULT_NAMESPACE)
+    p.add_argument("--profile", help="vbs_sim vehicle profile for every node")
+    p.add_argument("--backend", choices=["sim", "serial"], help="driver backend")
+    p.add_argument("--params-file", action="append", help="extra ROS params file(s) to merge")
+    p.add_argument("-p", "--param", action="append",
+                   help="override: [node.]name:=value, e.g. plant.initial_depth_m:=5.0")
+    p.add_argument("--runs-dir", default="runs", help="where run folders go (default: runs)")
+    p.add_argument("--run-name", help="run folder name (default: <mission>-<timestamp>)")
+    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the graph")
+    p.add_argument("--no-summary", action="store_true", help="skip the post-run summary")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    names = [n.strip() for n in args.nodes.split(",") if n.strip()]
+    unknown = sorted(set(names) - set(NODE_SPECS))
+    if unknown:
+        print(f"[launch] unknown node(s) {unknown}; choose from {', '.join(ALL_NODES)}")
+        return 2
+    mission_name = Path(str(args.mission)).stem
+    run_name = args.run_name or f"{mission_name}-{_dt.datetime.now():%Y%m%d-%H%M%S}"
+    run_dir = Path(args.runs_dir) / run_name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    params_file = run_dir / "params.yaml"
+    params_file.write_text(yaml.safe_dump(build_parameters(args, run_dir), sort_keys=False))
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
+    if args.domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    specs = [NODE_SPECS[n] for n in ALL_NODES if n in names]
+    launcher = Launcher(specs, args.namespace, params_file, run_dir / "logs", env)
+    print(f"[launch] run '{run_name}' in {run_dir} ({args.time_mode} time, nodes: "
+          f"{', '.join(s.name for s in specs)}, ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')})",
+          flush=True)
+    wall_start = time.monotonic()
+    launcher.start()
+    code = launcher.watch(until="mission" if "mission" in names else None)
+    launcher.shutdown()
+    wall_s = time.monotonic() - wall_start
+    print(f"[launch] graph stopped after {wall_s:.1f} s wall: {launcher.stop_reason}", flush=True)
+    if "recorder" in names and not args.no_summary and (run_dir / "bag").exists():
+        from vbs_bringup.summary import summarize_run
+
+        summary_ok = summarize_run(run_dir, wall_time_s=wall_s)
+        if code == 0 and not summary_ok:
+            code = 1
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,117 @@
+"""Mission node: runs a mission file leg by leg through the controller's GoToDepth action,
+shows progress, writes the live per-leg results as JSON and exits (0 when every leg
+succeeded), which tells the launcher that the run is over."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import rclpy
+from rclpy.action import ActionClient
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor
+
+from vbs_bringup.mission import load_mission
+from vbs_interfaces.action import GoToDepth
+from vbs_sim import topics
+
+PROGRESS_PERIOD_S = 5.0  # [s, node clock] between progress lines
+
+
+class MissionNode(Node):
+    def __init__(self):
+        super().__init__("mission")
+        self.declare_parameter("mission", "default_dive", ParameterDescriptor(
+            description="mission YAML path or bundled mission name"))
+        self.declare_parameter("result_file", "", ParameterDescriptor(
+            description="where to write the per-leg results as JSON ('' = do not write)"))
+        self.declare_parameter("server_timeout_s", 60.0, ParameterDescriptor(
+            description="[s, wall] how long to wait for the go_to_depth action server"))
+        self.mission = load_mission(self.get_parameter("mission").value)
+        self.result_file = self.get_parameter("result_file").value
+        self.server_timeout_s = self.get_parameter("server_timeout_s").value
+        self.client = ActionClient(self, GoToDepth, topics.GO_TO_DEPTH)
+        self.results: list[dict] = []
+        self._last_progress_s = -PROGRESS_PERIOD_S
+        self._leg_index = 0
+
+    def run(self) -> bool:
+        """Run every leg in order; returns True when all succeeded."""
+        if not self.client.wait_for_server(timeout_sec=self.server_timeout_s):
+            self.get_logger().error(f"no '{topics.GO_TO_DEPTH}' action server")
+            return False
+        m = self.mission
+        self.get_logger().info(f"mission '{m.name}': {m.description} ({len(m.legs)} legs)")
+        for self._leg_index, leg in enumerate(m.legs):
+            result = self._run_leg(leg)
+            self.results.append(result)
+            if not result["success"]:
+                self.get_logger().error(f"leg {self._leg_index + 1} failed: {result['message']}")
+                break
+        self._write_results()
+        return len(self.results) == len(m.legs) and all(r["success"] for r in self.results)
+
+    def _run_leg(self, leg) -> dict:
+        goal = GoToDepth.Goal(target_depth_m=leg.depth_m, hold_time_s=leg.hold_s,
+                              tolerance_m=self.mission.tolerance_m,
+                              timeout_s=self.mission.leg_timeout_s)
+        self.get_logger().info(
+            f"leg {self._leg_index + 1}/{len(self.mission.legs)}: go to {leg.depth_m:.1f} m, "
+            f"hold {leg.hold_s:.0f} s")
+        started = self.get_clock().now()
+        send = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
+        rclpy.spin_until_future_complete(self, send)
+        handle = send.result()
+        if handle is None or not handle.accepted:
+            return {"leg": self._leg_index + 1, "target_depth_m": leg.depth_m,
+                    "success": False, "message": "goal rejected"}
+        done = handle.get_result_async()
+        rclpy.spin_until_future_complete(self, done)
+        r = done.result().result
+        return {
+            "leg": self._leg_index + 1, "target_depth_m": leg.depth_m, "hold_s": leg.hold_s,
+            "success": bool(r.success), "message": r.message,
+            "start_time_s": started.nanoseconds * 1e-9,
+            "arrival_time_s": r.arrival_time_s, "elapsed_s": r.elapsed_s,
+            "final_depth_m": r.final_depth_m, "final_error_m": r.final_error_m,
+            "overshoot_m": r.overshoot_m, "pump_energy_j": r.pump_energy_j,
+        }
+
+    def _on_feedback(self, msg):
+        f = msg.feedback
+        now_s = self.get_clock().now().nanoseconds * 1e-9
+        if now_s - self._last_progress_s >= PROGRESS_PERIOD_S:
+            self._last_progress_s = now_s
+            leg = self.mission.legs[self._leg_index]
+            self.get_logger().info(
+                f"PROGRESS leg {self._leg_index + 1}/{len(self.mission.legs)} "
+                f"target {leg.depth_m:.1f} m | depth {f.current_depth_m:6.2f} m | "
+                f"w {f.heave_velocity_mps:+.2f} m/s | {f.phase} | t {f.elapsed_s:6.1f} s")
+
+    def _write_results(self):
+        if self.result_file:
+            Path(self.result_file).parent.mkdir(parents=True, exist_ok=True)
+            Path(self.result_file).write_text(json.dumps(
+                {"mission": self.mission.name, "legs": self.results}, indent=2))
+
+
+def main(args=None):
+    rclpy.init(args=args if args is not None else sys.argv)
+    ok = False
+    node = None
+    try:
+        node = MissionNode()
+        ok = node.run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()

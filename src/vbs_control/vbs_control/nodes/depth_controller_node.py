@@ -1,0 +1,287 @@
+"""Depth controller node: estimator + controller on every depth sample, a GoToDepth action,
+a plain setpoint topic, and the mode / emergency-surface services.
+
+The estimation and control are vbs_control.estimator / vbs_control.controllers; this node
+only wires them to topics. Every ballast command carries the stamp of the depth sample it
+answers (the lockstep rule of docs/contracts.md)."""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from vbs_control.controllers import make_controller
+from vbs_control.estimator import DepthEstimator
+from vbs_control.goal_tracker import GoalTracker
+from vbs_interfaces.action import GoToDepth
+from vbs_interfaces.msg import ActuatorState, BallastCommand, ControllerStatus, TankState
+from vbs_interfaces.srv import SetMode
+from vbs_sim import topics
+from vbs_sim.profile import ProfileError, load_profile
+
+MODE_NAMES = {SetMode.Request.MODE_IDLE: "idle", SetMode.Request.MODE_DEPTH: "depth",
+              SetMode.Request.MODE_EMERGENCY_SURFACE: "emergency_surface"}
+FEEDBACK_PERIOD_S = 0.5   # [s, sim or wall] between action feedback messages
+GOAL_POLL_S = 0.005       # [s, wall] how often the action thread looks at the goal
+
+
+def _stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _positive(description: str, low: float, high: float) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, floating_point_range=[
+        FloatingPointRange(from_value=low, to_value=high)])
+
+
+class DepthControllerNode(Node):
+    def __init__(self):
+        super().__init__("depth_controller")
+        self.declare_parameter("profile", "standalone_vbs", ParameterDescriptor(
+            description="vbs_sim vehicle profile name or YAML path"))
+        self.declare_parameter("strategy", "cascaded_pid", ParameterDescriptor(
+            description="controller strategy (vbs_control.controllers.make_controller)"))
+        self.declare_parameter("default_tolerance_m", 0.5, _positive(
+            "[m] arrival band of a goal that gives none", 0.01, 10.0))
+        self.declare_parameter("default_timeout_s", 900.0, _positive(
+            "[s] timeout of a goal that gives none", 1.0, 1e6))
+        self.declare_parameter("diagnostics_period_s", 1.0, _positive(
+            "[s] between /diagnostics messages", 0.1, 60.0))
+        try:
+            self.profile = load_profile(self.get_parameter("profile").value)
+            self.strategy = self.get_parameter("strategy").value
+            self.controller = make_controller(self.strategy, self.profile)
+        except (ProfileError, ValueError, KeyError) as exc:
+            raise SystemExit(f"depth_controller: invalid parameter: {exc}") from None
+        self.estimator = DepthEstimator(self.profile)
+        self.rated_depth_m = float(self.profile.limits.rated_depth_m)
+
+        self.mode = SetMode.Request.MODE_IDLE
+        self.setpoint_m = 0.0
+        self.last_t_s: float | None = None
+        self.last_rate_kg_s = 0.0
+        self.pump_energy_j = 0.0
+        self.last_output = None
+        self.goal: GoalTracker | None = None
+        self.goal_done = threading.Event()
+        self.goal_outcome = None
+        self.lock = threading.Lock()
+        self._last_diag_s = -math.inf
+
+        sensors = MutuallyExclusiveCallbackGroup()
+        self.ballast_pub = self.create_publisher(BallastCommand, topics.BALLAST_COMMAND, 10)
+        self.status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_subscription(PoseWithCovarianceStamped, topics.DEPTH, self.on_depth, 10,
+                                 callback_group=sensors)
+        self.create_subscription(TankState, topics.TANK, self.on_tank, 10, callback_group=sensors)
+        self.create_subscription(ActuatorState, topics.ACTUATOR_STATE, self.on_actuators, 10,
+                                 callback_group=sensors)
+        self.create_subscription(Float64, topics.DEPTH_SETPOINT, self.on_setpoint, 10,
+                                 callback_group=sensors)
+        self.create_service(SetMode, topics.SET_MODE, self.on_set_mode, callback_group=sensors)
+        self.create_service(Trigger, topics.EMERGENCY_SURFACE, self.on_emergency,
+                            callback_group=sensors)
+        self.action = ActionServer(
+            self, GoToDepth, topics.GO_TO_DEPTH, execute_callback=self.execute_goal,
+            goal_callback=self.on_goal_request, cancel_callback=lambda _g: CancelResponse.ACCEPT,
+            callback_group=ReentrantCallbackGroup())
+        self.get_logger().info(f"depth controller ready: strategy {self.strategy}, "
+                               f"rated depth {self.rated_depth_m:.0f} m")
+
+    # --- sensor path: one control step per depth sample -------------------------------
+    def on_depth(self, msg: PoseWithCovarianceStamped):
+        t_s = _stamp_s(msg.header.stamp)
+        depth_m = -msg.pose.pose.position.z           # REP-103 ENU: z = -depth
+        with self.lock:
+            if self.last_t_s is not None and t_s > self.last_t_s:
+                self.estimator.predict(t_s - self.last_t_s, self.last_rate_kg_s)
+            self.last_t_s = t_s
+            self.estimator.update_depth(depth_m, max(msg.pose.covariance[14], 1e-6))
+            est = self.estimator.state
+            command = BallastCommand(header=msg.header)
+            out = None
+            if self.mode == SetMode.Request.MODE_DEPTH:
+                out = self.controller.update(t_s, est, self.setpoint_m)
+                command.mode = BallastCommand.MODE_RATE
+                command.rate_kg_s = float(out.rate_kg_s)
+            elif self.mode == SetMode.Request.MODE_EMERGENCY_SURFACE:
+                command.mode = BallastCommand.MODE_EMERGENCY_SURFACE
+            else:
+                command.mode = BallastCommand.MODE_IDLE
+            self.last_rate_kg_s = command.rate_kg_s
+            self.last_output = out
+            self.ballast_pub.publish(command)
+            self.status_pub.publish(self._status(msg.header, est, out))
+            if self.goal is not None and not self.goal_done.is_set():
+                outcome = self.goal.update(t_s, est.depth_m, self.pump_energy_j)
+                if outcome.done:
+                    self.goal_outcome = outcome
+                    self.goal_done.set()
+        if t_s - self._last_diag_s >= self.get_parameter("diagnostics_period_s").value:
+            self._last_diag_s = t_s
+            self._publish_diagnostics(msg.header)
+
+    def on_tank(self, msg: TankState):
+        with self.lock:
+            self.estimator.update_water_mass(msg.water_mass_kg,
+                                             max(msg.water_mass_variance_kg2, 1e-8))
+
+    def on_actuators(self, msg: ActuatorState):
+        self.pump_energy_j = msg.pump_energy_j
+
+    def on_setpoint(self, msg: Float64):
+        if not 0.0 <= msg.data <= self.rated_depth_m or math.isnan(msg.data):
+            self.get_logger().warning(f"setpoint {msg.data} m refused: outside "
+                                      f"[0, {self.rated_depth_m}] m")
+            return
+        with self.lock:
+            self._set_depth_mode(msg.data)
+
+    def _set_depth_mode(self, depth_m: float):
+        if self.mode != SetMode.Request.MODE_DEPTH:
+            self.controller.reset()
+            self.controller.set_safe_mode(False)
+        self.mode = SetMode.Request.MODE_DEPTH
+        self.setpoint_m = depth_m
+
+    # --- services ---------------------------------------------------------------------
+    def on_set_mode(self, request, response):
+        if request.mode not in MODE_NAMES:
+            response.success, response.message = False, f"unknown mode {request.mode}"
+            return response
+        with self.lock:
+            if request.mode == SetMode.Request.MODE_DEPTH:
+                self._set_depth_mode(self.estimator.state.depth_m if self.mode !=
+                                     SetMode.Request.MODE_DEPTH else self.setpoint_m)
+            else:
+                self.mode = request.mode
+                self.controller.set_safe_mode(request.mode ==
+                                              SetMode.Request.MODE_EMERGENCY_SURFACE)
+        response.success, response.message = True, f"mode {MODE_NAMES[request.mode]}"
+        self.get_logger().info(response.message)
+        return response
+
+    def on_emergency(self, _request, response):
+        with self.lock:
+            self.mode = SetMode.Request.MODE_EMERGENCY_SURFACE
+            self.controller.set_safe_mode(True)
+        self.get_logger().warning("EMERGENCY SURFACE: draining ballast (latched until idle)")
+        response.success, response.message = True, "emergency surface engaged"
+        return response
+
+    # --- GoToDepth action -------------------------------------------------------------
+    def on_goal_request(self, goal):
+        if not 0.0 <= goal.target_depth_m <= self.rated_depth_m:
+            self.get_logger().warning(f"goal {goal.target_depth_m} m rejected: outside "
+                                      f"[0, {self.rated_depth_m}] m")
+            return GoalResponse.REJECT
+        if self.mode == SetMode.Request.MODE_EMERGENCY_SURFACE:
+            self.get_logger().warning("goal rejected: emergency surface is latched")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def execute_goal(self, goal_handle):
+        g = goal_handle.request
+        tolerance = g.tolerance_m or self.get_parameter("default_tolerance_m").value
+        timeout = g.timeout_s or self.get_parameter("default_timeout_s").value
+        with self.lock:
+            start_t = self.last_t_s if self.last_t_s is not None else 0.0
+            tracker = GoalTracker(g.target_depth_m, tolerance, g.hold_time_s, timeout,
+                                  start_t, self.estimator.state.depth_m, self.pump_energy_j)
+            self.goal, self.goal_outcome = tracker, None
+            self.goal_done.clear()
+            self._set_depth_mode(g.target_depth_m)
+        last_feedback_s = -math.inf
+        while rclpy.ok() and not self.goal_done.wait(GOAL_POLL_S):
+            if self.goal is not tracker:
+                goal_handle.abort()
+                return self._result(tracker, False, "preempted by a newer goal")
+            if goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+                return self._result(tracker, False, "canceled")
+            if tracker.elapsed_s - last_feedback_s >= FEEDBACK_PERIOD_S:
+                last_feedback_s = tracker.elapsed_s
+                goal_handle.publish_feedback(GoToDepth.Feedback(
+                    current_depth_m=tracker.depth_m, depth_error_m=tracker.error_m,
+                    heave_velocity_mps=self.estimator.state.velocity_mps,
+                    elapsed_s=tracker.elapsed_s, phase=tracker.phase))
+        outcome = self.goal_outcome
+        if outcome is None:      # shutting down
+            goal_handle.abort()
+            return self._result(tracker, False, "controller shutting down")
+        (goal_handle.succeed if outcome.success else goal_handle.abort)()
+        self.get_logger().info(f"goal {g.target_depth_m:.1f} m: {outcome.message}")
+        return self._result(tracker, outcome.success, outcome.message)
+
+    @staticmethod
+    def _result(tracker: GoalTracker, success: bool, message: str) -> GoToDepth.Result:
+        return GoToDepth.Result(
+            success=success, message=message, final_depth_m=tracker.depth_m,
+            final_error_m=tracker.error_m, arrival_time_s=tracker.arrival_time_s,
+            elapsed_s=tracker.elapsed_s, overshoot_m=tracker.overshoot_m,
+            pump_energy_j=tracker.energy_j)
+
+    # --- outputs ----------------------------------------------------------------------
+    def _status(self, header, est, out) -> ControllerStatus:
+        s = ControllerStatus(header=header, strategy=self.strategy, mode=self.mode,
+                             setpoint_depth_m=self.setpoint_m,
+                             estimated_depth_m=est.depth_m, estimated_velocity_mps=est.velocity_mps,
+                             estimated_net_buoyancy_kg=est.net_buoyancy_kg,
+                             depth_error_m=est.depth_m - self.setpoint_m,
+                             commanded_rate_kg_s=self.last_rate_kg_s)
+        if out is not None:
+            s.reference_depth_m = float(out.reference_depth_m)
+            s.reference_velocity_mps = float(out.reference_velocity_mps)
+            s.saturated = bool(out.saturated)
+        return s
+
+    def _publish_diagnostics(self, header):
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="vbs: depth_controller",
+                                  hardware_id="vbs", message=MODE_NAMES[self.mode])
+        if self.mode == SetMode.Request.MODE_EMERGENCY_SURFACE:
+            status.level, status.message = DiagnosticStatus.WARN, "emergency surface latched"
+        est = self.estimator.state
+        status.values = [KeyValue(key=k, value=v) for k, v in (
+            ("strategy", self.strategy), ("setpoint_m", f"{self.setpoint_m:.3f}"),
+            ("estimated_depth_m", f"{est.depth_m:.3f}"),
+            ("estimated_velocity_mps", f"{est.velocity_mps:.4f}"),
+            ("estimated_net_buoyancy_kg", f"{est.net_buoyancy_kg:.4f}"))]
+        self.diag_pub.publish(DiagnosticArray(header=header, status=[status]))
+
+
+def main(args=None):
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = DepthControllerNode()
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as exc:
+        print(exc, file=sys.stderr)
+        rclpy.try_shutdown()
+        time.sleep(0.1)
+        sys.exit(2)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

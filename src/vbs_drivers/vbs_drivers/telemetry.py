@@ -1,0 +1,216 @@
+"""Raw Uno telemetry -> engineering units: absolute pressure, depth, tank water mass.
+
+The same code runs for the sim backend (the plant publishes Uno-style raw telemetry) and the
+serial backend (the real firmware), so the controller sees identical topics either way.
+
+Pressure chain (paper eq. 8-11), via vbs_sim.sensors:
+  counts (mean of N analogRead samples, eq. 8) -> V = (5/1023) counts (eq. 9)
+  -> P_gauge = (V - V_offset) * 0.4 MPa/V (eq. 10) -> P_abs = P_gauge + P_atm
+  -> depth H = P_gauge / (rho g) (eq. 11).
+Variance: per sample, quantisation (1 count^2 / 12) plus transducer noise; the mean of N
+samples divides it by N when the noise dithers the quantiser (noise >= 0.5 count), else the
+quantisation term stays (an undithered average does not beat the step); plus the variance
+of the calibrated V_offset. About 0.19 m of sea water per count (eq. 9-11).
+
+Tank water from the hall flow sensor: pulses are unsigned, so their direction comes from the
+pump direction in the same frame (the actuator state the interval ran under), else from the
+path the pressure difference drives through an open valve (sea > tank air: water enters);
+mass = pulses / (pulses per litre) * 1e-3 m^3/L * rho. Each pulse adds variance
+(sigma_fraction * pulse mass)^2, so the uncertainty grows with the water moved.
+Tank air pressure from the estimate by Boyle's law (eq. 4, polytropic option).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from vbs_sim import sensors
+
+LITRE_M3 = 1.0e-3          # [m^3/L]
+U32_MODULUS = 2 ** 32      # flow_pulses is the firmware's uint32 counter
+
+
+@dataclass(frozen=True)
+class RawTelemetry:
+    """One UnoTelemetry frame, ROS-free (same fields, same meaning)."""
+
+    stamp_s: float             # [s] header stamp (sim or wall time)
+    seq: int
+    uno_time_ms: int
+    pressure_adc: float        # [counts] mean of the oversampled analogRead(A0)
+    pressure_adc_samples: int
+    flow_pulses: int           # cumulative, both directions
+    pump_pwm: int
+    pump_direction: int
+    fill_valve_open: bool
+    drain_valve_open: bool
+    failsafe_active: bool
+    rejected_commands: int
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Constants of the conversion (profile values, V_offset and K-factor from calibration)."""
+
+    vref_v: float                  # [V] ADC reference (eq. 9)
+    counts_max: int                # eq. 9 denominator (paper: 1023)
+    slope_mpa_per_v: float         # eq. 10 slope (paper: 0.4 MPa/V)
+    offset_v: float                # eq. 10 V_offset (calibrated)
+    offset_variance_v2: float      # [V^2] variance of the calibrated V_offset
+    noise_std_v: float             # [V] transducer output noise (1 sigma)
+    atmospheric_pressure_pa: float
+    water_density_kgpm3: float
+    gravity_mps2: float
+    pulses_per_litre: float        # flow sensor K-factor (calibrated)
+    tank_inner_volume_m3: float
+    tank_air_reference_pressure_pa: float
+    tank_air_reference_water_volume_m3: float
+    tank_polytropic_index: float
+    tank_min_air_volume_fraction: float
+    tank_empty_water_mass_kg: float
+    tank_full_water_mass_kg: float
+
+    @property
+    def volts_per_count(self) -> float:
+        return sensors.adc_to_voltage(1.0, self.vref_v, self.counts_max)  # eq. 9
+
+    @property
+    def pulse_mass_kg(self) -> float:
+        return LITRE_M3 / self.pulses_per_litre * self.water_density_kgpm3
+
+
+@dataclass(frozen=True)
+class PressureEstimate:
+    sensor_voltage_v: float    # [V] eq. 9
+    gauge_pa: float            # [Pa] eq. 10
+    absolute_pa: float         # [Pa] gauge + atmospheric
+    variance_pa2: float        # [Pa^2]
+    depth_m: float             # [m] eq. 11, + down
+    depth_variance_m2: float   # [m^2]
+
+
+@dataclass(frozen=True)
+class TankEstimate:
+    water_mass_kg: float
+    water_mass_variance_kg2: float
+    water_volume_m3: float
+    fill_fraction: float
+    inner_volume_m3: float
+    air_pressure_pa: float     # [Pa] absolute, eq. 4
+    at_empty_limit: bool
+    at_full_limit: bool
+    flow_direction: int        # direction attributed to the last interval's pulses
+
+
+def convert_pressure(model: SensorModel, pressure_adc: float, samples: int) -> PressureEstimate:
+    """Eq. 8-11 with the variance of the result (see the module doc)."""
+    v = sensors.adc_to_voltage(pressure_adc, model.vref_v, model.counts_max)        # eq. 9
+    gauge = sensors.voltage_to_pressure_pa(v, model.offset_v, model.slope_mpa_per_v)  # eq. 10
+    n = max(1, int(samples))
+    q = model.volts_per_count
+    quant_var = q * q / 12.0
+    noise_var = model.noise_std_v ** 2
+    dithered = model.noise_std_v >= 0.5 * q
+    sample_var = (quant_var + noise_var) / n if dithered else quant_var + noise_var / n
+    slope_pa_per_v = model.slope_mpa_per_v * 1.0e6
+    var_pa = slope_pa_per_v ** 2 * (sample_var + model.offset_variance_v2)
+    rho_g = model.water_density_kgpm3 * model.gravity_mps2
+    depth = sensors.pressure_to_depth_m(gauge, model.water_density_kgpm3,
+                                        model.gravity_mps2)                          # eq. 11
+    return PressureEstimate(v, gauge, gauge + model.atmospheric_pressure_pa, var_pa,
+                            depth, var_pa / rho_g ** 2)
+
+
+def tank_air_pressure_pa(model: SensorModel, water_mass_kg: float) -> float:
+    """Eq. 4 (p V^n = const; n = 1 is Boyle): air pressure for a water mass in the tank."""
+    v_inner = model.tank_inner_volume_m3
+    v_water = water_mass_kg / model.water_density_kgpm3
+    v_air_ref = v_inner - model.tank_air_reference_water_volume_m3
+    v_air = max(v_inner - v_water, model.tank_min_air_volume_fraction * v_inner)
+    return model.tank_air_reference_pressure_pa * (v_air_ref / v_air) ** model.tank_polytropic_index
+
+
+class FlowIntegrator:
+    """Tank water mass from cumulative flow pulses, with a variance that grows per pulse."""
+
+    def __init__(self, model: SensorModel, initial_water_mass_kg: float,
+                 initial_variance_kg2: float, pulse_sigma_fraction: float):
+        if not math.isfinite(initial_water_mass_kg) or initial_water_mass_kg < 0.0:
+            raise ValueError(f"initial_water_mass_kg must be >= 0 kg, got {initial_water_mass_kg}")
+        self.model = model
+        self.water_mass_kg = float(initial_water_mass_kg)
+        self.variance_kg2 = float(initial_variance_kg2)
+        self.pulse_sigma_fraction = pulse_sigma_fraction
+        self._last_pulses: int | None = None
+        self._last_direction = 0
+        self.counter_resets = 0        # firmware rebooted (counter went backwards)
+        self.unattributed_pulses = 0   # pulses with no pump and no open valve to explain them
+
+    def reset(self, water_mass_kg: float, variance_kg2: float) -> None:
+        self.water_mass_kg, self.variance_kg2 = float(water_mass_kg), float(variance_kg2)
+
+    def _direction(self, frame: RawTelemetry, sea_pressure_pa: float) -> int:
+        if frame.pump_direction in (1, -1):
+            return frame.pump_direction
+        if frame.fill_valve_open or frame.drain_valve_open:
+            p_air = tank_air_pressure_pa(self.model, self.water_mass_kg)
+            return 1 if sea_pressure_pa > p_air else -1
+        return 0
+
+    def update(self, frame: RawTelemetry, sea_pressure_pa: float) -> TankEstimate:
+        m = self.model
+        pulses = int(frame.flow_pulses)
+        if self._last_pulses is None:
+            delta = 0
+        else:
+            delta = (pulses - self._last_pulses) % U32_MODULUS
+            if delta > U32_MODULUS // 2:   # counter went back: the board restarted from 0
+                self.counter_resets += 1
+                delta = pulses
+        self._last_pulses = pulses
+        direction = self._direction(frame, sea_pressure_pa)
+        if direction == 0 and delta:
+            direction = self._last_direction   # pump just stopped: pulses of the last run
+            if direction == 0:
+                self.unattributed_pulses += delta
+        if direction:
+            self._last_direction = direction
+        if delta and direction:
+            self.water_mass_kg += direction * delta * m.pulse_mass_kg
+            self.variance_kg2 += delta * (self.pulse_sigma_fraction * m.pulse_mass_kg) ** 2
+        elif delta:  # unknown direction: count the pulses as uncertainty only
+            self.variance_kg2 += (delta * m.pulse_mass_kg) ** 2
+        capacity = m.tank_inner_volume_m3 * m.water_density_kgpm3
+        self.water_mass_kg = min(max(self.water_mass_kg, 0.0), capacity)
+        volume = self.water_mass_kg / m.water_density_kgpm3
+        return TankEstimate(
+            water_mass_kg=self.water_mass_kg,
+            water_mass_variance_kg2=self.variance_kg2,
+            water_volume_m3=volume,
+            fill_fraction=volume / m.tank_inner_volume_m3,
+            inner_volume_m3=m.tank_inner_volume_m3,
+            air_pressure_pa=tank_air_pressure_pa(m, self.water_mass_kg),
+            at_empty_limit=self.water_mass_kg <= m.tank_empty_water_mass_kg,
+            at_full_limit=self.water_mass_kg >= m.tank_full_water_mass_kg,
+            flow_direction=direction,
+        )
+
+
+class TelemetryConverter:
+    """One frame in, pressure + depth + tank estimates out."""
+
+    def __init__(self, model: SensorModel, flow: FlowIntegrator):
+        self.model = model
+        self.flow = flow
+        self.frames = 0
+        self.last_seq: int | None = None
+        self.dropped_frames = 0        # gaps in the telemetry sequence numbers
+
+    def convert(self, frame: RawTelemetry) -> tuple[PressureEstimate, TankEstimate]:
+        if self.last_seq is not None and frame.seq > self.last_seq + 1:
+            self.dropped_frames += frame.seq - self.last_seq - 1
+        self.last_seq = frame.seq
+        self.frames += 1
+        pressure = convert_pressure(self.model, frame.pressure_adc, frame.pressure_adc_samples)
+        tank = self.flow.update(frame, pressure.absolute_pa)
+        return pressure, tank

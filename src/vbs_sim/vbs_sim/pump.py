@@ -1,0 +1,95 @@
+"""12 V diaphragm positive-displacement pump (paper section 4.2).
+
+Pump curve (assumed linear, the usual first-order model of a diaphragm PDP):
+    Q(V, dp) = Q_free(V) * clip(1 - dp / dp_shutoff, 0, 1)
+    Q_free(V) = Q_rated * V / V_nom            for V_min <= V <= V_max (clipped at V_max)
+              = 0                               for V < V_min (motor stalls)
+where dp = p_outlet - p_inlet is the pressure difference the pump works against (fill:
+tank air - sea; drain: sea - tank air) and dp_shutoff = 6.8 bar is where its pressure switch
+stops it. At dp < 0 (assisted) the curve stays at Q_free: the extra flow pushed through the
+check valves is the passive path flow (``valves.py``).
+
+Electrical model (assumed): P_el = V * I_0 + Q * max(dp, 0) / eta_h, i.e. a no-load current
+I_0 plus hydraulic power over a hydraulic efficiency; current I = P_el / V.
+"""
+from __future__ import annotations
+
+from vbs_sim.profile import PumpParams, VehicleProfile
+
+LPM_PER_M3PS = 60_000.0
+
+
+class Pump:
+    """``Pump(profile)`` or ``Pump(profile.pump)``: the pump curve, its inverse and power."""
+
+    __slots__ = ("rated_flow_m3ps", "nominal_voltage_v", "min_voltage_v", "max_voltage_v",
+                 "shutoff_pressure_pa", "no_load_current_a", "hydraulic_efficiency")
+
+    def __init__(self, source: PumpParams | VehicleProfile):
+        pump = source.pump if isinstance(source, VehicleProfile) else source
+        self.rated_flow_m3ps = pump.rated_flow_lpm / LPM_PER_M3PS
+        self.nominal_voltage_v = pump.nominal_voltage_v
+        self.min_voltage_v = pump.min_voltage_v
+        self.max_voltage_v = pump.max_voltage_v
+        self.shutoff_pressure_pa = pump.shutoff_pressure_pa
+        self.no_load_current_a = pump.no_load_current_a
+        self.hydraulic_efficiency = pump.hydraulic_efficiency
+
+    @classmethod
+    def from_profile(cls, profile: VehicleProfile) -> Pump:
+        return cls(profile)
+
+    def free_flow_m3ps(self, voltage_v: float) -> float:
+        """Flow at zero pressure difference [m^3/s]."""
+        if voltage_v < self.min_voltage_v:
+            return 0.0
+        v = voltage_v if voltage_v < self.max_voltage_v else self.max_voltage_v
+        return self.rated_flow_m3ps * v / self.nominal_voltage_v
+
+    def flow_m3ps(self, voltage_v: float, dp_pa: float) -> float:
+        """Delivered flow [m^3/s] (>= 0) at a supply voltage against dp = p_out - p_in [Pa]."""
+        q = self.free_flow_m3ps(voltage_v)
+        if dp_pa <= 0.0:
+            return q
+        head = 1.0 - dp_pa / self.shutoff_pressure_pa
+        return q * head if head > 0.0 else 0.0
+
+    def max_flow_m3ps(self, dp_pa: float) -> float:
+        return self.flow_m3ps(self.max_voltage_v, dp_pa)
+
+    def min_flow_m3ps(self, dp_pa: float) -> float:
+        """Lowest non-zero flow (at V_min) [m^3/s]; below it the pump must be switched off."""
+        return self.flow_m3ps(self.min_voltage_v, dp_pa)
+
+    def voltage_for_flow(self, flow_m3ps: float, dp_pa: float) -> float:
+        """Inverse pump curve: the voltage giving ``flow_m3ps`` against ``dp_pa``.
+
+        Clipped to [min_voltage_v, max_voltage_v]; returns max_voltage_v when the flow is
+        out of reach (dp >= shutoff) and min_voltage_v for flows below the V_min flow (the
+        caller decides whether to switch the pump off). Negative flows are treated as their
+        magnitude (direction is chosen by the caller).
+        """
+        q = abs(flow_m3ps)
+        head = 1.0 if dp_pa <= 0.0 else 1.0 - dp_pa / self.shutoff_pressure_pa
+        if head <= 0.0:
+            return self.max_voltage_v
+        v = q * self.nominal_voltage_v / (self.rated_flow_m3ps * head)
+        if v < self.min_voltage_v:
+            return self.min_voltage_v
+        if v > self.max_voltage_v:
+            return self.max_voltage_v
+        return v
+
+    def electrical_power_w(self, voltage_v: float, flow_m3ps: float, dp_pa: float) -> float:
+        """P_el = V I_0 + Q max(dp, 0) / eta_h for a running pump; 0 when stalled/off."""
+        if voltage_v < self.min_voltage_v:
+            return 0.0
+        v = voltage_v if voltage_v < self.max_voltage_v else self.max_voltage_v
+        hydraulic_w = flow_m3ps * dp_pa if dp_pa > 0.0 else 0.0
+        return v * self.no_load_current_a + hydraulic_w / self.hydraulic_efficiency
+
+    def current_a(self, voltage_v: float, flow_m3ps: float, dp_pa: float) -> float:
+        if voltage_v < self.min_voltage_v:
+            return 0.0
+        v = voltage_v if voltage_v < self.max_voltage_v else self.max_voltage_v
+        return self.electrical_power_w(voltage_v, flow_m3ps, dp_pa) / v
