@@ -5,12 +5,11 @@ pytestmark = pytest.mark.ros
 
 rclpy = pytest.importorskip("rclpy")
 
-import vbs_interfaces.msg as vmsg  # noqa: E402
+from peers.interface_peer import MESSAGE_TYPES  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
+
 from vbs_interfaces.action import GoToDepth  # noqa: E402
 from vbs_interfaces.srv import Calibrate, SetMode  # noqa: E402
-
-from peers.interface_peer import MESSAGE_TYPES  # noqa: E402
 
 
 def _filled(msg_type):

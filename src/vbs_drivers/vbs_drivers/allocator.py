@@ -8,7 +8,8 @@ Pipeline of one ``allocate`` call:
 4. the pump's flow range at the present head: above the 14 V flow the rate is clipped
    (reported as ``pump_max_flow``); below the 9 V flow the pump cannot run slower, so a
    deadband applies: under ``min_flow_deadband_fraction`` of the 9 V flow the pump stays off,
-   above it the pump runs at 9 V (reported as ``pump_min_flow``). The controller sees both
+   above it the pump runs at 9 V (reported as ``pump_min_flow``); TARGET_MASS runs at 9 V
+   until the mass is within ``target_mass_tolerance_kg``. The controller sees both
    through ``limited_by`` for its anti-windup;
 5. flow -> voltage through the pump curve inverse (``Pump.voltage_for_flow``), always within
    [pump_min_voltage_v, pump_max_voltage_v] when on;
@@ -145,6 +146,11 @@ class BallastAllocator:
                                        float(request.target_water_mass_kg))
         return ""
 
+    def force(self, request: BallastRequest) -> None:
+        """Put ``request`` in force without validation counting (the driver's own failsafe
+        or hold; never a controller's command)."""
+        self._request = request
+
     # -- 2. mode -> wanted rate ------------------------------------------------------------
     def _max_rate_kg_s(self, direction: int, reading: TankReading) -> float:
         head = pump_head_pa(direction, reading)
@@ -184,6 +190,27 @@ class BallastAllocator:
             self.status.limited_by = limited_by
         return cmd, limited_by
 
+    def direct(self, direction: int, voltage_v: float, reading: TankReading,
+               t_s: float | None = None) -> tuple[ActuatorCommand, str]:
+        """A pump command at a given voltage (calibration runs), through the same interlocks,
+        voltage range and sequencing as ``update``; a voltage outside the range is refused."""
+        lim = self.limits
+        if direction not in (-1, 0, 1):
+            raise ValueError(f"direction must be -1, 0 or +1, got {direction!r}")
+        if direction and not lim.pump_min_voltage_v <= voltage_v <= lim.pump_max_voltage_v:
+            raise ValueError(f"voltage_v {voltage_v} V outside [{lim.pump_min_voltage_v}, "
+                             f"{lim.pump_max_voltage_v}] V")
+        active = blocked_directions(lim, reading)
+        self.status.active_interlocks = active
+        limited_by = first_blocking(active, direction) if direction else ""
+        if limited_by:
+            direction = 0
+        cmd = self.sequencer.step(direction, voltage_v if direction else 0.0, t_s)
+        if direction and cmd.pump_direction == 0:
+            limited_by = SEQUENCING
+        self.status.limited_by = limited_by
+        return cmd, limited_by
+
     def update(self, reading: TankReading, t_s: float | None = None
                ) -> tuple[ActuatorCommand, str]:
         """Recompute the command for the request in force (e.g. on a new telemetry frame)."""
@@ -214,7 +241,10 @@ class BallastAllocator:
                 limited_by = PUMP_MAX_FLOW if q_want > q_max else ""
             elif q_want <= q_min:
                 limited_by = PUMP_MIN_FLOW
-                if q_want >= lim.min_flow_deadband_fraction * q_min:
+                # TARGET_MASS runs at 9 V until within tolerance (a deadband would stall it
+                # short of the target); RATE applies the deadband
+                tracking = Mode(self._request.mode) is Mode.TARGET_MASS
+                if tracking or q_want >= lim.min_flow_deadband_fraction * q_min:
                     voltage, allocated = lim.pump_min_voltage_v, q_min
                 else:
                     direction = 0

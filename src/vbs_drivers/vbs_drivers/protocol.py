@@ -651,16 +651,16 @@ class UnoLink:
         self._clock = clock
         self._seq = 0
         self._lock = threading.Lock()      # one command in flight
-        self._pending: list[Frame] = []
+        self._inbox: deque[Frame] = deque()
 
     def _next_seq(self) -> int:
         self._seq = (self._seq + 1) % (SEQ_MAX + 1)
         return self._seq
 
-    def poll(self) -> list[Frame]:
-        """Read what the port has (one read call) and dispatch it; returns the frames."""
+    def _fill(self) -> None:
+        """One read from the port; parsed frames go to the inbox (and telemetry/banner to
+        their own slots as well)."""
         data = self.port.read(256)
-        frames: list[Frame] = []
         for item in self.reader.feed(data or b""):
             if isinstance(item, ProtocolError):
                 self.stats.errors += 1
@@ -676,30 +676,53 @@ class UnoLink:
             elif isinstance(item, Banner):
                 self.stats.banners += 1
                 self.banner = item
-            frames.append(item)
+            self._inbox.append(item)
+
+    def poll(self) -> list[Frame]:
+        """Read what the port has (one read call); return every frame not yet consumed."""
+        self._fill()
+        frames = list(self._inbox)
+        self._inbox.clear()
         return frames
 
+    def _next(self, deadline: float) -> Frame | None:
+        while not self._inbox:
+            if self._clock() >= deadline:
+                return None
+            self._fill()
+        return self._inbox.popleft()
+
     def wait_for_banner(self, timeout_s: float = 5.0) -> Banner:
-        """Block until the firmware's ready banner (sent at every reset) arrives."""
+        """Block until the firmware's ready banner (sent at every reset) arrives; frames
+        before it are dropped."""
         deadline = self._clock() + timeout_s
-        self.banner = None
-        while self._clock() < deadline:
-            self.poll()
-            if self.banner is not None:
-                if self.banner.protocol_version != PROTOCOL_VERSION:
+        while (frame := self._next(deadline)) is not None:
+            if isinstance(frame, Banner):
+                if frame.protocol_version != PROTOCOL_VERSION:
                     raise ProtocolError(Reason.BAD_VERSION,
-                                        f"firmware speaks protocol {self.banner.protocol_version}")
-                return self.banner
+                                        f"firmware speaks protocol {frame.protocol_version}")
+                return frame
         raise CommandTimeout(f"no ready banner within {timeout_s} s")
 
     def wait_for_telemetry(self, timeout_s: float = 2.0,
                            predicate: Callable[[Telemetry], bool] = lambda t: True) -> Telemetry:
+        """The next unconsumed telemetry frame that satisfies predicate. Right after a
+        request() returns, that is the first frame sent after the command took effect."""
         deadline = self._clock() + timeout_s
-        while self._clock() < deadline:
-            for frame in self.poll():
-                if isinstance(frame, Telemetry) and predicate(frame):
-                    return frame
+        while (frame := self._next(deadline)) is not None:
+            if isinstance(frame, Telemetry) and predicate(frame):
+                return frame
         raise CommandTimeout(f"no matching telemetry within {timeout_s} s")
+
+    def _await_reply(self, deadline: float, seq: int | None) -> Ack | Nak | None:
+        # frames before the reply are consumed (telemetry is still recorded); those after
+        # it stay in the inbox
+        while (frame := self._next(deadline)) is not None:
+            if isinstance(frame, Ack | Nak):
+                if seq is None or frame.seq == seq:
+                    return frame
+                self.stats.stale_acks += 1
+        return None
 
     def request(self, command: Command, timeout_s: float = 0.5) -> Ack:
         """Send one command and wait for its ACK (raises CommandRejected on NAK,
@@ -707,19 +730,14 @@ class UnoLink:
         line = encode(command)
         with self._lock:
             self.port.write(line)
-            deadline = self._clock() + timeout_s
-            while self._clock() < deadline:
-                for frame in self.poll():
-                    if isinstance(frame, Ack | Nak):
-                        if frame.seq != command.seq:
-                            self.stats.stale_acks += 1
-                        elif isinstance(frame, Nak):
-                            self.stats.naks += 1
-                            raise CommandRejected(command, frame)
-                        else:
-                            return frame
-            self.stats.timeouts += 1
-            raise CommandTimeout(f"no ACK for {command!r} within {timeout_s} s")
+            reply = self._await_reply(self._clock() + timeout_s, command.seq)
+            if reply is None:
+                self.stats.timeouts += 1
+                raise CommandTimeout(f"no ACK for {command!r} within {timeout_s} s")
+            if isinstance(reply, Nak):
+                self.stats.naks += 1
+                raise CommandRejected(command, reply)
+            return reply
 
     def send_raw(self, line: bytes, timeout_s: float = 0.5) -> Ack | Nak:
         """Send a pre-built line (tests of the firmware's refusals) and return the first
@@ -728,13 +746,11 @@ class UnoLink:
             raise ValueError(f"{len(line)} bytes would overflow the Uno's RX buffer")
         with self._lock:
             self.port.write(line)
-            deadline = self._clock() + timeout_s
-            while self._clock() < deadline:
-                for frame in self.poll():
-                    if isinstance(frame, Ack | Nak):
-                        return frame
-            self.stats.timeouts += 1
-            raise CommandTimeout(f"no ACK/NAK for {line!r} within {timeout_s} s")
+            reply = self._await_reply(self._clock() + timeout_s, None)
+            if reply is None:
+                self.stats.timeouts += 1
+                raise CommandTimeout(f"no ACK/NAK for {line!r} within {timeout_s} s")
+            return reply
 
     # convenience commands (each assigns the next sequence number)
     def set_pump(self, direction: int, voltage_mv: int, timeout_s: float = 0.5) -> Ack:

@@ -4,7 +4,8 @@ Rules (what a solenoid valve and a diaphragm pump need to survive):
 - the path valve opens before the pump starts, and the pump only starts after the valve has
   had ``valve_settle_s`` to open;
 - the pump stops before the valve closes, and the valve closes ``valve_settle_s`` after;
-- the fill and drain valves are never open together (a reversal goes through "all closed");
+- the fill and drain valves are never open together (a reversal goes through "all closed"
+  for ``valve_settle_s``, so the closing valve has shut before the other opens);
 - the pump never runs with its path valve closed.
 
 Time is whatever clock the caller uses (simulated or wall time), in seconds. Called with
@@ -37,7 +38,7 @@ class SequencerState:
 class PumpValveSequencer:
     """State machine from a wanted (direction, voltage) to a safe ActuatorCommand."""
 
-    _MAX_TRANSITIONS = 4  # CLOSED->OPENING->RUNNING, RUNNING->STOPPING->CLOSED->OPENING->...
+    _MAX_TRANSITIONS = 6  # a reversal needs 4: RUNNING->STOPPING->CLOSED->OPENING->RUNNING
 
     def __init__(self, valve_settle_s: float):
         if not (math.isfinite(valve_settle_s) and valve_settle_s >= 0.0):
@@ -74,7 +75,8 @@ class PumpValveSequencer:
         """One transition towards want_dir; returns whether the state changed."""
         phase, d = self._phase, self._direction
         if phase is Phase.CLOSED:
-            if want_dir != 0:
+            # a valve that just closed gets its settle time before the other one opens
+            if want_dir != 0 and self._settled(t_s):
                 self._enter(Phase.OPENING, want_dir, t_s)
                 return True
             return False

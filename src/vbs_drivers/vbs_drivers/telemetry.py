@@ -14,15 +14,19 @@ of the calibrated V_offset. About 0.19 m of sea water per count (eq. 9-11).
 
 Tank water from the hall flow sensor: pulses are unsigned, so their direction comes from the
 pump direction in the same frame (the actuator state the interval ran under), else from the
-path the pressure difference drives through an open valve (sea > tank air: water enters);
+passive forward flow through an open path (fill path: in when sea > tank air; drain path:
+out when tank air > sea; the pumps' check valves block reverse flow);
 mass = pulses / (pulses per litre) * 1e-3 m^3/L * rho. Each pulse adds variance
 (sigma_fraction * pulse mass)^2, so the uncertainty grows with the water moved.
-Tank air pressure from the estimate by Boyle's law (eq. 4, polytropic option).
+Tank air pressure from the estimate by Boyle's law (eq. 4, polytropic option), with the
+relief valve venting air when it exceeds sea pressure + cracking pressure (vbs_sim.tank).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+from vbs_sim.tank import BallastTank
 
 from vbs_sim import sensors
 
@@ -62,11 +66,7 @@ class SensorModel:
     water_density_kgpm3: float
     gravity_mps2: float
     pulses_per_litre: float        # flow sensor K-factor (calibrated)
-    tank_inner_volume_m3: float
-    tank_air_reference_pressure_pa: float
-    tank_air_reference_water_volume_m3: float
-    tank_polytropic_index: float
-    tank_min_air_volume_fraction: float
+    tank: BallastTank              # air cushion relations (eq. 4) and relief valve
     tank_empty_water_mass_kg: float
     tank_full_water_mass_kg: float
 
@@ -100,6 +100,7 @@ class TankEstimate:
     at_empty_limit: bool
     at_full_limit: bool
     flow_direction: int        # direction attributed to the last interval's pulses
+    relief_valve_open: bool    # the estimated cushion pressure reached the relief limit
 
 
 def convert_pressure(model: SensorModel, pressure_adc: float, samples: int) -> PressureEstimate:
@@ -121,15 +122,6 @@ def convert_pressure(model: SensorModel, pressure_adc: float, samples: int) -> P
                             depth, var_pa / rho_g ** 2)
 
 
-def tank_air_pressure_pa(model: SensorModel, water_mass_kg: float) -> float:
-    """Eq. 4 (p V^n = const; n = 1 is Boyle): air pressure for a water mass in the tank."""
-    v_inner = model.tank_inner_volume_m3
-    v_water = water_mass_kg / model.water_density_kgpm3
-    v_air_ref = v_inner - model.tank_air_reference_water_volume_m3
-    v_air = max(v_inner - v_water, model.tank_min_air_volume_fraction * v_inner)
-    return model.tank_air_reference_pressure_pa * (v_air_ref / v_air) ** model.tank_polytropic_index
-
-
 class FlowIntegrator:
     """Tank water mass from cumulative flow pulses, with a variance that grows per pulse."""
 
@@ -141,6 +133,7 @@ class FlowIntegrator:
         self.water_mass_kg = float(initial_water_mass_kg)
         self.variance_kg2 = float(initial_variance_kg2)
         self.pulse_sigma_fraction = pulse_sigma_fraction
+        self.air_content = model.tank.sealed_air_content  # K = p V_air^n (eq. 4)
         self._last_pulses: int | None = None
         self._last_direction = 0
         self.counter_resets = 0        # firmware rebooted (counter went backwards)
@@ -149,12 +142,20 @@ class FlowIntegrator:
     def reset(self, water_mass_kg: float, variance_kg2: float) -> None:
         self.water_mass_kg, self.variance_kg2 = float(water_mass_kg), float(variance_kg2)
 
+    def air_pressure_pa(self) -> float:
+        """Eq. 4 for the estimated water volume and the estimated air content."""
+        v_water = self.water_mass_kg / self.model.water_density_kgpm3
+        return self.model.tank.air_pressure_pa(v_water, self.air_content)
+
     def _direction(self, frame: RawTelemetry, sea_pressure_pa: float) -> int:
         if frame.pump_direction in (1, -1):
             return frame.pump_direction
-        if frame.fill_valve_open or frame.drain_valve_open:
-            p_air = tank_air_pressure_pa(self.model, self.water_mass_kg)
-            return 1 if sea_pressure_pa > p_air else -1
+        # passive flow through an open path, forward only (the pumps' check valves)
+        p_air = self.air_pressure_pa()
+        if frame.fill_valve_open and sea_pressure_pa > p_air:
+            return 1
+        if frame.drain_valve_open and p_air > sea_pressure_pa:
+            return -1
         return 0
 
     def update(self, frame: RawTelemetry, sea_pressure_pa: float) -> TankEstimate:
@@ -180,19 +181,21 @@ class FlowIntegrator:
             self.variance_kg2 += delta * (self.pulse_sigma_fraction * m.pulse_mass_kg) ** 2
         elif delta:  # unknown direction: count the pulses as uncertainty only
             self.variance_kg2 += (delta * m.pulse_mass_kg) ** 2
-        capacity = m.tank_inner_volume_m3 * m.water_density_kgpm3
+        capacity = m.tank.max_water_volume_m3 * m.water_density_kgpm3
         self.water_mass_kg = min(max(self.water_mass_kg, 0.0), capacity)
         volume = self.water_mass_kg / m.water_density_kgpm3
+        self.air_content, vented = m.tank.vent(volume, self.air_content, sea_pressure_pa)
         return TankEstimate(
             water_mass_kg=self.water_mass_kg,
             water_mass_variance_kg2=self.variance_kg2,
             water_volume_m3=volume,
-            fill_fraction=volume / m.tank_inner_volume_m3,
-            inner_volume_m3=m.tank_inner_volume_m3,
-            air_pressure_pa=tank_air_pressure_pa(m, self.water_mass_kg),
+            fill_fraction=volume / m.tank.inner_volume_m3,
+            inner_volume_m3=m.tank.inner_volume_m3,
+            air_pressure_pa=self.air_pressure_pa(),
             at_empty_limit=self.water_mass_kg <= m.tank_empty_water_mass_kg,
             at_full_limit=self.water_mass_kg >= m.tank_full_water_mass_kg,
             flow_direction=direction,
+            relief_valve_open=vented,
         )
 
 

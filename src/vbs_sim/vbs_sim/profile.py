@@ -64,6 +64,9 @@ class HullParams:
                                   doc="ellipsoid axis vertical: heave is axial motion")
     awash_tolerance_m: float = param("m", 0.0, 1.0, default=0.01,
                                      doc="on_surface when the top is shallower than this")
+    surface_damping_ratio: float = param("-", 0.0, 2.0, default=0.1,
+                                         doc="heave damping ratio while piercing the surface "
+                                             "(wave radiation, not in eq. 13)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -98,7 +101,10 @@ class PumpParams:
     min_voltage_v: float = param("V", 0.0, 100.0, lo_open=True, doc="below: pump stalls")
     max_voltage_v: float = param("V", 0.0, 100.0, lo_open=True, doc="above: clipped")
     shutoff_pressure_pa: float = param("Pa", 0.0, 1.0e8, lo_open=True,
-                                       doc="pressure difference at which flow falls to zero")
+                                       doc="pressure switch: no flow at or above this dp")
+    flow_fraction_at_shutoff: float = param("-", 0.0, 1.0, default=0.0,
+                                            doc="Q / Q_free just below the shut-off "
+                                                "(0: linear curve to zero)")
     no_load_current_a: float = param("A", 0.0, 100.0, doc="current at zero hydraulic load")
     hydraulic_efficiency: float = param("-", 0.0, 1.0, lo_open=True,
                                         doc="hydraulic power / (electrical - no-load)")

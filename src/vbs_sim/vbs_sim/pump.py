@@ -1,12 +1,15 @@
 """12 V diaphragm positive-displacement pump (paper section 4.2).
 
-Pump curve (assumed linear, the usual first-order model of a diaphragm PDP):
-    Q(V, dp) = Q_free(V) * clip(1 - dp / dp_shutoff, 0, 1)
+Pump curve (assumed piecewise linear, a first-order model of a demand diaphragm PDP):
+    Q(V, dp) = Q_free(V) * (1 - (1 - f) dp / dp_shutoff)    for 0 <= dp < dp_shutoff
+             = 0                                             for dp >= dp_shutoff
     Q_free(V) = Q_rated * V / V_nom            for V_min <= V <= V_max (clipped at V_max)
               = 0                               for V < V_min (motor stalls)
 where dp = p_outlet - p_inlet is the pressure difference the pump works against (fill:
 tank air - sea; drain: sea - tank air) and dp_shutoff = 6.8 bar is where its pressure switch
-stops it. At dp < 0 (assisted) the curve stays at Q_free: the extra flow pushed through the
+stops it; f = ``flow_fraction_at_shutoff`` is the fraction of the free flow still delivered
+just below the switch (f = 0: linear to zero; such pumps typically still give about half
+their open flow at the switch setting). At dp < 0 (assisted) the curve stays at Q_free: the extra flow pushed through the
 check valves is the passive path flow (``valves.py``).
 
 Electrical model (assumed): P_el = V * I_0 + Q * max(dp, 0) / eta_h, i.e. a no-load current
@@ -23,7 +26,8 @@ class Pump:
     """``Pump(profile)`` or ``Pump(profile.pump)``: the pump curve, its inverse and power."""
 
     __slots__ = ("rated_flow_m3ps", "nominal_voltage_v", "min_voltage_v", "max_voltage_v",
-                 "shutoff_pressure_pa", "no_load_current_a", "hydraulic_efficiency")
+                 "shutoff_pressure_pa", "flow_fraction_at_shutoff", "no_load_current_a",
+                 "hydraulic_efficiency", "_droop")
 
     def __init__(self, source: PumpParams | VehicleProfile):
         pump = source.pump if isinstance(source, VehicleProfile) else source
@@ -32,6 +36,8 @@ class Pump:
         self.min_voltage_v = pump.min_voltage_v
         self.max_voltage_v = pump.max_voltage_v
         self.shutoff_pressure_pa = pump.shutoff_pressure_pa
+        self.flow_fraction_at_shutoff = pump.flow_fraction_at_shutoff
+        self._droop = (1.0 - pump.flow_fraction_at_shutoff) / pump.shutoff_pressure_pa
         self.no_load_current_a = pump.no_load_current_a
         self.hydraulic_efficiency = pump.hydraulic_efficiency
 
@@ -51,8 +57,9 @@ class Pump:
         q = self.free_flow_m3ps(voltage_v)
         if dp_pa <= 0.0:
             return q
-        head = 1.0 - dp_pa / self.shutoff_pressure_pa
-        return q * head if head > 0.0 else 0.0
+        if dp_pa >= self.shutoff_pressure_pa:
+            return 0.0                               # pressure switch open
+        return q * (1.0 - self._droop * dp_pa)
 
     def max_flow_m3ps(self, dp_pa: float) -> float:
         return self.flow_m3ps(self.max_voltage_v, dp_pa)
@@ -70,9 +77,9 @@ class Pump:
         magnitude (direction is chosen by the caller).
         """
         q = abs(flow_m3ps)
-        head = 1.0 if dp_pa <= 0.0 else 1.0 - dp_pa / self.shutoff_pressure_pa
-        if head <= 0.0:
+        if dp_pa >= self.shutoff_pressure_pa:
             return self.max_voltage_v
+        head = 1.0 if dp_pa <= 0.0 else 1.0 - self._droop * dp_pa
         v = q * self.nominal_voltage_v / (self.rated_flow_m3ps * head)
         if v < self.min_voltage_v:
             return self.min_voltage_v

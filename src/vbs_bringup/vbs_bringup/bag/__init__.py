@@ -1,0 +1,1 @@
+"""Bag tools without rclpy: schema, writer, reader, info, playback plan, analysis, plots."""

@@ -25,7 +25,7 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Footer, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from .qos import QosProfile, profiles_from_yaml
 
@@ -171,8 +171,7 @@ class Bag:
             self._recovered = _Recovered(self.files, self.problems)
             self._typestore = self._recovered.typestore
         else:
-            self._reader = AnyReader(files if self.path.is_dir() and len(files) > 1 and False
-                                     else [self.path])
+            self._reader = AnyReader([self.path])
             try:
                 self._reader.open()
             except AnyReaderError as exc:
@@ -212,7 +211,8 @@ class Bag:
         if self._recovered is not None:
             return self._recovered.end_ns
         assert self._reader is not None
-        return self._reader.end_time
+        # rosbags reports an exclusive end (last log time + 1 ns)
+        return self._reader.end_time - 1 if self._reader.message_count else self.start_ns
 
     @property
     def duration_s(self) -> float:
@@ -347,9 +347,10 @@ class _Recovered:
                 topic = self._channel(m).topic
                 counts[topic] = counts.get(topic, 0) + 1
         self.topics: dict[str, TopicInfo] = {}
-        for ch in {c.topic: c for c in self.channels.values()}.values():
-            schema = next((s for (fi, sid), s in self.schemas.items() if s.id == ch.schema_id),
-                          None)
+        for (fi, _), ch in self.channels.items():
+            if ch.topic in self.topics:
+                continue
+            schema = self.schemas.get((fi, ch.schema_id))
             self.topics[ch.topic] = TopicInfo(
                 name=ch.topic, type_name=schema.name if schema else "",
                 message_count=counts.get(ch.topic, 0), serialization_format=ch.message_encoding,

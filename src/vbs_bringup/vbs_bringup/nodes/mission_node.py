@@ -8,10 +8,10 @@ import sys
 from pathlib import Path
 
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor
 
 from vbs_bringup.mission import load_mission
 from vbs_interfaces.action import GoToDepth

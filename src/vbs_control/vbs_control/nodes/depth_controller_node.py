@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import sys
-import threading
 import time
 
 import rclpy
@@ -16,25 +15,25 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
+from vbs_sim.profile import ProfileError, load_profile
 
+from vbs_control.controller import load_controller_config
 from vbs_control.controllers import make_controller
 from vbs_control.estimator import DepthEstimator
-from vbs_control.goal_tracker import GoalTracker
+from vbs_control.goal_tracker import GoalOutcome, GoalTracker
 from vbs_interfaces.action import GoToDepth
 from vbs_interfaces.msg import ActuatorState, BallastCommand, ControllerStatus, TankState
 from vbs_interfaces.srv import SetMode
 from vbs_sim import topics
-from vbs_sim.profile import ProfileError, load_profile
 
 MODE_NAMES = {SetMode.Request.MODE_IDLE: "idle", SetMode.Request.MODE_DEPTH: "depth",
               SetMode.Request.MODE_EMERGENCY_SURFACE: "emergency_surface"}
 FEEDBACK_PERIOD_S = 0.5   # [s, sim or wall] between action feedback messages
-GOAL_POLL_S = 0.005       # [s, wall] how often the action thread looks at the goal
 
 
 def _stamp_s(stamp) -> float:
@@ -59,13 +58,22 @@ class DepthControllerNode(Node):
             "[s] timeout of a goal that gives none", 1.0, 1e6))
         self.declare_parameter("diagnostics_period_s", 1.0, _positive(
             "[s] between /diagnostics messages", 0.1, 60.0))
+        # Every key of vbs_control/config/controller.yaml is a parameter of this node too
+        # (e.g. -p reference.rate_fraction:=0.8); make_controller validates them.
+        tuning = {}
+        for key, default in load_controller_config().items():
+            if key != "strategy":
+                tuning[key] = self.declare_parameter(key, default).value
         try:
             self.profile = load_profile(self.get_parameter("profile").value)
             self.strategy = self.get_parameter("strategy").value
-            self.controller = make_controller(self.strategy, self.profile)
-        except (ProfileError, ValueError, KeyError) as exc:
+            estimator_cfg = {k.split(".", 1)[1]: v for k, v in tuning.items()
+                             if k.startswith("estimator.")}
+            control_cfg = {k: v for k, v in tuning.items() if not k.startswith("estimator.")}
+            self.controller = make_controller(self.strategy, self.profile, **control_cfg)
+            self.estimator = DepthEstimator(self.profile, **estimator_cfg)
+        except (ProfileError, ValueError, KeyError, TypeError) as exc:
             raise SystemExit(f"depth_controller: invalid parameter: {exc}") from None
-        self.estimator = DepthEstimator(self.profile)
         self.rated_depth_m = float(self.profile.limits.rated_depth_m)
 
         self.mode = SetMode.Request.MODE_IDLE
@@ -75,29 +83,24 @@ class DepthControllerNode(Node):
         self.pump_energy_j = 0.0
         self.last_output = None
         self.goal: GoalTracker | None = None
-        self.goal_done = threading.Event()
-        self.goal_outcome = None
-        self.lock = threading.Lock()
+        self.goal_handle = None
+        self.goal_future = Future()
+        self._last_feedback_s = -math.inf
         self._last_diag_s = -math.inf
 
-        sensors = MutuallyExclusiveCallbackGroup()
         self.ballast_pub = self.create_publisher(BallastCommand, topics.BALLAST_COMMAND, 10)
         self.status_pub = self.create_publisher(ControllerStatus, topics.CONTROLLER_STATUS, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_subscription(PoseWithCovarianceStamped, topics.DEPTH, self.on_depth, 10,
-                                 callback_group=sensors)
-        self.create_subscription(TankState, topics.TANK, self.on_tank, 10, callback_group=sensors)
-        self.create_subscription(ActuatorState, topics.ACTUATOR_STATE, self.on_actuators, 10,
-                                 callback_group=sensors)
-        self.create_subscription(Float64, topics.DEPTH_SETPOINT, self.on_setpoint, 10,
-                                 callback_group=sensors)
-        self.create_service(SetMode, topics.SET_MODE, self.on_set_mode, callback_group=sensors)
-        self.create_service(Trigger, topics.EMERGENCY_SURFACE, self.on_emergency,
-                            callback_group=sensors)
+        self.create_subscription(PoseWithCovarianceStamped, topics.DEPTH, self.on_depth, 10)
+        self.create_subscription(TankState, topics.TANK, self.on_tank, 10)
+        self.create_subscription(ActuatorState, topics.ACTUATOR_STATE, self.on_actuators, 10)
+        self.create_subscription(Float64, topics.DEPTH_SETPOINT, self.on_setpoint, 10)
+        self.create_service(SetMode, topics.SET_MODE, self.on_set_mode)
+        self.create_service(Trigger, topics.EMERGENCY_SURFACE, self.on_emergency)
         self.action = ActionServer(
             self, GoToDepth, topics.GO_TO_DEPTH, execute_callback=self.execute_goal,
             goal_callback=self.on_goal_request, cancel_callback=lambda _g: CancelResponse.ACCEPT,
-            callback_group=ReentrantCallbackGroup())
+)
         self.get_logger().info(f"depth controller ready: strategy {self.strategy}, "
                                f"rated depth {self.rated_depth_m:.0f} m")
 
@@ -105,39 +108,36 @@ class DepthControllerNode(Node):
     def on_depth(self, msg: PoseWithCovarianceStamped):
         t_s = _stamp_s(msg.header.stamp)
         depth_m = -msg.pose.pose.position.z           # REP-103 ENU: z = -depth
-        with self.lock:
-            if self.last_t_s is not None and t_s > self.last_t_s:
-                self.estimator.predict(t_s - self.last_t_s, self.last_rate_kg_s)
-            self.last_t_s = t_s
-            self.estimator.update_depth(depth_m, max(msg.pose.covariance[14], 1e-6))
-            est = self.estimator.state
-            command = BallastCommand(header=msg.header)
-            out = None
-            if self.mode == SetMode.Request.MODE_DEPTH:
-                out = self.controller.update(t_s, est, self.setpoint_m)
-                command.mode = BallastCommand.MODE_RATE
-                command.rate_kg_s = float(out.rate_kg_s)
-            elif self.mode == SetMode.Request.MODE_EMERGENCY_SURFACE:
+        if self.last_t_s is not None and t_s > self.last_t_s:
+            self.estimator.predict(t_s - self.last_t_s, self.last_rate_kg_s)
+        self.last_t_s = t_s
+        self.estimator.update_depth(depth_m, max(msg.pose.covariance[14], 1e-6))
+        est = self.estimator.state
+        command = BallastCommand(header=msg.header)
+        out = None
+        if self.mode == SetMode.Request.MODE_DEPTH:
+            out = self.controller.update(t_s, est, self.setpoint_m)
+            if out.phase == "safe":
                 command.mode = BallastCommand.MODE_EMERGENCY_SURFACE
             else:
-                command.mode = BallastCommand.MODE_IDLE
-            self.last_rate_kg_s = command.rate_kg_s
-            self.last_output = out
-            self.ballast_pub.publish(command)
-            self.status_pub.publish(self._status(msg.header, est, out))
-            if self.goal is not None and not self.goal_done.is_set():
-                outcome = self.goal.update(t_s, est.depth_m, self.pump_energy_j)
-                if outcome.done:
-                    self.goal_outcome = outcome
-                    self.goal_done.set()
+                command.mode = BallastCommand.MODE_RATE
+                command.rate_kg_s = float(out.rate_kg_s)
+        elif self.mode == SetMode.Request.MODE_EMERGENCY_SURFACE:
+            command.mode = BallastCommand.MODE_EMERGENCY_SURFACE
+        else:
+            command.mode = BallastCommand.MODE_IDLE
+        self.last_rate_kg_s = command.rate_kg_s
+        self.last_output = out
+        self.ballast_pub.publish(command)
+        self.status_pub.publish(self._status(msg.header, est, out))
+        self._track_goal(t_s, est)
         if t_s - self._last_diag_s >= self.get_parameter("diagnostics_period_s").value:
             self._last_diag_s = t_s
             self._publish_diagnostics(msg.header)
 
     def on_tank(self, msg: TankState):
-        with self.lock:
-            self.estimator.update_water_mass(msg.water_mass_kg,
-                                             max(msg.water_mass_variance_kg2, 1e-8))
+        self.estimator.update_water_mass(msg.water_mass_kg,
+                                         max(msg.water_mass_variance_kg2, 1e-8))
 
     def on_actuators(self, msg: ActuatorState):
         self.pump_energy_j = msg.pump_energy_j
@@ -147,12 +147,12 @@ class DepthControllerNode(Node):
             self.get_logger().warning(f"setpoint {msg.data} m refused: outside "
                                       f"[0, {self.rated_depth_m}] m")
             return
-        with self.lock:
-            self._set_depth_mode(msg.data)
+        self._set_depth_mode(msg.data)
 
     def _set_depth_mode(self, depth_m: float):
         if self.mode != SetMode.Request.MODE_DEPTH:
-            self.controller.reset()
+            est = self.estimator.state
+            self.controller.reset(est.depth_m, est.velocity_mps, est.net_buoyancy_kg)
             self.controller.set_safe_mode(False)
         self.mode = SetMode.Request.MODE_DEPTH
         self.setpoint_m = depth_m
@@ -162,22 +162,20 @@ class DepthControllerNode(Node):
         if request.mode not in MODE_NAMES:
             response.success, response.message = False, f"unknown mode {request.mode}"
             return response
-        with self.lock:
-            if request.mode == SetMode.Request.MODE_DEPTH:
-                self._set_depth_mode(self.estimator.state.depth_m if self.mode !=
-                                     SetMode.Request.MODE_DEPTH else self.setpoint_m)
-            else:
-                self.mode = request.mode
-                self.controller.set_safe_mode(request.mode ==
-                                              SetMode.Request.MODE_EMERGENCY_SURFACE)
+        if request.mode == SetMode.Request.MODE_DEPTH:
+            self._set_depth_mode(self.estimator.state.depth_m if self.mode !=
+                                 SetMode.Request.MODE_DEPTH else self.setpoint_m)
+        else:
+            self.mode = request.mode
+            self.controller.set_safe_mode(request.mode ==
+                                          SetMode.Request.MODE_EMERGENCY_SURFACE)
         response.success, response.message = True, f"mode {MODE_NAMES[request.mode]}"
         self.get_logger().info(response.message)
         return response
 
     def on_emergency(self, _request, response):
-        with self.lock:
-            self.mode = SetMode.Request.MODE_EMERGENCY_SURFACE
-            self.controller.set_safe_mode(True)
+        self.mode = SetMode.Request.MODE_EMERGENCY_SURFACE
+        self.controller.set_safe_mode(True)
         self.get_logger().warning("EMERGENCY SURFACE: draining ballast (latched until idle)")
         response.success, response.message = True, "emergency surface engaged"
         return response
@@ -193,38 +191,49 @@ class DepthControllerNode(Node):
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
-    def execute_goal(self, goal_handle):
+    async def execute_goal(self, goal_handle):
+        """Runs as a task of the single-threaded executor: it waits on a future that the
+        depth callback completes, so no thread blocks while the goal is active."""
         g = goal_handle.request
         tolerance = g.tolerance_m or self.get_parameter("default_tolerance_m").value
         timeout = g.timeout_s or self.get_parameter("default_timeout_s").value
-        with self.lock:
-            start_t = self.last_t_s if self.last_t_s is not None else 0.0
-            tracker = GoalTracker(g.target_depth_m, tolerance, g.hold_time_s, timeout,
-                                  start_t, self.estimator.state.depth_m, self.pump_energy_j)
-            self.goal, self.goal_outcome = tracker, None
-            self.goal_done.clear()
-            self._set_depth_mode(g.target_depth_m)
-        last_feedback_s = -math.inf
-        while rclpy.ok() and not self.goal_done.wait(GOAL_POLL_S):
-            if self.goal is not tracker:
-                goal_handle.abort()
-                return self._result(tracker, False, "preempted by a newer goal")
-            if goal_handle.is_cancel_requested:
-                goal_handle.canceled()
-                return self._result(tracker, False, "canceled")
-            if tracker.elapsed_s - last_feedback_s >= FEEDBACK_PERIOD_S:
-                last_feedback_s = tracker.elapsed_s
-                goal_handle.publish_feedback(GoToDepth.Feedback(
-                    current_depth_m=tracker.depth_m, depth_error_m=tracker.error_m,
-                    heave_velocity_mps=self.estimator.state.velocity_mps,
-                    elapsed_s=tracker.elapsed_s, phase=tracker.phase))
-        outcome = self.goal_outcome
-        if outcome is None:      # shutting down
+        if self.goal is not None and not self.goal_future.done():
+            self.goal_future.set_result(GoalOutcome(True, False, "preempted by a newer goal"))
+        start_t = self.last_t_s if self.last_t_s is not None else 0.0
+        tracker = GoalTracker(g.target_depth_m, tolerance, g.hold_time_s, timeout,
+                              start_t, self.estimator.state.depth_m, self.pump_energy_j)
+        future = Future()
+        self.goal, self.goal_handle, self.goal_future = tracker, goal_handle, future
+        self._last_feedback_s = -math.inf
+        self._set_depth_mode(g.target_depth_m)
+        outcome = await future
+        if self.goal is tracker:
+            self.goal, self.goal_handle = None, None
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif outcome.success:
+            goal_handle.succeed()
+        else:
             goal_handle.abort()
-            return self._result(tracker, False, "controller shutting down")
-        (goal_handle.succeed if outcome.success else goal_handle.abort)()
         self.get_logger().info(f"goal {g.target_depth_m:.1f} m: {outcome.message}")
         return self._result(tracker, outcome.success, outcome.message)
+
+    def _track_goal(self, t_s: float, est):
+        """Advance the active goal with this depth sample (depth callback)."""
+        tracker, handle = self.goal, self.goal_handle
+        if tracker is None or self.goal_future.done():
+            return
+        outcome = tracker.update(t_s, est.depth_m, self.pump_energy_j)
+        if handle.is_cancel_requested:
+            outcome = GoalOutcome(True, False, "canceled")
+        if outcome.done:
+            self.goal_future.set_result(outcome)
+        elif tracker.elapsed_s - self._last_feedback_s >= FEEDBACK_PERIOD_S:
+            self._last_feedback_s = tracker.elapsed_s
+            handle.publish_feedback(GoToDepth.Feedback(
+                current_depth_m=tracker.depth_m, depth_error_m=tracker.error_m,
+                heave_velocity_mps=est.velocity_mps, elapsed_s=tracker.elapsed_s,
+                phase=tracker.phase))
 
     @staticmethod
     def _result(tracker: GoalTracker, success: bool, message: str) -> GoToDepth.Result:
@@ -267,7 +276,7 @@ def main(args=None):
     node = None
     try:
         node = DepthControllerNode()
-        executor = MultiThreadedExecutor(num_threads=3)
+        executor = SingleThreadedExecutor()   # ~3x the message rate of the multi-threaded one
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

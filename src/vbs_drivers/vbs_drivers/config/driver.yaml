@@ -17,7 +17,7 @@ driver:
     initial_water_mass_kg: -1.0   # [kg] tank water at start; < 0: the profile's (neutral) value
     initial_water_mass_std_kg: 0.05   # [kg] 1-sigma of that initial value [0, 10]
     flow_pulse_sigma_fraction: 0.05   # [-] 1-sigma error of one flow pulse, fraction of its volume [0, 1]
-    pose_unknown_variance: 1.0e6  # [m^2 or rad^2] covariance of the pose axes not measured [1, 1e12]
+    pose_unknown_variance: 1.0e+6 # [m^2 or rad^2] covariance of the pose axes not measured [1, 1e12]
     diagnostics_period_s: 1.0     # [s] /diagnostics publication period (telemetry time) [0.05, 60]
     link_timeout_s: 1.0           # [s] wall time without telemetry before the link is stale [0.05, 60]
     limits:

@@ -17,6 +17,7 @@ hull:
   ellipsoid_diameter_m: 0.3532      # derived: sqrt(4 A_p / pi), so pi D^2/4 = A_p
   axis_orientation: vertical        # assumed: short body moving along its axis (heave = axial)
   awash_tolerance_m: 0.01           # assumed: on_surface when the top is within 1 cm of the surface
+  surface_damping_ratio: 0.1        # assumed: heave wave-radiation damping while piercing the surface
 
 tank:
   inner_volume_m3: 0.0070634        # derived: 7.24 kg / 1025 kg/m^3 (Fig. 5b; text rounds to 0.0071)
@@ -37,6 +38,7 @@ pump:
   min_voltage_v: 9.0                # paper section 4.2: 9-14 V sets the flow
   max_voltage_v: 14.0               # paper section 4.2
   shutoff_pressure_pa: 6.8e5        # paper section 4.2: operable up to 6.8 bar (pressure switch)
+  flow_fraction_at_shutoff: 0.0     # assumed, conservative: linear to zero at the switch (0.5 is typical of demand pumps; report: sensitivity)
   no_load_current_a: 0.8            # assumed: typical 12 V 4.5 L/min diaphragm pump, open flow
   hydraulic_efficiency: 0.35        # assumed: diaphragm pump, ~3.2 A at 5 bar
 

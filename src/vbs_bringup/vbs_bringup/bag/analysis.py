@@ -1,0 +1,204 @@
+"""Recorded runs as tables, mission legs and per-leg metrics (no ROS needed).
+
+``load_run(bag)`` reads the VBS graph's topics (names from :mod:`vbs_sim.topics`, under the
+run's namespace) into pandas DataFrames on one time axis ``t_s`` (header stamps where the
+message has one, else the log time; seconds from the first sample of the run).
+``segment_legs`` cuts the run where the commanded setpoint changes (the controller's status
+``setpoint_depth_m`` while it is in depth mode, else the ``depth_setpoint`` topic) and
+``leg_table`` computes each leg's metrics with :func:`vbs_control.metrics.leg_metrics`, the
+same code the control benchmark uses.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from vbs_control.metrics import leg_metrics
+
+from vbs_sim import topics
+
+from .reader import Bag, open_bag
+
+MODE_DEPTH = 1  # vbs_interfaces/srv/SetMode MODE_DEPTH, as reported in ControllerStatus.mode
+
+# what each analysed series is, relative to the namespace
+SERIES_TOPICS = {
+    "state": topics.PLANT_STATE,          # ground truth VehicleState
+    "plant_tank": topics.PLANT_TANK,      # ground truth TankState
+    "tank": topics.TANK,                  # driver's TankState (flow sensor)
+    "depth": topics.DEPTH,                # driver's pose, z = -depth
+    "pressure": topics.PRESSURE,
+    "pump": topics.PUMP_COMMAND,
+    "valves": topics.VALVE_COMMAND,
+    "ballast": topics.BALLAST_COMMAND,
+    "status": topics.CONTROLLER_STATUS,
+    "setpoint": topics.DEPTH_SETPOINT,
+}
+
+
+@dataclass
+class Run:
+    """One recorded run: its tables on a common time axis (t_s [s] from the run start)."""
+
+    name: str
+    bag_path: Path
+    namespace: str
+    t0_s: float
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)   # by topic name
+    series: dict[str, pd.DataFrame] = field(default_factory=dict)   # by SERIES_TOPICS key
+
+    def has(self, key: str) -> bool:
+        return key in self.series and not self.series[key].empty
+
+
+@dataclass(frozen=True)
+class Leg:
+    index: int
+    t_start_s: float
+    t_end_s: float
+    setpoint_m: float
+
+
+def _namespace_of(bag: Bag) -> str:
+    """The namespace the graph ran under: the prefix of the controller/plant topics."""
+    for name in bag.topics:
+        for rel in (topics.CONTROLLER_STATUS, topics.PLANT_STATE, topics.DEPTH_SETPOINT):
+            if name.endswith("/" + rel):
+                return name[: -len(rel) - 1]
+    return topics.DEFAULT_NAMESPACE
+
+
+def load_run(path: str | Path, *, namespace: str | None = None, name: str | None = None,
+             recover: bool = False) -> Run:
+    """Read a run's bag into tables. Every topic becomes a table (``Run.tables``)."""
+    with open_bag(path, recover=recover) as bag:
+        ns = namespace if namespace is not None else _namespace_of(bag)
+        tables = {t: bag.dataframe(t) for t in sorted(bag.topics)}
+        bag_path = bag.path
+    times = {}
+    for topic, df in tables.items():
+        if not df.empty:
+            stamped = "stamp_s" in df and bool((df["stamp_s"] > 0).all())
+            times[topic] = df["stamp_s"] if stamped else df["t_s"]
+    t0 = float(min(t.min() for t in times.values())) if times else 0.0
+    for topic, t in times.items():
+        tables[topic] = tables[topic].assign(t_s=t - t0)
+    series = {}
+    for key, rel in SERIES_TOPICS.items():
+        topic = rel if rel.startswith("/") else f"{ns.rstrip('/')}/{rel}"
+        if topic in tables:
+            series[key] = tables[topic].sort_values("t_s", kind="stable").reset_index(drop=True)
+    if "depth" in series:  # REP-103 pose: z up
+        series["depth"]["depth_m"] = -series["depth"]["pose.pose.position.z"]
+    run_name = name or (bag_path.parent.name if bag_path.name == "bag" else bag_path.stem
+                        if bag_path.is_file() else bag_path.name)
+    return Run(run_name, bag_path, ns, t0, tables, series)
+
+
+def _setpoint_series(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
+    """(t_s, setpoint_m) with NaN where no depth goal is active."""
+    if run.has("status"):
+        s = run.series["status"]
+        sp = s["setpoint_depth_m"].to_numpy(float).copy()
+        sp[s["mode"].to_numpy() != MODE_DEPTH] = np.nan
+        return s["t_s"].to_numpy(float), sp
+    if run.has("setpoint"):
+        s = run.series["setpoint"]
+        return s["t_s"].to_numpy(float), s["data"].to_numpy(float)
+    return None
+
+
+def segment_legs(run: Run) -> list[Leg]:
+    """Maximal intervals of one constant, active setpoint."""
+    series = _setpoint_series(run)
+    if series is None:
+        return []
+    t, sp = series
+    t_end = max(float(df["t_s"].max()) for df in run.series.values() if not df.empty)
+    legs: list[Leg] = []
+    start = None
+    for i in range(len(t)):
+        changed = i == 0 or not (sp[i] == sp[i - 1] or (np.isnan(sp[i]) and np.isnan(sp[i - 1])))
+        if changed:
+            if start is not None and not np.isnan(sp[start]):
+                legs.append(Leg(len(legs), float(t[start]), float(t[i]), float(sp[start])))
+            start = i
+    if start is not None and not np.isnan(sp[start]):
+        legs.append(Leg(len(legs), float(t[start]), t_end, float(sp[start])))
+    return [leg for leg in legs if leg.t_end_s > leg.t_start_s]
+
+
+def _hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Zero-order hold of a sampled signal onto times t (NaN before its first sample)."""
+    idx = np.searchsorted(t_src, t, side="right") - 1
+    out = np.where(idx >= 0, values[np.clip(idx, 0, None)], np.nan)
+    return out.astype(float)
+
+
+def depth_signal(run: Run) -> tuple[np.ndarray, np.ndarray, str]:
+    """(t_s, depth_m, source): ground truth if recorded, else the driver's depth."""
+    for key, column in (("state", "depth_m"), ("depth", "depth_m"),
+                        ("status", "estimated_depth_m")):
+        if run.has(key):
+            df = run.series[key]
+            return df["t_s"].to_numpy(float), df[column].to_numpy(float), f"{key}.{column}"
+    raise ValueError(f"run {run.name}: no depth in the bag (expected {topics.PLANT_STATE}, "
+                     f"{topics.DEPTH} or {topics.CONTROLLER_STATUS} under {run.namespace})")
+
+
+def leg_table(run: Run, *, tolerance_m: float | None = None) -> pd.DataFrame:
+    """One row per leg: the leg and its LegMetrics (vbs_control.metrics.leg_metrics)."""
+    t, z, source = depth_signal(run)
+    rows = []
+    for leg in segment_legs(run):
+        sel = (t >= leg.t_start_s) & (t <= leg.t_end_s)
+        if sel.sum() < 2:
+            continue
+        tl = t[sel]
+        kwargs = {}
+        if run.has("state"):
+            st = run.series["state"]
+            kwargs["pump_power_w"] = _hold(st["t_s"].to_numpy(float),
+                                           st["pump_power_w"].to_numpy(float), tl)
+        if run.has("valves"):
+            v = run.series["valves"]
+            tv = v["t_s"].to_numpy(float)
+            kwargs["fill_valve"] = _hold(tv, v["fill_valve_open"].to_numpy(float), tl)
+            kwargs["drain_valve"] = _hold(tv, v["drain_valve_open"].to_numpy(float), tl)
+        tank_key = "plant_tank" if run.has("plant_tank") else "tank" if run.has("tank") else None
+        if tank_key:
+            tk = run.series[tank_key]
+            kwargs["tank_pressure_pa"] = _hold(tk["t_s"].to_numpy(float),
+                                               tk["air_pressure_pa"].to_numpy(float), tl)
+        if tolerance_m is not None:
+            kwargs["tolerance_m"] = tolerance_m
+        # a leg is one constant setpoint by construction (segment_legs); its last sample
+        # can already carry the next leg's setpoint, so pass the leg's own value
+        m = leg_metrics(tl, z[sel], leg.setpoint_m, **kwargs)
+        rows.append({"run": run.name, "leg": leg.index, "setpoint_m": leg.setpoint_m,
+                     "t_end_s": leg.t_end_s, "depth_source": source, **m.as_dict()})
+    return pd.DataFrame(rows)
+
+
+def export_tables(run: Run, out_dir: str | Path, *, csv: bool = True,
+                  parquet: bool = False) -> list[Path]:
+    """Every topic's table as CSV and/or Parquet (file names from the topic names)."""
+    out = Path(out_dir) / "tables"
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for topic, df in run.tables.items():
+        stem = topic.strip("/").replace("/", "__") or "root"
+        flat = df.copy()
+        for col in flat.columns:  # arrays and nested sequences as text
+            if flat[col].dtype == object and len(flat) and not isinstance(flat[col].iloc[0], str):
+                flat[col] = flat[col].map(lambda v: repr(v.tolist() if hasattr(v, "tolist")
+                                                         else v))
+        if csv:
+            written.append(out / f"{stem}.csv")
+            flat.to_csv(written[-1], index=False)
+        if parquet:
+            written.append(out / f"{stem}.parquet")
+            flat.to_parquet(written[-1], index=False)
+    return written

@@ -1,0 +1,261 @@
+"""The depth-controller interface and what every strategy shares.
+
+``make_controller(name, profile, **overrides)`` -> a DepthController; ``ctrl.update(t_s,
+estimate, setpoint_m)`` -> ControlOutput. A strategy only implements ``_feedback``: the
+ballast rate from the estimate and the reference point. The base class does the rest, the
+same for every strategy:
+- setpoint limits: the surface and min(rated depth, sea floor - margin);
+- the reference trajectory (reference.py): no step jumps, achievable rates;
+- actuator limits (the pump's max rate at this depth / back-pressure, tank empty/full,
+  no filling below the rated depth) with a ``saturated`` flag for anti-windup;
+- the output stage against valve chatter: the pump cannot run below its 9 V flow, so a
+  small |rate| becomes on/off with hysteresis (on above ``on_fraction`` of the 9 V flow,
+  off below ``off_fraction``) and a minimum dwell in each state;
+- safe mode: drain at the maximum rate (emergency surface), reference following the estimate.
+Tuning is derived from the model (see reference.loop_bandwidth_radps), not hand-picked.
+"""
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from typing import Any
+
+import yaml
+
+from .model import HeaveModel
+from .reference import (
+    ReferenceConfig,
+    ReferencePoint,
+    ReferenceTrajectory,
+    loop_bandwidth_radps,
+)
+
+CONFIG_FILE = "controller.yaml"
+
+PHASE_TRANSIT = "transit"
+PHASE_HOLD = "hold"
+PHASE_SAFE = "safe"
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    rate_kg_s: float                # ballast rate command, + fills [kg/s]
+    reference_depth_m: float
+    reference_velocity_mps: float
+    saturated: bool                 # the command was clipped by an actuator limit
+    phase: str                      # "transit" | "hold" | "safe"
+    unclipped_rate_kg_s: float = 0.0  # what the feedback asked for before limits [kg/s]
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Parameters shared by all strategies (units in the names; ranges in controller.yaml)."""
+
+    period_s: float = 0.1                 # nominal control period (first step) [s]
+    linear_distance_m: float = 1.0        # depth error that saturates the pump [m]
+    min_depth_m: float = 0.0              # shallowest setpoint [m]
+    floor_depth_m: float = 0.0            # sea floor [m]; 0 = none
+    floor_margin_m: float = 2.0           # deepest setpoint above the floor [m]
+    on_fraction: float = 0.6              # pump on above this fraction of the 9 V flow [-]
+    off_fraction: float = 0.3             # pump off below it [-]
+    min_dwell_s: float = 1.0              # minimum off time before a small pulse [s]
+    resync_error_m: float = 3.0           # reference re-synced when tracking error exceeds [m]
+    hold_band_m: float = 0.5              # phase "hold" when the reference is this close [m]
+    tank_margin_kg: float = 0.05          # stay this far from the tank limits [kg]
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+
+
+def load_controller_config(path: str | None = None) -> dict[str, Any]:
+    """The ``vbs_control/config/controller.yaml`` parameters (node and library share it)."""
+    if path is None:
+        text = resources.files("vbs_control").joinpath("config", CONFIG_FILE).read_text()
+    else:
+        with open(path) as fh:
+            text = fh.read()
+    doc = yaml.safe_load(text)
+    try:
+        return dict(doc["depth_controller"]["ros__parameters"])
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{CONFIG_FILE}: no depth_controller.ros__parameters section") from exc
+
+
+def _split_config(cls, values: dict[str, Any]) -> tuple[dict, dict]:
+    names = {f.name for f in fields(cls)}
+    mine = {k: v for k, v in values.items() if k in names}
+    rest = {k: v for k, v in values.items() if k not in names}
+    return mine, rest
+
+
+class DepthController(ABC):
+    """Base of every strategy; see the module docstring."""
+
+    name = "base"
+
+    def __init__(self, model: HeaveModel, config: ControllerConfig):
+        self.model = model
+        self.cfg = config
+        self.reference = ReferenceTrajectory(model, config.reference)
+        self._safe = False
+        self.reset()
+
+    # -- public API -----------------------------------------------------------------------
+    def reset(self, depth_m: float = 0.0, velocity_mps: float = 0.0,
+              net_buoyancy_kg: float = 0.0) -> None:
+        self.reference.reset(depth_m, velocity_mps, net_buoyancy_kg)
+        self._t_last: float | None = None
+        self._pump_dir = 0
+        self._t_switch = -math.inf
+        self._reset_strategy()
+
+    def set_safe_mode(self, enabled: bool) -> None:
+        self._safe = bool(enabled)
+
+    @property
+    def safe_mode(self) -> bool:
+        return self._safe
+
+    def setpoint_limits_m(self) -> tuple[float, float]:
+        deepest = self.model.rated_depth_m
+        floor = self.cfg.floor_depth_m or (self.model.floor_depth_m or 0.0)
+        if floor > 0.0:
+            deepest = min(deepest, floor - self.cfg.floor_margin_m)
+        return self.cfg.min_depth_m, deepest
+
+    def update(self, t_s: float, estimate, setpoint_m: float) -> ControlOutput:
+        dt = self.cfg.period_s if self._t_last is None else t_s - self._t_last
+        self._t_last = t_s
+        if dt <= 0.0:
+            dt = self.cfg.period_s
+        z, w, b = estimate.depth_m, estimate.velocity_mps, estimate.net_buoyancy_kg
+        m_w = getattr(estimate, "water_mass_kg", b + self.model.neutral_water_mass_kg)
+        bias = getattr(estimate, "buoyancy_bias_kg", 0.0)
+        drain_max, fill_max = self._rate_limits(z, m_w)
+        if self._safe:
+            self.reference.reset(z, w, b)
+            self._reset_strategy()
+            return ControlOutput(-drain_max, z, w, True, PHASE_SAFE, -drain_max)
+        lo, hi = self.setpoint_limits_m()
+        target = min(max(setpoint_m, lo), hi)
+        if abs(self.reference.z - z) > self.cfg.resync_error_m:
+            self.reference.reset(z, w, b)           # anti-windup of the reference itself
+            self._reset_strategy()
+        ref = self.reference.step(dt, target, bias)
+        u_raw = self._feedback(dt, estimate, ref, drain_max, fill_max)
+        u = min(max(u_raw, -drain_max), fill_max)
+        saturated = u != u_raw
+        self._after_limits(u_raw, u)
+        u = self._output_stage(t_s, u, z, m_w)
+        hold = abs(target - ref.depth_m) < self.cfg.hold_band_m and abs(
+            ref.velocity_mps) < 0.05 * self.model.terminal_velocity_mps(1.0)
+        return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated,
+                             PHASE_HOLD if hold else PHASE_TRANSIT, u_raw)
+
+    # -- shared pieces ------------------------------------------------------------------
+    def _rate_limits(self, depth_m: float, water_mass_kg: float) -> tuple[float, float]:
+        m = self.model
+        fill = m.max_rate_kgps(+1, depth_m, water_mass_kg)
+        drain = m.max_rate_kgps(-1, depth_m, water_mass_kg)
+        if water_mass_kg >= m.water_max_kg - self.cfg.tank_margin_kg or (
+                depth_m >= m.rated_depth_m):
+            fill = 0.0
+        if water_mass_kg <= m.water_min_kg + self.cfg.tank_margin_kg:
+            drain = 0.0
+        return drain, fill
+
+    def _output_stage(self, t_s: float, u: float, depth_m: float, water_mass_kg: float) -> float:
+        """On/off with hysteresis below the pump's minimum flow, and a minimum OFF time
+        before the pump may start again (turning off is never delayed: a pulse at depth,
+        where the open fill valve alone lets in ~0.1 kg/s, must stay short)."""
+        direction = (u > 0.0) - (u < 0.0)
+        q_min = self.model.min_rate_kgps(direction or 1, depth_m, water_mass_kg)
+        mag = abs(u)
+        if self._pump_dir != 0:
+            want_on = mag >= self.cfg.off_fraction * q_min and direction == self._pump_dir
+        else:
+            want_on = mag >= self.cfg.on_fraction * q_min
+        new_dir = direction if want_on else 0
+        if new_dir != 0 and self._pump_dir == 0 and mag < q_min and (
+                t_s - self._t_switch < self.cfg.min_dwell_s):
+            new_dir = 0                            # small correction: wait the minimum off time
+        if new_dir != self._pump_dir and self._pump_dir != 0:
+            self._t_switch = t_s                   # the pump stops now: off time starts
+        self._pump_dir = new_dir
+        if new_dir == 0:
+            return 0.0
+        return new_dir * max(mag, q_min)
+
+    def scheduled_bandwidth_radps(self, drain_max: float, fill_max: float) -> float:
+        """Gain scheduling: the loop bandwidth for the WEAKER of the two rates available
+        here (draining at 60 m is ~5x slower than filling), so that a depth error of
+        linear_distance_m saturates neither direction (reference.loop_bandwidth_radps)."""
+        rates = [r for r in (drain_max, fill_max) if r > 0.0]
+        u = min(rates) if rates else self.model.max_rate_kgps(+1, 0.0,
+                                                              self.model.neutral_water_mass_kg)
+        return loop_bandwidth_radps(self.model, u, self.cfg.linear_distance_m)
+
+    # -- strategy hooks -----------------------------------------------------------------
+    @abstractmethod
+    def _feedback(self, dt_s: float, estimate, ref: ReferencePoint, drain_max: float,
+                  fill_max: float) -> float:
+        """Ballast rate [kg/s] (+ fills) before limits."""
+
+    def _after_limits(self, u_raw: float, u: float) -> None:
+        """Anti-windup hook: called with the rate before and after the limits."""
+        return None
+
+    def _reset_strategy(self) -> None:
+        """Clear integrators and filters."""
+        return None
+
+
+def build_config(values: dict[str, Any]) -> tuple[ControllerConfig, dict[str, Any]]:
+    """Split flat parameters (``reference.x`` dotted for the reference) into the shared
+    ControllerConfig and the strategy's own parameters."""
+    ref_values = {k.split(".", 1)[1]: v for k, v in values.items()
+                  if k.startswith("reference.")}
+    flat = {k: v for k, v in values.items() if "." not in k}
+    mine, rest = _split_config(ControllerConfig, flat)
+    unknown_ref = set(ref_values) - {f.name for f in fields(ReferenceConfig)}
+    if unknown_ref:
+        raise ValueError(f"controller: unknown reference parameter(s) {sorted(unknown_ref)}")
+    return ControllerConfig(reference=ReferenceConfig(**ref_values), **mine), rest
+
+
+def make_controller(name: str, profile=None, *, model: HeaveModel | None = None,
+                    config_path: str | None = None, **overrides) -> DepthController:
+    """A controller by name ("cascaded_pid" or "sliding_mode") for a vbs_sim profile.
+
+    Parameters: controller.yaml's common section, then its section for ``name``, then the
+    profile's ``controller`` section, then ``overrides`` (flat names; ``reference.*``).
+    ``model`` replaces the profile's model (e.g. a deliberately wrong one).
+    """
+    from .controllers import STRATEGIES
+
+    if name not in STRATEGIES:
+        raise ValueError(f"make_controller: unknown controller {name!r}; "
+                         f"known: {sorted(STRATEGIES)}")
+    if model is None:
+        if profile is None:
+            raise ValueError("make_controller: give a profile or a model")
+        model = HeaveModel.from_profile(profile)
+    params = load_controller_config(config_path)
+    values: dict[str, Any] = {}
+    for key, value in params.items():
+        head = key.split(".", 1)[0]
+        if head in STRATEGIES:
+            if head == name:
+                values[key.split(".", 1)[1]] = value
+        else:
+            values[key] = value
+    if profile is not None:
+        try:
+            values.update(dict(profile["controller"] or {}))
+        except (KeyError, TypeError):
+            pass
+    values.update(overrides)
+    values.pop("controller", None)
+    values.pop("strategy", None)
+    cfg, strategy_params = build_config(values)
+    return STRATEGIES[name](model, cfg, **strategy_params)

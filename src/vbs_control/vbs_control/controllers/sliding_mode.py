@@ -1,0 +1,62 @@
+"""Model-based sliding-mode controller on the heave chain (eq. 17-18).
+
+Tracking error e = z - z_r; with a = eq. 17 evaluated on the estimate, the sliding variable
+    s = (a - a_r) + 2 lambda (w - w_r) + lambda^2 e
+makes the error decay with a double pole at -lambda on s = 0. From eq. 17,
+da/dt = (g u - 2 k |w| a) / (m + m_a), so the equivalent control that keeps ds/dt = 0 and
+the reaching term give
+    u = 2 k |w| a / g + (m + m_a) / g * (j_r - 2 lambda (a - a_r) - lambda^2 (w - w_r)
+                                         - eta sat(s / phi)).
+Tuning from the model: lambda = omega = (g u / ((m + m_a) d_lin))^(1/3), u the weaker of
+the fill / drain rates available at the present depth (gain scheduling); eta is the
+jerk the reaching term may command, a fraction ``robust_fraction`` of the pump's
+g u / (m + m_a) (it covers the +-20 % mass/drag errors); the boundary layer
+phi = eta / (3 lambda) makes the loop linear near s = 0 with a third pole at -3 lambda
+(no chattering of the ballast command). No integrator: the estimator's buoyancy bias gives
+the steady-state correction, so there is nothing to wind up.
+"""
+from __future__ import annotations
+
+from ..controller import ControllerConfig, DepthController
+from ..model import HeaveModel
+from ..reference import loop_bandwidth_radps
+
+
+class SlidingMode(DepthController):
+    name = "sliding_mode"
+
+    def __init__(self, model: HeaveModel, config: ControllerConfig, *,
+                 robust_fraction: float = 0.5, bandwidth_scale: float = 1.0):
+        if not 0.0 < robust_fraction <= 2.0:
+            raise ValueError("sliding_mode: 'robust_fraction' must be in (0, 2]")
+        if not 0.05 <= bandwidth_scale <= 5.0:
+            raise ValueError("sliding_mode: 'bandwidth_scale' must be in [0.05, 5]")
+        self.robust_fraction = robust_fraction
+        self.bandwidth_scale = bandwidth_scale
+        super().__init__(model, config)
+        u_nom = model.max_rate_kgps(+1, 0.0, model.neutral_water_mass_kg)
+        self._set_gains(u_nom)
+
+    def _set_gains(self, u_kgps: float) -> None:
+        m = self.model
+        self.lam = self.bandwidth_scale * loop_bandwidth_radps(m, u_kgps,
+                                                               self.cfg.linear_distance_m)
+        self.eta = self.robust_fraction * m.gravity_mps2 * u_kgps / m.inertia_kg  # [m/s^3]
+        self.phi = self.eta / (3.0 * self.lam)                                   # [m/s^2]
+
+    def _feedback(self, dt_s, estimate, ref, drain_max, fill_max) -> float:
+        rates = [r for r in (drain_max, fill_max) if r > 0.0]
+        if rates:
+            self._set_gains(min(rates))       # gain scheduling on the weaker rate here
+        m = self.model
+        g, inertia, k = m.gravity_mps2, m.inertia_kg, m.drag_k_kgpm
+        w = estimate.velocity_mps
+        a = m.acceleration_mps2(w, estimate.net_buoyancy_kg)
+        e = estimate.depth_m - ref.depth_m
+        de = w - ref.velocity_mps
+        dde = a - ref.acceleration_mps2
+        lam = self.lam
+        s = dde + 2.0 * lam * de + lam * lam * e
+        sat = max(-1.0, min(1.0, s / self.phi))
+        jerk = ref.jerk_mps3 - 2.0 * lam * dde - lam * lam * de - self.eta * sat
+        return 2.0 * k * abs(w) * a / g + inertia / g * jerk

@@ -1,0 +1,208 @@
+"""Reference trajectory: a smooth, achievable depth / velocity / net-buoyancy path.
+
+The reference is the nominal heave model (eq. 17-18) driven by a time-optimal-like law, so
+it never asks for more than the hardware can do:
+- its net buoyancy dB_r changes at most at a derated fraction of the pump's maximum rate
+  at the present depth and tank content (pump curve vs back-pressure, vbs_sim.pump), so the
+  ballast command is continuous (no step jumps in depth, velocity or dB);
+- dB_r stays inside a derated fraction of the tank's empty..full range;
+- it brakes on the braking curve of the reduced (quasi-steady) model: braking from the
+  velocity v at a constant rate u_b covers d = 2 k v^3 / (3 u_b g) (integrate
+  w = sqrt(g dB / k) while dB falls at u_b), i.e. v*(d) = (3 u_b g d / (2 k))^(1/3); u_b is
+  the equivalent rate of braking from the present state with the depth- and tank-dependent
+  derated rate (integrated along the way: draining is slow at depth), and the curve is
+  evaluated one velocity-loop lag ahead;
+- close to the target it is linear: a cascade depth -> velocity -> dB -> rate whose three
+  poles are placed at -omega, omega = (g u_b / ((m + m_a) d_lin))^(1/3): the bandwidth at
+  which a depth error of d_lin saturates the pump (triple-integrator jerk limit g u / M).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .model import HeaveModel
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    rate_fraction: float = 0.9          # [-] share of the pump's max rate the reference uses
+    braking_fraction: float = 0.85      # [-] share of that rate the braking curve assumes
+    buoyancy_fraction: float = 0.9      # [-] share of the tank's dB range it may use
+    linear_distance_m: float = 0.3      # [m] d_lin: depth error that saturates the pump
+    max_speed_mps: float = 0.0          # [m/s] speed cap; 0 = only the dB limit caps speed
+    substeps: int = 2                   # integration substeps per call [-]
+    braking_steps: int = 12             # steps of the braking-distance integration [-]
+
+    def __post_init__(self):
+        for name in ("rate_fraction", "braking_fraction", "buoyancy_fraction"):
+            v = getattr(self, name)
+            if not 0.0 < v <= 1.0:
+                raise ValueError(f"reference: '{name}' must be in (0, 1], got {v}")
+        if not self.linear_distance_m > 0.0:
+            raise ValueError(f"reference: 'linear_distance_m' must be > 0 m, "
+                             f"got {self.linear_distance_m}")
+        if self.max_speed_mps < 0.0:
+            raise ValueError(f"reference: 'max_speed_mps' must be >= 0 m/s, "
+                             f"got {self.max_speed_mps}")
+        if int(self.substeps) < 1:
+            raise ValueError(f"reference: 'substeps' must be >= 1, got {self.substeps}")
+
+
+@dataclass(frozen=True)
+class ReferencePoint:
+    depth_m: float
+    velocity_mps: float
+    acceleration_mps2: float
+    net_buoyancy_kg: float
+    rate_kg_s: float              # d(dB_r)/dt: the ballast feed-forward [kg/s]
+    jerk_mps3: float
+
+
+def loop_bandwidth_radps(model: HeaveModel, rate_kgps: float, distance_m: float) -> float:
+    """omega = (g u / ((m + m_a) d))^(1/3): a depth error d saturates the rate u when the
+    triple-integrator loop z''' = g u / (m + m_a) has its three poles at -omega."""
+    return (model.gravity_mps2 * rate_kgps / (model.inertia_kg * distance_m)) ** (1.0 / 3.0)
+
+
+class ReferenceTrajectory:
+    """Stateful reference generator; call ``step`` once per control period."""
+
+    def __init__(self, model: HeaveModel, config: ReferenceConfig | None = None):
+        self.model = model
+        self.cfg = config or ReferenceConfig()
+        self.reset(0.0)
+
+    def reset(self, depth_m: float, velocity_mps: float = 0.0,
+              net_buoyancy_kg: float = 0.0) -> None:
+        self.z = float(depth_m)
+        self.w = float(velocity_mps)
+        self.b = float(net_buoyancy_kg)
+        self.u = 0.0
+        self._brake_rate = 0.0
+
+    # -- limits -----------------------------------------------------------------------
+    def rate_limits_kgps(self, depth_m: float, water_mass_kg: float) -> tuple[float, float]:
+        """(max drain, max fill) the reference may use here [kg/s], both >= 0."""
+        f = self.cfg.rate_fraction
+        m = self.model
+        fill = f * m.max_rate_kgps(+1, depth_m, water_mass_kg)
+        if depth_m >= m.rated_depth_m:
+            fill = 0.0
+        drain = f * m.max_rate_kgps(-1, depth_m, water_mass_kg)
+        return drain, fill
+
+    def buoyancy_limits_kg(self, bias_kg: float) -> tuple[float, float]:
+        lo, hi = self.model.buoyancy_limits_kg
+        mid = 0.5 * (lo + hi)
+        half = 0.5 * (hi - lo) * self.cfg.buoyancy_fraction
+        return mid - half + bias_kg, mid + half + bias_kg
+
+    def effective_braking_rate_kgps(self, depth_m: float, speed_mps: float,
+                                    water_mass_kg: float, direction: int) -> float:
+        """Constant braking rate equivalent to braking from here with the depth- and
+        tank-dependent rate: the reduced model (w = sqrt(g dB / k)) is integrated while dB
+        falls from k v^2 / g to 0 at the derated rate available along the way; the rate
+        u_eff giving the same distance in d = 2 k v^3 / (3 u g) is returned [kg/s]."""
+        m = self.model
+        g, k = m.gravity_mps2, m.drag_k_kgpm
+        brake_dir = -direction            # descending (+1) brakes by draining (-1)
+        v = max(speed_mps, 0.0)
+        b_v = k * v * v / g
+        n = self.cfg.braking_steps
+        z, mw = depth_m, water_mass_kg
+        distance = 0.0
+        db = b_v / n
+        for i in range(n):
+            b_mid = b_v - (i + 0.5) * db
+            u = self._brake_rate_at(z, mw, brake_dir)
+            if u <= 0.0:
+                return 0.0
+            dt = db / u
+            dz = (g * b_mid / k) ** 0.5 * dt
+            distance += dz
+            z += direction * dz
+            mw += brake_dir * db
+        if distance <= 0.0:
+            return self._brake_rate_at(depth_m, water_mass_kg, brake_dir)
+        return 2.0 * k * v**3 / (3.0 * g * distance)
+
+    def _brake_rate_at(self, depth_m: float, water_mass_kg: float, brake_dir: int) -> float:
+        # filling is forbidden below the rated depth: an ascent brakes (fills) above it
+        z = min(depth_m, self.model.rated_depth_m - 0.01) if brake_dir > 0 else depth_m
+        drain, fill = self.rate_limits_kgps(z, water_mass_kg)
+        return (fill if brake_dir > 0 else drain) * self.cfg.braking_fraction
+
+    # -- the law ----------------------------------------------------------------------
+    def velocity_command_mps(self, error_m: float, omega: float, b_max_kg: float,
+                             lag_s: float = 0.0) -> float:
+        """Velocity towards the target for a signed depth error (target - depth).
+
+        lag_s: lag of the velocity loop; the braking curve is evaluated at the depth the
+        vehicle will have reached by then, so that it brakes on time.
+        """
+        m = self.model
+        s = 1.0 if error_m > 0.0 else -1.0
+        d = abs(error_m)
+        u_b = self._brake_rate
+        d_pred = max(d - s * self.w * lag_s, 0.0)
+        v_curve = (3.0 * u_b * m.gravity_mps2 * d_pred / (2.0 * m.drag_k_kgpm)) ** (1.0 / 3.0)
+        v_lin = omega / 3.0 * d
+        v_max = m.terminal_velocity_mps(b_max_kg)
+        if self.cfg.max_speed_mps > 0.0:
+            v_max = min(v_max, self.cfg.max_speed_mps)
+        return s * min(v_curve, v_lin, v_max)
+
+    def step(self, dt_s: float, target_depth_m: float, bias_kg: float = 0.0) -> ReferencePoint:
+        """Advance the reference by dt_s towards target_depth_m.
+
+        bias_kg is the estimator's buoyancy bias: the tank limits in dB move with it.
+        """
+        m = self.model
+        n_sub = int(self.cfg.substeps)
+        h = dt_s / n_sub
+        b_lo, b_hi = self.buoyancy_limits_kg(bias_kg)
+        g = m.gravity_mps2
+        inertia = m.inertia_kg
+        k = m.drag_k_kgpm
+        for _ in range(n_sub):
+            water = self.b - bias_kg + m.neutral_water_mass_kg
+            drain, fill = self.rate_limits_kgps(self.z, water)
+            direction = 1 if target_depth_m >= self.z else -1
+            self._brake_rate = self.effective_braking_rate_kgps(
+                self.z, direction * self.w, water, direction)
+            u_ref = self._brake_rate or max(drain, fill)
+            omega = loop_bandwidth_radps(m, max(u_ref, 1e-6), self.cfg.linear_distance_m)
+            b_room = b_hi if direction > 0 else -b_lo
+            lag_s = 1.0 / (omega + 2.0 * k * abs(self.w) / inertia)   # velocity-loop pole
+            v_cmd = self.velocity_command_mps(target_depth_m - self.z, omega, max(b_room, 0.0),
+                                              lag_s)
+            # velocity loop (pole omega) with the steady-state drag feed-forward
+            b_cmd = k * abs(v_cmd) * v_cmd / g + inertia / g * omega * (v_cmd - self.w)
+            b_cmd = min(max(b_cmd, b_lo), b_hi)
+            # buoyancy loop (pole 3 omega), rate limited
+            u = 3.0 * omega * (b_cmd - self.b)
+            u = min(max(u, -drain), fill)
+            self._integrate(h, u)
+            self.u = u
+        a = m.acceleration_mps2(self.w, self.b)
+        jerk = (g * self.u - 2.0 * k * abs(self.w) * a) / inertia
+        return ReferencePoint(self.z, self.w, a, self.b, self.u, jerk)
+
+    def _integrate(self, h: float, u: float) -> None:
+        """RK4 of eq. 17-18 with dB rising linearly at u over the substep."""
+        m = self.model
+        z, w, b = self.z, self.w, self.b
+
+        def acc(w_, b_):
+            return m.acceleration_mps2(w_, b_)
+
+        k1z, k1w = w, acc(w, b)
+        k2z, k2w = w + 0.5 * h * k1w, acc(w + 0.5 * h * k1w, b + 0.5 * h * u)
+        k3z, k3w = w + 0.5 * h * k2w, acc(w + 0.5 * h * k2w, b + 0.5 * h * u)
+        k4z, k4w = w + h * k3w, acc(w + h * k3w, b + h * u)
+        self.z = z + h / 6.0 * (k1z + 2 * k2z + 2 * k3z + k4z)
+        self.w = w + h / 6.0 * (k1w + 2 * k2w + 2 * k3w + k4w)
+        self.b = b + h * u
+        if self.z < 0.0:  # the reference never asks to fly out of the water
+            self.z = 0.0
+            self.w = max(self.w, 0.0)

@@ -1,0 +1,274 @@
+"""Plant node: the simulated VBS and, for the driver's sim backend, the Uno in front of it.
+
+Steps vbs_sim.plant.Plant (heave eq. 13-18, tank eq. 3-4, pump, valves) at a fixed rate,
+takes pump and valve commands, and publishes what the Uno would report (raw ADC counts,
+flow pulses, actuator states) plus the ground truth for analysis. With ``publish_clock`` it
+drives simulated time on /clock; with ``lockstep`` it waits after each telemetry frame for
+the driver's answer to it (docs/contracts.md), so the graph runs as fast as it keeps up.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure
+from std_msgs.msg import Header
+
+from vbs_interfaces.msg import PumpCommand, TankState, UnoTelemetry, ValveCommand, VehicleState
+from vbs_sim import topics
+from vbs_sim.plant import Plant
+from vbs_sim.profile import ProfileError, load_profile
+from vbs_sim.uno_emulation import UnoConfig, UnoEmulation
+
+FRAME_ID = "vbs"
+
+
+def _float_range(description: str, low: float, high: float) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, floating_point_range=[
+        FloatingPointRange(from_value=low, to_value=high)])
+
+
+def _stamp(t_s: float) -> Time:
+    sec, nanosec = divmod(round(t_s * 1e9), 1_000_000_000)
+    return Time(sec=int(sec), nanosec=int(nanosec))
+
+
+def _stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class PlantNode(Node):
+    def __init__(self):
+        super().__init__("plant")
+        p = self.declare_parameter
+        p("profile", "standalone_vbs", ParameterDescriptor(
+            description="vbs_sim vehicle profile name or YAML path"))
+        p("telemetry_rate_hz", 10.0, _float_range("[Hz] Uno telemetry frames", 1.0, 100.0))
+        p("physics_dt_s", 0.01, _float_range("[s] RK4 step (divides the telemetry period)",
+                                             1e-4, 0.1))
+        p("initial_depth_m", 0.0, _float_range("[m] start depth, + down", -0.5, 200.0))
+        p("initial_water_mass_kg", -1.0, _float_range(
+            "[kg] start tank water; < 0: the profile's (neutral)", -1.0, 100.0))
+        p("seed", -1, ParameterDescriptor(description="sensor noise seed; < 0: random",
+                                          integer_range=[IntegerRange(from_value=-1,
+                                                                      to_value=2**31 - 1)]))
+        p("publish_clock", False, ParameterDescriptor(
+            description="drive simulated time on /clock (else wall-clock real time)"))
+        p("lockstep", False, ParameterDescriptor(
+            description="with publish_clock: wait for the driver's answer to each frame"))
+        p("lockstep_timeout_s", 2.0, _float_range(
+            "[s, wall] max wait for the answer before stepping on", 0.01, 60.0))
+        p("startup_timeout_s", 60.0, _float_range(
+            "[s, wall] lockstep: wait this long for the driver to appear", 0.0, 600.0))
+        p("real_time_factor", 0.0, _float_range(
+            "sim time without lockstep: sim/wall speed; 0 = as fast as possible", 0.0, 1000.0))
+        p("diagnostics_period_s", 1.0, _float_range("[s] /diagnostics period", 0.1, 60.0))
+        p("uno_oversample", 16, ParameterDescriptor(
+            description="analogRead samples averaged per frame (firmware OVERSAMPLE)",
+            integer_range=[IntegerRange(from_value=1, to_value=64)]))
+        p("uno_pump_supply_v", 14.8, _float_range("[V] battery behind the pump PWM driver",
+                                                  9.0, 30.0))
+        p("uno_watchdog_s", 2.0, _float_range("[s] firmware failsafe after silent commands",
+                                              0.2, 60.0))
+
+        v = {name: self.get_parameter(name).value for name in (
+            "telemetry_rate_hz", "physics_dt_s", "initial_depth_m", "initial_water_mass_kg",
+            "seed", "publish_clock", "lockstep", "lockstep_timeout_s", "startup_timeout_s",
+            "real_time_factor", "diagnostics_period_s")}
+        self.cfg = v
+        self.frame_dt_s = 1.0 / v["telemetry_rate_hz"]
+        self.substeps = max(1, round(self.frame_dt_s / v["physics_dt_s"]))
+        try:
+            profile = load_profile(self.get_parameter("profile").value)
+            self.plant = Plant(profile, initial_depth_m=v["initial_depth_m"],
+                               initial_water_mass_kg=(None if v["initial_water_mass_kg"] < 0
+                                                      else v["initial_water_mass_kg"]),
+                               seed=None if v["seed"] < 0 else v["seed"])
+            self.uno = UnoEmulation(UnoConfig(
+                oversample=self.get_parameter("uno_oversample").value,
+                pump_supply_v=self.get_parameter("uno_pump_supply_v").value,
+                watchdog_s=self.get_parameter("uno_watchdog_s").value,
+                pump_min_v=profile.pump.min_voltage_v, pump_max_v=profile.pump.max_voltage_v))
+        except (ProfileError, ValueError) as exc:
+            raise SystemExit(f"plant: invalid parameter: {exc}") from None
+
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, 10)
+        self.telemetry_pub = self.create_publisher(UnoTelemetry, topics.UNO_TELEMETRY, 10)
+        self.pressure_pub = self.create_publisher(FluidPressure, topics.PLANT_PRESSURE, 10)
+        self.state_pub = self.create_publisher(VehicleState, topics.PLANT_STATE, 10)
+        self.tank_pub = self.create_publisher(TankState, topics.PLANT_TANK, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_subscription(PumpCommand, topics.PUMP_COMMAND, self.on_pump, 10)
+        self.create_subscription(ValveCommand, topics.VALVE_COMMAND, self.on_valves, 10)
+
+        self.answered = threading.Condition()
+        self.pump_stamp_s = -math.inf
+        self.valve_stamp_s = -math.inf
+        self.lockstep_timeouts = 0
+        self.last_diag_s = -math.inf
+        self.t_s = 0.0
+        self.steps = 0
+        self.running = True
+        self.wall_start = time.monotonic()
+        if v["publish_clock"]:
+            self.thread = threading.Thread(target=self.run_sim_time, daemon=True)
+            self.thread.start()
+        else:
+            self.last_wall = time.monotonic()
+            self.create_timer(self.frame_dt_s, self.on_real_time_tick)
+        self.get_logger().info(
+            f"plant ready: profile {profile.name}, {v['telemetry_rate_hz']:.0f} Hz frames, "
+            f"{self.substeps} RK4 steps each, "
+            f"{'simulated time' + (' (lockstep)' if v['lockstep'] else '') if v['publish_clock'] else 'real time'}")
+
+    # --- commands from the driver ---------------------------------------------------
+    def on_pump(self, msg: PumpCommand):
+        self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s)
+        with self.answered:
+            self.pump_stamp_s = max(self.pump_stamp_s, _stamp_s(msg.header.stamp))
+            self.answered.notify_all()
+
+    def on_valves(self, msg: ValveCommand):
+        self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s)
+        with self.answered:
+            self.valve_stamp_s = max(self.valve_stamp_s, _stamp_s(msg.header.stamp))
+            self.answered.notify_all()
+
+    # --- time ---------------------------------------------------------------------------
+    def run_sim_time(self):
+        lockstep = self.cfg["lockstep"]
+        if lockstep:
+            self.wait_for_driver()
+        rtf = self.cfg["real_time_factor"]
+        while self.running and rclpy.ok():
+            self.publish_frame()
+            if lockstep:
+                self.wait_for_answer(self.t_s)
+            elif rtf > 0.0:
+                ahead = self.t_s / rtf - (time.monotonic() - self.wall_start)
+                if ahead > 0:
+                    time.sleep(ahead)
+            self.advance(self.frame_dt_s)
+            self.steps += 1
+            self.t_s = self.steps * self.frame_dt_s   # no rounding drift in simulated time
+
+    def wait_for_driver(self):
+        deadline = time.monotonic() + self.cfg["startup_timeout_s"]
+        while self.running and rclpy.ok() and time.monotonic() < deadline:
+            self.clock_pub.publish(Clock(clock=_stamp(self.t_s)))
+            if (self.count_subscribers(topics.UNO_TELEMETRY) > 0
+                    and self.count_publishers(topics.PUMP_COMMAND) > 0
+                    and self.count_publishers(topics.VALVE_COMMAND) > 0):
+                time.sleep(0.5)   # let the matched endpoints finish discovery both ways
+                return
+            time.sleep(0.05)
+        self.get_logger().warning("lockstep: no driver matched; stepping on timeouts")
+
+    def wait_for_answer(self, t_s: float):
+        deadline = time.monotonic() + self.cfg["lockstep_timeout_s"]
+        with self.answered:
+            while min(self.pump_stamp_s, self.valve_stamp_s) < t_s - 1e-9:
+                left = deadline - time.monotonic()
+                if left <= 0 or not self.running:
+                    self.lockstep_timeouts += 1
+                    return
+                self.answered.wait(left)
+
+    def on_real_time_tick(self):
+        now = time.monotonic()
+        elapsed, self.last_wall = now - self.last_wall, now
+        self.advance(min(elapsed, 10 * self.frame_dt_s))
+        self.publish_frame()
+
+    def advance(self, dt_s: float):
+        n = max(1, round(dt_s / self.cfg["physics_dt_s"]))
+        for _ in range(n):
+            cmd = self.uno.actuator_command(self.t_s)
+            self.plant.step(dt_s / n, cmd)
+        self.t_s += dt_s
+        self.uno.sample(self.plant, dt_s)
+
+    # --- outputs ----------------------------------------------------------------------
+    def stamp_now(self) -> Time:
+        if self.cfg["publish_clock"]:
+            return _stamp(self.t_s)
+        return self.get_clock().now().to_msg()
+
+    def publish_frame(self):
+        stamp = self.stamp_now()
+        if self.cfg["publish_clock"]:
+            self.clock_pub.publish(Clock(clock=stamp))
+        header = Header(stamp=stamp, frame_id=FRAME_ID)
+        s = self.plant.state
+        self.telemetry_pub.publish(UnoTelemetry(header=header,
+                                                **self.uno.telemetry_fields(self.plant)))
+        self.pressure_pub.publish(FluidPressure(header=header, fluid_pressure=s.sea_pressure_pa,
+                                                variance=0.0))
+        self.state_pub.publish(VehicleState(
+            header=header, depth_m=s.depth_m, heave_velocity_mps=s.heave_velocity_mps,
+            heave_acceleration_mps2=s.heave_acceleration_mps2,
+            net_buoyancy_kg=s.net_buoyancy_kg, total_mass_kg=s.total_mass_kg,
+            water_density_kgpm3=s.water_density_kgpm3, sea_pressure_pa=s.sea_pressure_pa,
+            pump_power_w=s.pump_power_w, pump_energy_j=s.pump_energy_j,
+            valve_energy_j=s.valve_energy_j, on_surface=s.on_surface, on_floor=s.on_floor))
+        self.tank_pub.publish(TankState(
+            header=header, water_mass_kg=s.water_mass_kg, water_volume_m3=s.water_volume_m3,
+            fill_fraction=s.fill_fraction, inner_volume_m3=self.plant.tank.inner_volume_m3,
+            air_pressure_pa=s.tank_air_pressure_pa, relief_valve_open=s.relief_valve_open,
+            at_empty_limit=s.water_mass_kg <= 1e-6,
+            at_full_limit=s.water_volume_m3 >= self.plant.tank.max_water_volume_m3 - 1e-9))
+        t_s = _stamp_s(stamp)
+        if t_s - self.last_diag_s >= self.cfg["diagnostics_period_s"]:
+            self.last_diag_s = t_s
+            self.publish_diagnostics(header)
+
+    def publish_diagnostics(self, header: Header):
+        wall = time.monotonic() - self.wall_start
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="vbs: plant",
+                                  hardware_id="vbs_sim", message="simulating")
+        if self.uno.failsafe_active:
+            status.level, status.message = DiagnosticStatus.WARN, "Uno watchdog failsafe"
+        status.values = [KeyValue(key=k, value=str(val)) for k, val in (
+            ("sim_time_s", f"{self.t_s:.2f}"),
+            ("real_time_factor", f"{self.t_s / wall:.2f}" if wall > 0 else "nan"),
+            ("lockstep_timeouts", self.lockstep_timeouts),
+            ("rejected_commands", self.uno.rejected_commands),
+            ("depth_m", f"{self.plant.state.depth_m:.3f}"))]
+        self.diag_pub.publish(DiagnosticArray(header=header, status=[status]))
+
+    def stop(self):
+        self.running = False
+        with self.answered:
+            self.answered.notify_all()
+
+
+def main(args=None):
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = PlantNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as exc:
+        print(exc, file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

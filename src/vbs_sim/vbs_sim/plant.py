@@ -1,0 +1,305 @@
+"""The VBS plant: heave (eq. 13-18) + ballast tank (eq. 3-4) + pumps/valves, one RK4 step.
+
+State integrated together by classical RK4 with the actuator command held over the step:
+depth of the hull top z, heave velocity w, water volume V_w and water mass m_w in the tank.
+Between steps (events, not integrated): the relief valve vents air (tank.py), the tank
+bounds clip the water volume, the surface/floor bounds clip the hull.
+
+Per-step cost is a few dozen float operations per RK4 stage (no arrays, no allocation but
+the returned PlantState), so it runs at 100 Hz in a node and ~10^4-10^5 steps/s in benches.
+
+Sign conventions (docs/contracts.md): z, w positive down; dB = m_total - rho V_sub > 0 sinks;
+water flow positive INTO the tank; pressures absolute [Pa].
+"""
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from vbs_sim.heave import cap_fraction, waterplane_fraction
+from vbs_sim.profile import ProfileError, VehicleProfile, load_profile
+from vbs_sim.pump import Pump
+from vbs_sim.seawater import SeaWater
+from vbs_sim.sensors import FlowSensor, PressureTransducer
+from vbs_sim.tank import BallastTank
+from vbs_sim.valves import DRAIN, FILL, HydraulicCircuit
+
+
+@dataclass(frozen=True, slots=True)
+class ActuatorCommand:
+    """What the driver asks of the hardware. pump_direction: +1 fill, -1 drain, 0 off."""
+    pump_voltage_v: float = 0.0
+    pump_direction: int = 0
+    fill_valve_open: bool = False
+    drain_valve_open: bool = False
+
+    def __post_init__(self) -> None:
+        if self.pump_direction not in (-1, 0, 1):
+            raise ValueError(f"pump_direction = {self.pump_direction!r}: allowed -1, 0, +1")
+        if not self.pump_voltage_v >= 0.0:
+            raise ValueError(f"pump_voltage_v = {self.pump_voltage_v!r} [V]: must be >= 0")
+
+
+IDLE = ActuatorCommand()
+
+
+@dataclass(frozen=True, slots=True)
+class PlantState:
+    """Ground truth after a step (SI units; see docs/contracts.md)."""
+    t_s: float
+    depth_m: float                 # depth of the hull top, < 0 when it pierces the surface
+    heave_velocity_mps: float
+    heave_acceleration_mps2: float
+    water_mass_kg: float
+    water_volume_m3: float
+    fill_fraction: float           # water volume / inner volume
+    tank_air_pressure_pa: float
+    sea_pressure_pa: float         # at depth_m (atmospheric when above the surface)
+    net_buoyancy_kg: float         # m_total - rho V_sub (eq. 14 with emergence)
+    total_mass_kg: float
+    water_density_kgpm3: float
+    water_flow_kgps: float         # mean over the last step, + into the tank
+    pump_power_w: float            # mean over the last step
+    pump_energy_j: float           # cumulative
+    valve_energy_j: float          # cumulative
+    relief_valve_open: bool        # vented during the last step
+    on_surface: bool
+    on_floor: bool
+    flow_pulses: int               # cumulative hall sensor pulses (both directions)
+
+
+class Plant:
+    """``Plant(profile, initial_depth_m=0.0, initial_water_mass_kg=None, seed=None)``.
+
+    ``initial_water_mass_kg`` None takes the profile's ``tank.initial_water_mass_kg``, or
+    the neutral water mass when that is null too. ``seed`` seeds the sensor noise.
+    ``step(dt)`` integrates in equal RK4 substeps no longer than ``max_substep_s`` (numerical:
+    the floating hull's heave period is ~1.2 s, so coarse steps would be unstable there).
+    """
+
+    def __init__(self, profile: VehicleProfile | str | None = None, initial_depth_m: float = 0.0,
+                 initial_water_mass_kg: float | None = None, seed: int | None = None,
+                 max_substep_s: float = 0.05):
+        if profile is None or isinstance(profile, str):
+            profile = load_profile(profile or "standalone_vbs")
+        self.profile = profile
+        self.sea = SeaWater(profile.sea)
+        self.tank = BallastTank.from_params(profile.tank)
+        self.pump = Pump(profile)
+        self.circuit = HydraulicCircuit(profile.valves, self.pump)
+        self.transducer = PressureTransducer.from_profile(profile)
+        self.flow_sensor = FlowSensor.from_profile(profile)
+        if not max_substep_s > 0.0:
+            raise ValueError(f"max_substep_s = {max_substep_s!r} [s]: must be > 0")
+        self.max_substep_s = max_substep_s
+        self.rng = random.Random(seed)
+
+        hull = profile.hull
+        self._m_dry = hull.dry_mass_kg
+        self._m_a = profile.added_mass_kg
+        self._v_di = hull.displaced_volume_m3
+        self._height = profile.vertical_extent_m
+        self._drag = 0.5 * hull.drag_coefficient * hull.projected_area_m2   # x rho: eq. 13
+        self._g = profile.sea.gravity_mps2
+        self._floor = profile.sea.floor_depth_m
+        self._awash = hull.awash_tolerance_m
+        self._zeta = hull.surface_damping_ratio
+        self._a_max = 1.5 * self._v_di / self._height       # largest horizontal section
+        self._v_inner = self.tank.inner_volume_m3
+        self._v_w_max = self.tank.max_water_volume_m3
+        self._const_rho = self.sea.model == "constant"
+        self._rho0 = self.sea.rho0_kgpm3
+        self._p_atm = self.sea.p_atm_pa
+        if self._floor is not None and self._floor <= self._height:
+            raise ProfileError(f"sea.floor_depth_m = {self._floor} m must exceed the hull "
+                               f"height {self._height:.3f} m")
+
+        if initial_water_mass_kg is None:
+            initial_water_mass_kg = profile.tank.initial_water_mass_kg
+        if initial_water_mass_kg is None:
+            initial_water_mass_kg = profile.neutral_water_mass_kg
+        rho_w = self.sea.density_kgpm3(max(initial_depth_m, 0.0))
+        v_w = initial_water_mass_kg / rho_w
+        if not 0.0 <= v_w <= self._v_w_max:
+            raise ValueError(f"initial_water_mass_kg = {initial_water_mass_kg} kg: allowed "
+                             f"[0, {self._v_w_max * rho_w:.3f}] kg (tank capacity)")
+        z = float(initial_depth_m)
+        if z < -self._height:
+            raise ValueError(f"initial_depth_m = {z} m: the hull (height {self._height:.3f} m) "
+                             f"would be out of the water; allowed >= {-self._height:.3f}")
+        if self._floor is not None and z + self._height > self._floor:
+            raise ValueError(f"initial_depth_m = {z} m puts the hull below the sea floor "
+                             f"(sea.floor_depth_m = {self._floor} m)")
+        self._t = 0.0
+        self._z = z
+        self._w = 0.0
+        self._v_w = v_w
+        self._m_w = initial_water_mass_kg
+        self._air = self.tank.sealed_air_content
+        self._air, _ = self.tank.vent(v_w, self._air, self.sea.pressure_pa(z))
+        self._pump_energy = 0.0
+        self._valve_energy = 0.0
+        self.state = self._make_state(0.0, 0.0, False)
+
+    # ------------------------------------------------------------------ physics
+    def _density(self, z: float) -> float:
+        return self._rho0 if self._const_rho else self.sea.density_kgpm3(z)
+
+    def _sea_pressure(self, z: float) -> float:
+        if z <= 0.0:
+            return self._p_atm
+        if self._const_rho:
+            return self._p_atm + self._rho0 * self._g * z
+        return self.sea.pressure_pa(z)
+
+    def _net_buoyancy(self, z: float, m_w: float, rho: float) -> float:
+        v_sub = self._v_di
+        if z < 0.0:
+            v_sub *= 1.0 - cap_fraction(-z / self._height)
+        return self._m_dry + m_w - rho * v_sub             # eq. 14
+
+    def _derivs(self, z: float, w: float, v_w: float, m_w: float, cmd: ActuatorCommand):
+        rho = self._density(z)
+        p_sea = self._sea_pressure(z)
+        p_tank = self.tank.air_pressure_pa(v_w, self._air)
+        q, pump_q, pump_dp = self.circuit.flows(cmd.pump_voltage_v, cmd.pump_direction,
+                                                cmd.fill_valve_open, cmd.drain_valve_open,
+                                                p_sea, p_tank, rho)
+        if (q < 0.0 and v_w <= 0.0) or (q > 0.0 and v_w >= self._v_w_max):
+            q = 0.0                                        # empty / full: no further flow
+            pump_q = 0.0
+        if q >= 0.0:
+            dm = rho * q                                   # sea water enters at rho(z)
+        else:
+            dm = (m_w / v_w if v_w > 0.0 else rho) * q     # tank water leaves
+        d_b = self._net_buoyancy(z, m_w, rho)
+        inertia = self._m_dry + m_w + self._m_a
+        force = d_b * self._g - self._drag * rho * abs(w) * w   # eq. 15
+        if z < 0.0 and self._zeta > 0.0:                   # wave-radiation stand-in
+            k = rho * self._g * self._a_max * waterplane_fraction(-z / self._height)
+            force -= 2.0 * self._zeta * math.sqrt(k * inertia) * w
+        a = force / inertia                                # eq. 16-17
+        if cmd.pump_direction != 0:
+            power = self.pump.electrical_power_w(cmd.pump_voltage_v, pump_q, pump_dp)
+        else:
+            power = 0.0
+        return w, a, q, dm, power                          # eq. 18: dz/dt = w
+
+    def step(self, dt_s: float, cmd: ActuatorCommand = IDLE) -> PlantState:
+        """Advance by dt_s [s] with ``cmd`` held; returns (and stores) the new PlantState."""
+        if not dt_s > 0.0:
+            raise ValueError(f"dt_s = {dt_s!r} [s]: must be > 0")
+        n = 1 if dt_s <= self.max_substep_s else math.ceil(dt_s / self.max_substep_s)
+        if n == 1:
+            self.state = self._substep(dt_s, cmd)
+            return self.state
+        m0, e0, vented = self._m_w, self._pump_energy, False
+        h = dt_s / n
+        for _ in range(n):
+            s = self._substep(h, cmd)
+            vented |= s.relief_valve_open
+        self.state = self._make_state((self._m_w - m0) / dt_s, (self._pump_energy - e0) / dt_s,
+                                      vented, s.on_floor)
+        return self.state
+
+    def _substep(self, dt_s: float, cmd: ActuatorCommand) -> PlantState:
+        z, w, v, m = self._z, self._w, self._v_w, self._m_w
+        h = dt_s
+        k1z, k1w, k1v, k1m, p1 = self._derivs(z, w, v, m, cmd)
+        k2z, k2w, k2v, k2m, p2 = self._derivs(z + 0.5 * h * k1z, w + 0.5 * h * k1w,
+                                              v + 0.5 * h * k1v, m + 0.5 * h * k1m, cmd)
+        k3z, k3w, k3v, k3m, p3 = self._derivs(z + 0.5 * h * k2z, w + 0.5 * h * k2w,
+                                              v + 0.5 * h * k2v, m + 0.5 * h * k2m, cmd)
+        k4z, k4w, k4v, k4m, p4 = self._derivs(z + h * k3z, w + h * k3w,
+                                              v + h * k3v, m + h * k3m, cmd)
+        s = h / 6.0
+        z_new = z + s * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
+        w_new = w + s * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        v_new = v + s * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        m_new = m + s * (k1m + 2.0 * k2m + 2.0 * k3m + k4m)
+        pump_power = (p1 + 2.0 * p2 + 2.0 * p3 + p4) / 6.0
+
+        # tank bounds (water cannot go below empty nor above full)
+        if v_new <= 0.0:
+            v_new, m_new = 0.0, 0.0
+        elif v_new > self._v_w_max:
+            m_new *= self._v_w_max / v_new
+            v_new = self._v_w_max
+        if m_new < 0.0:
+            m_new = 0.0
+        # hull bounds: never fully out of the water; never through the floor
+        on_floor = False
+        if z_new < -self._height:
+            z_new = -self._height
+            w_new = max(w_new, 0.0)
+        if self._floor is not None and z_new + self._height >= self._floor:
+            z_new = self._floor - self._height
+            if w_new > 0.0:
+                w_new = 0.0
+            on_floor = True
+
+        # flow sensor (sees the volume that passed the common line) and energies
+        self.flow_sensor.update(v_new - v, h)
+        self._pump_energy += pump_power * h
+        self._valve_energy += self.circuit.valve_power_w(cmd.fill_valve_open,
+                                                         cmd.drain_valve_open) * h
+        water_flow_kgps = (m_new - m) / h
+        self._t += h
+        self._z, self._w, self._v_w, self._m_w = z_new, w_new, v_new, m_new
+        # relief valve: vent air when p_tank - p_sea exceeds the cracking pressure
+        self._air, vented = self.tank.vent(v_new, self._air, self._sea_pressure(z_new))
+        return self._make_state(water_flow_kgps, pump_power, vented, on_floor)
+
+    def _make_state(self, water_flow_kgps: float, pump_power_w: float, vented: bool,
+                    on_floor: bool = False) -> PlantState:
+        z, w, m_w = self._z, self._w, self._m_w
+        rho = self._density(z)
+        d_b = self._net_buoyancy(z, m_w, rho)
+        if on_floor and d_b > 0.0:
+            a = 0.0                                        # the floor carries the excess weight
+        else:
+            a = self._derivs(z, w, self._v_w, m_w, IDLE)[1]
+        if self._floor is not None and z + self._height >= self._floor - 1e-12:
+            on_floor = True
+        return PlantState(
+            t_s=self._t, depth_m=z, heave_velocity_mps=w, heave_acceleration_mps2=a,
+            water_mass_kg=m_w, water_volume_m3=self._v_w,
+            fill_fraction=self._v_w / self._v_inner,
+            tank_air_pressure_pa=self.tank.air_pressure_pa(self._v_w, self._air),
+            sea_pressure_pa=self._sea_pressure(z), net_buoyancy_kg=d_b,
+            total_mass_kg=self._m_dry + m_w, water_density_kgpm3=rho,
+            water_flow_kgps=water_flow_kgps, pump_power_w=pump_power_w,
+            pump_energy_j=self._pump_energy, valve_energy_j=self._valve_energy,
+            relief_valve_open=vented, on_surface=z <= self._awash, on_floor=on_floor,
+            flow_pulses=self.flow_sensor.pulses)
+
+    # ------------------------------------------------------------------ sensors
+    def sensor_voltage_v(self) -> float:
+        """Pressure transducer output [V] at the present depth, noise included."""
+        return self.transducer.voltage_v(self._sea_pressure(self._z), self.rng)
+
+    def sensor_adc_counts(self) -> float:
+        """analogRead of the transducer (eq. 8), oversampled as the profile says."""
+        return self.transducer.adc_counts(self._sea_pressure(self._z), self.rng)
+
+    @property
+    def air_content(self) -> float:
+        """K = p V_air^n of the cushion (drops when the relief valve vents)."""
+        return self._air
+
+
+def _example() -> None:  # pragma: no cover - quick manual check
+    plant = Plant()
+    fill = ActuatorCommand(12.0, FILL, True, False)
+    for _ in range(3000):
+        s = plant.step(0.01, fill if plant.state.water_mass_kg < 4.5 else IDLE)
+    print(s)
+    drain = ActuatorCommand(12.0, DRAIN, False, True)
+    for _ in range(20000):
+        s = plant.step(0.01, drain if s.water_mass_kg > 0.5 else IDLE)
+    print(s)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _example()

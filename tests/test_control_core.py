@@ -1,0 +1,152 @@
+"""vbs_control on the physics core: metrics, the time-optimal bound, the estimator and the
+closed loop (real vbs_sim.Plant, the driver's conversion and BallastAllocator)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from vbs_control.bounds import min_time_between_depths, min_time_to_reach_depth
+from vbs_control.estimator import DepthEstimator
+from vbs_control.metrics import leg_metrics
+from vbs_control.model import HeaveModel
+from vbs_control.scenario import Scenario, run_scenario
+from vbs_sim.plant import ActuatorCommand, Plant
+from vbs_sim.profile import load_profile
+
+
+@pytest.fixture(scope="module")
+def model():
+    return HeaveModel.from_profile(load_profile("standalone_vbs"))
+
+
+# -- metrics on synthetic signals with known answers -------------------------------------
+def test_leg_metrics_known_answers_on_synthetic_step():
+    t = np.arange(0.0, 100.0, 0.5)
+    z = np.where(t < 20.0, t / 2.0, 10.0)          # ramps to 10 m at t = 20 s
+    z = z + np.where((t >= 20.0) & (t < 30.0), 0.8 * np.sin(np.pi * (t - 20.0) / 10.0), 0.0)
+    fill = (t < 10.0).astype(float)                 # open from the start: one edge (close)
+    drain = ((t > 50.0) & (t < 51.0)).astype(float)  # two edges in the hold
+    power = np.full_like(t, 20.0)
+    m = leg_metrics(t, z, 10.0, pump_power_w=power, fill_valve=fill, drain_valve=drain,
+                    tank_pressure_pa=np.linspace(1e5, 2e5, t.size), tolerance_m=0.5)
+    assert m.arrival_time_s == pytest.approx(19.0)      # first |e| <= 0.5 at z = 9.5
+    assert m.overshoot_m == pytest.approx(0.8, abs=0.01)
+    # the sine bump is > 0.5 m until t = 20 + 10 * (1 - asin(0.625)/pi) = 27.85 s -> 28.0
+    assert m.settling_time_s == pytest.approx(28.0)
+    assert m.pump_energy_j == pytest.approx(20.0 * (t[-1] - t[0]))
+    assert m.valve_switchings == 3
+    hold_min = (t[-1] - 28.0) / 60.0
+    assert m.hold_valve_switchings_per_min == pytest.approx(2 / hold_min)
+    assert m.max_tank_pressure_pa == pytest.approx(2e5)
+    assert m.hold_rms_m < 0.5
+
+
+def test_leg_metrics_time_weighted_and_robust_to_nan_and_unsorted_samples():
+    t = np.array([0.0, 1.0, 2.0, 10.0, 5.0, np.nan, 3.0])
+    z = np.array([10.2, 10.2, 10.2, 10.2, 10.2, 10.2, np.nan])
+    m = leg_metrics(t, z, 10.0)
+    assert m.arrival_time_s == 0.0 and m.settling_time_s == 0.0
+    assert m.hold_rms_m == pytest.approx(0.2)           # constant error: RMS = |e|
+    assert m.duration_s == pytest.approx(10.0)
+    assert m.valve_switchings == -1 and math.isnan(m.pump_energy_j)
+
+
+def test_leg_metrics_never_arrived_is_nan():
+    t = np.linspace(0, 10, 11)
+    m = leg_metrics(t, np.zeros(11), 5.0)
+    assert math.isnan(m.arrival_time_s) and math.isnan(m.settling_time_s)
+
+
+# -- the time-optimal bound ------------------------------------------------------------
+def test_time_optimal_ballast_profile_replayed_on_the_plant_stops_at_target(model):
+    """The bound's bang-bang arcs, played open loop on vbs_sim.Plant at full pump voltage,
+    end near 10 m at rest: the bound's model is the plant's hydraulics and heave. Tolerance
+    0.5 m / 0.05 m/s: open loop, the plant's 0.1 s steps quantise the switch times."""
+    b = min_time_between_depths(model, 0.0, 10.0)
+    plant = Plant(load_profile("standalone_vbs"), seed=0)
+    dt = 0.05
+    for sign, duration in zip((1, -1, 1), b.arc_durations_s, strict=True):
+        cmd = ActuatorCommand(pump_voltage_v=model.pump.max_voltage_v, pump_direction=sign,
+                              fill_valve_open=sign > 0, drain_valve_open=sign < 0)
+        for _ in range(int(round(duration / dt))):
+            plant.step(dt, cmd)
+    assert plant.state.depth_m == pytest.approx(10.0, abs=0.5)
+    assert abs(plant.state.heave_velocity_mps) < 0.05
+
+
+def test_bound_faster_than_paper_open_loop_and_reach_bound_below_stop_bound(model):
+    b = min_time_between_depths(model, 0.0, 60.0)
+    reach = min_time_to_reach_depth(model, 0.0, 60.0)
+    assert reach < b.time_s
+    # the paper's open loop with a fixed dB = 2 kg reaches 60 m in 85 s without stopping
+    assert b.peak_buoyancy_kg <= 2.5 + 1e-6
+    assert 60.0 < b.time_s < 200.0
+
+
+# -- estimator -------------------------------------------------------------------------
+def test_estimator_converges_on_simulated_quantised_data(model):
+    """Constant fill on the plant, 10-bit noisy depth: after 30 s the velocity error is
+    below 0.03 m/s (about 15 % of the 0.2-0.5 m/s speeds; depth LSB 0.19 m at 10 Hz)."""
+    profile = load_profile("standalone_vbs")
+    plant = Plant(profile, initial_depth_m=2.0, seed=3)
+    est = DepthEstimator(model=model, initial_depth_m=2.0)
+    from vbs_sim.sensors import PressureTransducer
+
+    tr = PressureTransducer.from_profile(profile)
+    lsb = tr.depth_per_count_m(1025.0, 9.81)
+    cmd = ActuatorCommand(12.0, 1, True, False)
+    errors = []
+    for i in range(600):
+        s = plant.step(0.1, cmd if i < 150 else ActuatorCommand())
+        est.predict(0.1, s.water_flow_kgps)
+        depth = tr.counts_to_depth_m(plant.sensor_adc_counts(), 1025.0, 9.81)
+        est.update_depth(depth, lsb**2 / 12 + (0.002 * 0.4e6 / (1025 * 9.81))**2)
+        est.update_water_mass(s.water_mass_kg, 1e-4)
+        if i >= 300:
+            errors.append(est.state.velocity_mps - s.heave_velocity_mps)
+    assert np.max(np.abs(errors)) < 0.03
+    assert abs(est.state.net_buoyancy_kg - plant.state.net_buoyancy_kg) < 0.05
+
+
+# -- closed loop -----------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["cascaded_pid", "sliding_mode"])
+def test_closed_loop_arrives_without_overshoot_and_bound_is_below_achieved(name, model):
+    run = run_scenario(Scenario("0-10", 0.0, 10.0, hold_s=40.0), name)
+    m = run.metrics
+    b = min_time_between_depths(model, 0.0, 10.0)
+    assert m.overshoot_m < 0.5
+    assert abs(m.final_error_m) < 0.5
+    # rigorous: nothing reaches the band faster than pushing at the maximum rate
+    assert min_time_to_reach_depth(model, 0.0, 9.5) <= m.arrival_time_s
+    # the controller settles no faster than the time-optimal move-and-stop enters the band
+    i = np.argmax(np.abs(b.depth_m - 10.0) <= 0.5)
+    assert b.t_s[i] <= m.settling_time_s + 0.2   # 0.2 s: the 0.1 s control period x 2
+
+
+def test_no_overshoot_past_the_floor():
+    """Setpoint 30 m with the sea floor at 20 m: the controller clamps the setpoint to
+    floor - margin and the hull never touches the floor."""
+    run = run_scenario(Scenario("floor", 0.0, 30.0, hold_s=40.0), "cascaded_pid",
+                       floor_depth_m=20.0, duration_s=120.0)
+    height = load_profile("standalone_vbs").vertical_extent_m
+    assert np.max(run.depth_m) + height < 20.0
+
+
+def test_anti_windup_at_tank_limit_no_big_overshoot():
+    """The reference may use the whole tank but the controller must stop 0.5 kg short of
+    full: its fill is clipped at the tank limit on the way down and the integrator must not
+    wind up: overshoot stays below 0.5 m."""
+    run = run_scenario(Scenario("windup", 0.0, 30.0, hold_s=40.0), "cascaded_pid",
+                       controller_overrides={"reference.buoyancy_fraction": 1.0,
+                                             "tank_margin_kg": 0.5})
+    assert np.max(run.water_mass_kg) > 4.4          # the (margined) tank limit was reached
+    assert run.metrics.overshoot_m < 0.5
+
+
+def test_safe_mode_drains_and_rises_to_the_surface():
+    run = run_scenario(Scenario("safe", 10.0, 10.0, hold_s=0.0), "cascaded_pid",
+                       duration_s=90.0, safe_mode_at_s=5.0)
+    i5 = np.searchsorted(run.t_s, 6.0)
+    assert run.water_mass_kg[-1] < run.water_mass_kg[i5] - 1.0
+    assert run.depth_m[-1] < 0.5

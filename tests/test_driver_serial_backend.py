@@ -1,0 +1,237 @@
+"""Serial backend against a pty pair with a fake Uno speaking protocol.py on the other end:
+banner wait, telemetry parsing, one command in flight, safe command order, malformed-line
+and NAK counting, reconnect with exponential backoff after the port disappears."""
+from __future__ import annotations
+
+import os
+import select
+import threading
+import time
+import tty
+from pathlib import Path
+
+import pytest
+from vbs_drivers.backends.serial_backend import SerialBackend, SerialConfig
+from vbs_sim.plant import ActuatorCommand
+
+from vbs_drivers import protocol as P
+
+FILL = ActuatorCommand(pump_voltage_v=12.0, pump_direction=1, fill_valve_open=True,
+                       drain_valve_open=False)
+OFF = ActuatorCommand()
+
+
+class FakeUno:
+    """The board end of a pty: answers every command, streams telemetry when booted."""
+
+    def __init__(self, link: Path):
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.link = link
+        if link.is_symlink() or link.exists():
+            link.unlink()
+        link.symlink_to(os.ttyname(self.slave))
+        self.commands: list[P.Command] = []
+        self.lines_before_banner = 0
+        self.nak_types: set[type] = set()
+        self.in_flight_violations = 0
+        self.booted = False
+        self.seq = 0
+        self.pulses = 0
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def write(self, data: bytes) -> None:
+        with self._lock:
+            os.write(self.master, data)
+
+    def boot(self) -> None:
+        self.write(b"\x00\xffgarbage from the bootloader\n")
+        self.write(P.encode(P.Banner(P.FIRMWARE_VERSION, P.PROTOCOL_VERSION, 1, 14800, 16)))
+        self.booted = True
+
+    def telemetry(self) -> None:
+        self.seq += 1
+        self.pulses += 3
+        self.write(P.encode(P.Telemetry(self.seq, self.seq * 20, 16 * 300, 16, self.pulses,
+                                        0, 0, False, False, False, 0)))
+
+    def _answer(self, cmd: P.Command) -> None:
+        if type(cmd) in self.nak_types:
+            self.write(P.encode(P.Nak(cmd.seq, P.Reason.OUT_OF_RANGE)))
+            return
+        values: tuple[int, ...] = ()
+        if isinstance(cmd, P.SetPump):
+            values = (P.pump_pwm_for_mv(cmd.voltage_mv),)
+        elif isinstance(cmd, P.Heartbeat):
+            values = (2000, 100)
+        type_char = {P.SetPump: "P", P.SetValves: "V", P.SetTelemetryPeriod: "R",
+                     P.SetWatchdog: "W", P.Heartbeat: "H"}[type(cmd)]
+        time.sleep(0.005)   # the board takes a moment: a second command now would be a bug
+        ready, _, _ = select.select([self.master], [], [], 0)
+        if ready:
+            self.in_flight_violations += 1
+        self.write(P.encode(P.Ack(cmd.seq, type_char, values)))
+
+    def _run(self) -> None:
+        assembler = P.LineAssembler(P.COMMAND_LINE_MAX)
+        last_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([self.master], [], [], 0.01)
+                if ready:
+                    data = os.read(self.master, 256)
+                    for line in assembler.feed(data):
+                        if line is None:
+                            continue
+                        if not self.booted:
+                            self.lines_before_banner += 1
+                            continue
+                        cmd = P.parse_command(line)
+                        if isinstance(cmd, P.ProtocolError):
+                            continue
+                        self.commands.append(cmd)
+                        self._answer(cmd)
+                if self.booted and time.monotonic() - last_t >= 0.02:
+                    last_t = time.monotonic()
+                    self.telemetry()
+            except OSError:
+                return
+
+    def unplug(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        os.close(self.master)
+        os.close(self.slave)
+        self.link.unlink()
+
+
+def config(link: Path, **kw) -> SerialConfig:
+    values = dict(port=str(link), baud=115200, banner_timeout_s=3.0, response_timeout_s=0.3,
+                  heartbeat_period_s=0.2, watchdog_ms=2000, telemetry_period_ms=20,
+                  reconnect_initial_s=0.05, reconnect_max_s=0.4, link_timeout_s=0.5)
+    values.update(kw)
+    return SerialConfig(**values)
+
+
+def wait_for(predicate, timeout_s: float = 5.0, what: str = "") -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what or predicate}")
+
+
+@pytest.fixture
+def rig(tmp_path):
+    link = tmp_path / "ttyUNO"
+    uno = FakeUno(link)
+    frames = []
+    opens: list[float] = []
+
+    def open_port(path, baud):
+        opens.append(time.monotonic())
+        import serial
+        return serial.Serial(path, baud, timeout=0.02)
+
+    backend = SerialBackend(config(link), clock_ns=time.monotonic_ns, open_port=open_port)
+    backend.start(frames.append)
+    state = {"uno": uno}
+    yield backend, state, frames, opens, link
+    backend.close()
+    try:
+        state["uno"].unplug()
+    except OSError:
+        pass
+
+
+def test_waits_for_banner_then_configures_and_streams_telemetry(rig):
+    backend, state, frames, _, _ = rig
+    uno = state["uno"]
+    wait_for(lambda: backend.health().state == "waiting_banner", what="waiting_banner")
+    time.sleep(0.2)
+    assert uno.lines_before_banner == 0          # nothing sent before the banner
+    uno.boot()
+    wait_for(lambda: len(frames) >= 5, what="telemetry frames")
+    kinds = [type(c) for c in uno.commands[:2]]
+    assert kinds == [P.SetWatchdog, P.SetTelemetryPeriod]
+    f = frames[-1]
+    assert f.pressure_adc == pytest.approx(300.0) and f.pressure_adc_samples == 16
+    assert f.flow_pulses == 3 * f.seq
+    h = backend.health()
+    assert h.connected and h.state == "streaming" and h.firmware_version == P.FIRMWARE_VERSION
+    assert h.malformed_lines >= 1                # the bootloader garbage line
+
+
+def test_commands_one_in_flight_valves_before_pump_and_pump_off_first(rig):
+    backend, state, frames, _, _ = rig
+    uno = state["uno"]
+    wait_for(lambda: backend.health().state == "waiting_banner")
+    uno.boot()
+    wait_for(lambda: len(frames) >= 2)
+    backend.send(FILL)
+    wait_for(lambda: any(isinstance(c, P.SetPump) and c.direction == 1 for c in uno.commands))
+    actuation = [c for c in uno.commands if isinstance(c, P.SetPump | P.SetValves)]
+    # firmware state unknown after connecting: pump off first, then the valve, then the pump
+    first_valves = next(i for i, c in enumerate(actuation) if isinstance(c, P.SetValves))
+    assert actuation[first_valves].fill_open and not actuation[first_valves].drain_open
+    assert all(c.direction == 0 for c in actuation[:first_valves])
+    assert actuation[-1] == P.SetPump(actuation[-1].seq, 1, 12000)
+    n = len(uno.commands)
+    backend.send(OFF)
+    wait_for(lambda: any(isinstance(c, P.SetValves) and not c.fill_open
+                         for c in uno.commands[n:]))
+    tail = [c for c in uno.commands[n:] if isinstance(c, P.SetPump | P.SetValves)]
+    assert isinstance(tail[0], P.SetPump) and tail[0].direction == 0   # pump off first
+    assert uno.in_flight_violations == 0
+    assert all(len(P.encode(c)) <= P.UNO_RX_BUFFER_BYTES for c in uno.commands)
+
+
+def test_malformed_lines_and_naks_are_counted(rig):
+    backend, state, frames, _, _ = rig
+    uno = state["uno"]
+    wait_for(lambda: backend.health().state == "waiting_banner")
+    uno.boot()
+    wait_for(lambda: len(frames) >= 2)
+    before = backend.health().malformed_lines
+    good = P.encode(P.Telemetry(999, 1, 16, 16, 0, 0, 0, False, False, False, 0))
+    uno.write(good[:-4] + b"00\n")             # bad CRC
+    uno.write(b"$VBS1,T,1,2*\n")                # bad framing
+    wait_for(lambda: backend.health().malformed_lines >= before + 2, what="malformed count")
+    uno.nak_types.add(P.SetPump)
+    backend.send(FILL)
+    wait_for(lambda: backend.health().naks >= 1, what="NAK count")
+    assert "OUT_OF_RANGE" in backend.health().last_error
+    assert all(f.seq != 999 for f in frames)    # the corrupted frame was not delivered
+
+
+def test_reconnects_with_backoff_after_the_port_disappears(rig):
+    backend, state, frames, opens, link = rig
+    wait_for(lambda: backend.health().state == "waiting_banner")
+    state["uno"].boot()
+    wait_for(lambda: len(frames) >= 2)
+    backend.send(FILL)
+    wait_for(lambda: any(isinstance(c, P.SetPump) and c.direction == 1
+                         for c in state["uno"].commands))
+    state["uno"].unplug()                                    # USB cable pulled
+    wait_for(lambda: not backend.health().connected, what="disconnect")
+    t_unplug = time.monotonic()
+    time.sleep(1.2)
+    attempts = [t for t in opens if t > t_unplug]
+    gaps = [b - a for a, b in zip(attempts, attempts[1:], strict=False)]
+    assert len(attempts) >= 3
+    assert all(g2 >= g1 * 0.8 for g1, g2 in zip(gaps, gaps[1:], strict=False))   # non-decreasing (backoff)
+    assert max(gaps) <= 0.4 + 0.15                                  # capped at reconnect_max_s
+    uno2 = FakeUno(link)                                     # plugged back in
+    state["uno"] = uno2
+    wait_for(lambda: backend.health().state == "waiting_banner", what="reopen")
+    uno2.boot()
+    n = len(frames)
+    wait_for(lambda: len(frames) > n + 2, what="frames after reconnect")
+    wait_for(lambda: any(isinstance(c, P.SetPump) and c.direction == 1 for c in uno2.commands),
+             what="wanted state re-sent")
+    h = backend.health()
+    assert h.reconnects == 1 and h.connected

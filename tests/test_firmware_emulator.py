@@ -1,0 +1,208 @@
+"""The compiled Uno firmware in simavr (via vbs_drivers.emulator): banner, ADC counts, pump
+PWM, flow pulses, refusals with their reasons, and the failsafe watchdog.
+
+The emulator runs at wall time (speed 1), so the firmware's millis() is honest; each test
+takes well under a few seconds."""
+from __future__ import annotations
+
+import time
+
+import firmware_fixtures
+import pytest
+from vbs_drivers.protocol import Ack, Banner, Nak, Reason
+
+from vbs_drivers import protocol as p
+
+pytestmark = pytest.mark.firmware
+avr_build = firmware_fixtures.avr_build
+uno = firmware_fixtures.uno
+
+PWM_STEP = 1.0 / (p.PWM_TOP + 1)   # one Timer0 compare step of duty
+
+
+def _telemetry_after(link: p.UnoLink, timeout_s: float = 1.0) -> p.Telemetry:
+    """The first telemetry frame sampled after this call: a heartbeat is the fence (the
+    firmware handles serial input before it samples the next frame)."""
+    link.heartbeat()
+    return link.wait_for_telemetry(timeout_s)
+
+
+def test_ready_banner_reports_versions_and_supply(uno):
+    emu, link = uno
+    assert link.banner == Banner(p.FIRMWARE_VERSION, p.PROTOCOL_VERSION, link.banner.reset_flags,
+                                 p.PUMP_SUPPLY_MV, p.OVERSAMPLE)
+    assert not link.banner.watchdog_reset
+    # the banner comes again after a reset (as on port open of a real Uno), before telemetry
+    emu.reset()
+    assert link.wait_for_banner(2.0).firmware_version == p.FIRMWARE_VERSION
+
+
+@pytest.mark.parametrize("volts", [0.5, 1.0, 2.5, 4.5])
+def test_adc_counts_match_eq9_for_sensor_voltage(uno, volts):
+    emu, link = uno
+    emu.set_adc0_voltage(volts)
+    frame = _telemetry_after(link)
+    expected = p.adc_counts_for_voltage(volts)     # eq. 9 inverted: V * 1023 / 5
+    # 1 count: the AVR converter truncates (simavr: floor(mV * 1023 / 5000)), and a real one
+    # uses 1024 steps; the oversampled mean of a noise-free input is that one integer.
+    assert frame.pressure_adc_samples == p.OVERSAMPLE
+    assert abs(frame.pressure_adc - expected) <= 1.0
+    ack = link.sample(p.SAMPLE_COUNT_MAX)             # calibration path: raw samples
+    count, total, lo, hi = ack.values
+    assert count == p.SAMPLE_COUNT_MAX and lo == hi and abs(total / count - expected) <= 1.0
+
+
+@pytest.mark.parametrize("voltage_mv", [p.PUMP_MV_MIN, 12000, p.PUMP_MV_MAX])
+def test_pump_pin_duty_matches_commanded_voltage(uno, voltage_mv):
+    emu, link = uno
+    ack = link.set_pump(+1, voltage_mv)
+    assert ack.values == (p.pump_pwm_for_mv(voltage_mv),)
+    state = emu.wait_for_state(lambda s: s.pwm_ocr == ack.values[0] and s.pump_duty > 0)
+    time.sleep(0.02)                                   # a few full PWM periods on the pin
+    state = emu.pin_state()
+    # duty = V / V_supply, quantised to the nearest 1/256 step: within half a step; the
+    # edge-timed measurement adds < 1e-3 (timer callback granularity in simavr).
+    assert state.pump_duty == pytest.approx(voltage_mv / p.PUMP_SUPPLY_MV, abs=PWM_STEP / 2 + 1e-3)
+    assert state.pump_duty == pytest.approx(p.pump_duty_for_pwm(ack.values[0]), abs=1e-3)
+    assert state.pump_dir_high                         # +1 = fill routing
+    telemetry = _telemetry_after(link)
+    assert (telemetry.pump_pwm, telemetry.pump_direction) == (ack.values[0], +1)
+
+    link.set_pump(-1, voltage_mv)
+    assert not emu.pin_state().pump_dir_high
+    link.set_pump(0, 0)
+    emu.wait_for_state(lambda s: s.pump_duty == 0.0)
+
+
+@pytest.mark.parametrize("rate_hz", [7.5, 37.5, 120.0])
+def test_flow_pulses_counted_at_generated_rate(uno, rate_hz):
+    emu, link = uno
+    link.set_telemetry_period(p.TELEMETRY_PERIOD_MS_MIN)
+    emu.set_flow_rate_hz(rate_hz)
+    first = _telemetry_after(link)
+    last = link.wait_for_telemetry(2.0, lambda t: t.uno_time_ms >= first.uno_time_ms + 1000)
+    window_s = (last.uno_time_ms - first.uno_time_ms) / 1000.0
+    counted = last.flow_pulses - first.flow_pulses
+    # +-1 pulse: the window edges fall at arbitrary phases of the square wave; plus 1 ms of
+    # millis() granularity at each end (2 ms x rate).
+    assert abs(counted - rate_hz * window_s) <= 1.0 + rate_hz * 0.002
+    assert emu.pin_state().pulses_sent >= last.flow_pulses      # nothing counted twice
+
+
+def _refusal_cases() -> list[tuple[str, bytes]]:
+    """Lines the firmware must refuse. The expected NAK comes from protocol.parse_command,
+    the host definition of the same rules."""
+    good = p.encode_pump(11, +1, 12000)
+    body = good[1:-4]
+    wrong_crc = f"{(p.crc8(body) ^ 0x5A):02X}".encode()
+    long_h = p.frame_line("H", ["0" * 30 + "7"])              # 41 chars: over the limit
+    return [
+        ("bad checksum", b"$" + body + b"*" + wrong_crc + b"\n"),
+        ("unknown type", p.frame_line("X", [12])),
+        ("report type sent to the Uno", p.frame_line("T", [1, 2, 3, 16, 0, 0, 0, 0, 0, 0, 0])),
+        ("two-letter type", p.frame_line("PP", [13, 1, 12000])),
+        ("pump missing voltage", p.frame_line("P", [14, 1])),
+        ("heartbeat with extra field", p.frame_line("H", [15, 1])),
+        ("valves one field", p.frame_line("V", [16, 1])),
+        ("pump below 9 V", p.frame_line("P", [17, 1, p.PUMP_MV_MIN - 1])),
+        ("pump above 14 V", p.frame_line("P", [18, -1, p.PUMP_MV_MAX + 1])),
+        ("pump direction 2", p.frame_line("P", [19, 2, 12000])),
+        ("pump off with voltage", p.frame_line("P", [20, 0, 9000])),
+        ("valve level 2", p.frame_line("V", [21, 2, 0])),
+        ("telemetry period below min", p.frame_line("R", [22, p.TELEMETRY_PERIOD_MS_MIN - 1])),
+        ("telemetry period above max", p.frame_line("R", [23, p.TELEMETRY_PERIOD_MS_MAX + 1])),
+        ("watchdog below min", p.frame_line("W", [24, p.WATCHDOG_MS_MIN - 1])),
+        ("watchdog above max", p.frame_line("W", [25, p.WATCHDOG_MS_MAX + 1])),
+        ("zero samples", p.frame_line("S", [26, 0])),
+        ("too many samples", p.frame_line("S", [27, p.SAMPLE_COUNT_MAX + 1])),
+        ("seq above max", p.frame_line("H", [p.SEQ_MAX + 1])),
+        ("huge number", p.frame_line("W", [28, 99999999999])),
+        ("41 chars", long_h),
+        ("60 chars (overflows the line buffer)", b"$VBS1,H," + b"9" * 48 + b"*00\n"),
+        ("protocol version 2", p.frame_line("H", [29], version=2)),
+        ("no dollar", p.frame_line("H", [30])[1:]),
+        ("no star", p.frame_line("H", [31]).replace(b"*", b"")),
+        ("checksum not hex", p.frame_line("H", [32])[:-3] + b"G0\n"),
+        ("control byte", p.frame_line("H", [33]).replace(b"H", b"\x01")),
+        ("talker not VBS", p.frame_line("H", [34]).replace(b"VBS", b"VBX")),
+        ("voltage not a number", p.frame_line("P", [35, 1, "12a00"])),
+        ("seq not a number", p.frame_line("H", ["x"])),
+        ("lone minus", p.frame_line("P", [36, "-", 12000])),
+        ("empty field", p.frame_line("V", [37, "", 1])),
+    ]
+
+
+def test_every_malformed_or_out_of_range_command_is_refused_with_its_reason(uno):
+    emu, link = uno
+    cases = _refusal_cases()
+    reasons_seen = set()
+    for name, line in cases:
+        expected = p.parse_command(line)
+        assert isinstance(expected, p.ProtocolError), f"case {name!r} is valid on the host"
+        reply = link.send_raw(line)
+        assert reply == Nak(expected.seq, expected.reason), f"{name}: {line!r} -> {reply}"
+        reasons_seen.add(expected.reason)
+    assert reasons_seen == set(Reason), f"table misses {set(Reason) - reasons_seen}"
+    telemetry = _telemetry_after(link)
+    assert telemetry.rejected_commands == len(cases)
+    # nothing moved, and the parser still takes a good command afterwards
+    assert telemetry.pump_pwm == 0 and not telemetry.fill_valve_open
+    assert isinstance(link.set_valves(True, False), Ack)
+    assert emu.pin_state().fill_open
+
+
+def test_config_commands_take_effect(uno):
+    emu, link = uno
+    link.set_watchdog(5000)
+    link.set_telemetry_period(50)
+    assert link.heartbeat().values == (5000, 50)
+    frames = [link.wait_for_telemetry(1.0) for _ in range(6)]
+    gaps = {b.uno_time_ms - a.uno_time_ms for a, b in zip(frames[1:], frames[2:], strict=False)}
+    assert gaps <= {50, 51}, gaps          # 1 ms: millis() granularity of the loop
+    link.set_valves(False, True)
+    state = emu.pin_state()
+    assert (state.fill_open, state.drain_open) == (False, True)
+    link.set_telemetry_period(0)            # streaming off
+    link.poll()
+    time.sleep(0.3)
+    assert not [f for f in link.poll() if isinstance(f, p.Telemetry)]
+
+
+def test_watchdog_failsafe_fires_when_host_silent_and_clears_on_valid_command(uno):
+    emu, link = uno
+    timeout_ms = 500
+    period_ms = p.TELEMETRY_PERIOD_MS_MIN
+    link.set_telemetry_period(period_ms)
+    link.set_valves(True, False)
+    link.set_watchdog(timeout_ms)
+    link.set_pump(+1, 12000)                 # last valid command: the host now goes silent
+    after_cmd = link.wait_for_telemetry(1.0)
+    assert not after_cmd.failsafe_active and after_cmd.pump_pwm > 0
+    fired = link.wait_for_telemetry(2.0, lambda t: t.failsafe_active)
+    # The command came at most one telemetry period before `after_cmd`; the failsafe frame
+    # is at most one period after the firing instant: the delay is timeout +- one period.
+    delay_ms = fired.uno_time_ms - after_cmd.uno_time_ms
+    assert timeout_ms - period_ms <= delay_ms <= timeout_ms + period_ms + 2
+    assert (fired.pump_pwm, fired.pump_direction) == (0, 0)
+    assert (fired.fill_valve_open, fired.drain_valve_open) == (False, True)
+    pins = emu.pin_state()
+    assert pins.pump_duty == 0.0 and not pins.fill_open and pins.drain_open and pins.led
+
+    link.heartbeat()                          # any valid command clears it
+    cleared = link.wait_for_telemetry(1.0)
+    assert not cleared.failsafe_active
+    assert cleared.drain_valve_open           # actuators stay safe until commanded
+    pins = emu.pin_state()
+    assert not pins.led
+    assert pins.resets == 0                   # the 500 ms hardware watchdog never fired
+
+
+def test_refused_command_does_not_feed_the_watchdog(uno):
+    emu, link = uno
+    link.set_telemetry_period(p.TELEMETRY_PERIOD_MS_MIN)
+    link.set_watchdog(p.WATCHDOG_MS_MIN)
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:        # a host sending only garbage is a silent host
+        link.send_raw(p.frame_line("P", [1, 1, 99]))
+        time.sleep(0.02)
+    assert link.wait_for_telemetry(1.0).failsafe_active
