@@ -20,6 +20,7 @@ setup(
     entry_points={
         'console_scripts': [
             'driver = vbs_drivers.nodes.driver_node:main',
+            'hil_plant = vbs_drivers.nodes.hil_plant_node:main',
         ],
     },
 )

@@ -51,8 +51,14 @@ class NodeSpec:
         return {"plant": "vbs_sim.nodes.plant_node", "driver": "vbs_drivers.nodes.driver_node",
                 "depth_controller": "vbs_control.nodes.depth_controller_node",
                 "recorder": "vbs_bringup.nodes.recorder_node",
+                "hil_plant": "vbs_drivers.nodes.hil_plant_node",
                 "mission": "vbs_bringup.nodes.mission_node"}[self.name]
 
+
+# hardware in the loop: the plant drives the compiled firmware in simavr, whose pty the
+# driver's serial backend opens (node name stays "plant" so parameters and topics match)
+HIL_PLANT = NodeSpec("plant", "vbs_drivers", "hil_plant")
+HIL_PTY_LINK = "uno.pty"    # in the run folder: symlink to the emulator's pty
 
 NODE_SPECS = {
     "recorder": NodeSpec("recorder", "vbs_bringup", "recorder"),
@@ -90,7 +96,11 @@ def build_parameters(args, run_dir: Path) -> dict:
     }
     if args.profile:
         mode["/**"]["ros__parameters"]["profile"] = args.profile
-    if args.backend:
+    if args.backend == "hil":
+        pty = str(run_dir / HIL_PTY_LINK)
+        mode["/**/plant"]["ros__parameters"].update({"pty_link": pty})
+        mode["/**/driver"] = {"ros__parameters": {"backend": "serial", "port": pty}}
+    elif args.backend:
         mode["/**/driver"] = {"ros__parameters": {"backend": args.backend}}
     params = deep_merge(params, mode)
     for item in args.param or []:   # node.name:=value or name:=value (all nodes)
@@ -214,7 +224,10 @@ def parse_args(argv=None):
                    help=f"comma-separated subset of {','.join(ALL_NODES)}")
     p.add_argument("--namespace", default=topics.DEFAULT_NAMESPACE)
     p.add_argument("--profile", help="vbs_sim vehicle profile for every node")
-    p.add_argument("--backend", choices=["sim", "serial"], help="driver backend")
+    p.add_argument("--backend", choices=["sim", "serial", "hil"],
+                   help="driver backend: sim (topics to the plant), serial (a real Uno on "
+                        "driver.port), hil (the compiled firmware in simavr between the "
+                        "driver and the plant; implies --real-time)")
     p.add_argument("--params-file", action="append", help="extra ROS params file(s) to merge")
     p.add_argument("-p", "--param", action="append",
                    help="override: [node.]name:=value, e.g. plant.initial_depth_m:=5.0")
@@ -222,7 +235,9 @@ def parse_args(argv=None):
     p.add_argument("--run-name", help="run folder name (default: <mission>-<timestamp>)")
     p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the graph")
     p.add_argument("--no-summary", action="store_true", help="skip the post-run summary")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    args.explicit_sim_time = "--sim-time" in (argv if argv is not None else sys.argv)
+    return args
 
 
 def main(argv=None) -> int:
@@ -232,6 +247,11 @@ def main(argv=None) -> int:
     if unknown:
         print(f"[launch] unknown node(s) {unknown}; choose from {', '.join(ALL_NODES)}")
         return 2
+    if args.backend == "hil":
+        if args.time_mode == "sim" and args.explicit_sim_time:
+            print("[launch] --backend hil runs in real time (the emulated Uno keeps wall "
+                  "time); ignoring --sim-time")
+        args.time_mode = "real"
     mission_name = Path(str(args.mission)).stem
     run_name = args.run_name or f"{mission_name}-{_dt.datetime.now():%Y%m%d-%H%M%S}"
     run_dir = Path(args.runs_dir) / run_name
@@ -242,7 +262,8 @@ def main(argv=None) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
     if args.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(args.domain_id)
-    specs = [NODE_SPECS[n] for n in ALL_NODES if n in names]
+    specs = [HIL_PLANT if (n == "plant" and args.backend == "hil") else NODE_SPECS[n]
+             for n in ALL_NODES if n in names]
     launcher = Launcher(specs, args.namespace, params_file, run_dir / "logs", env)
     print(f"[launch] run '{run_name}' in {run_dir} ({args.time_mode} time, nodes: "
           f"{', '.join(s.name for s in specs)}, ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')})",

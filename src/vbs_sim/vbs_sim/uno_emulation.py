@@ -35,6 +35,11 @@ class UnoConfig:
 
 
 class UnoEmulation:
+    """The Uno as the plant node sees it (the HIL variant in vbs_drivers has the same
+    methods): commands in, ActuatorCommand to the plant, telemetry fields out."""
+
+    publishes_telemetry = True   # the plant node publishes uno/telemetry for the driver
+
     def __init__(self, config: UnoConfig):
         self.cfg = config
         self.direction = 0

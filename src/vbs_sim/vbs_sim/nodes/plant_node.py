@@ -93,11 +93,7 @@ class PlantNode(Node):
                                initial_water_mass_kg=(None if v["initial_water_mass_kg"] < 0
                                                       else v["initial_water_mass_kg"]),
                                seed=None if v["seed"] < 0 else v["seed"])
-            self.uno = UnoEmulation(UnoConfig(
-                oversample=self.get_parameter("uno_oversample").value,
-                pump_supply_v=self.get_parameter("uno_pump_supply_v").value,
-                watchdog_s=self.get_parameter("uno_watchdog_s").value,
-                pump_min_v=profile.pump.min_voltage_v, pump_max_v=profile.pump.max_voltage_v))
+            self.uno = self.make_uno(profile)
         except (ProfileError, ValueError) as exc:
             raise SystemExit(f"plant: invalid parameter: {exc}") from None
 
@@ -129,6 +125,15 @@ class PlantNode(Node):
             f"plant ready: profile {profile.name}, {v['telemetry_rate_hz']:.0f} Hz frames, "
             f"{self.substeps} RK4 steps each, "
             f"{'simulated time' + (' (lockstep)' if v['lockstep'] else '') if v['publish_clock'] else 'real time'}")
+
+    def make_uno(self, profile):
+        """What stands between the plant and the driver. Here the emulated Uno of the sim
+        backend; vbs_drivers' hil_plant node puts the real firmware (simavr) there."""
+        return UnoEmulation(UnoConfig(
+            oversample=self.get_parameter("uno_oversample").value,
+            pump_supply_v=self.get_parameter("uno_pump_supply_v").value,
+            watchdog_s=self.get_parameter("uno_watchdog_s").value,
+            pump_min_v=profile.pump.min_voltage_v, pump_max_v=profile.pump.max_voltage_v))
 
     # --- commands from the driver ---------------------------------------------------
     def on_pump(self, msg: PumpCommand):
@@ -209,8 +214,9 @@ class PlantNode(Node):
             self.clock_pub.publish(Clock(clock=stamp))
         header = Header(stamp=stamp, frame_id=FRAME_ID)
         s = self.plant.state
-        self.telemetry_pub.publish(UnoTelemetry(header=header,
-                                                **self.uno.telemetry_fields(self.plant)))
+        if self.uno.publishes_telemetry:
+            self.telemetry_pub.publish(UnoTelemetry(header=header,
+                                                    **self.uno.telemetry_fields(self.plant)))
         self.pressure_pub.publish(FluidPressure(header=header, fluid_pressure=s.sea_pressure_pa,
                                                 variance=0.0))
         self.state_pub.publish(VehicleState(
