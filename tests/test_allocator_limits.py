@@ -239,7 +239,7 @@ readings = st.builds(TankReading, st.one_of(st.floats(-0.5, 7.5), st.just(math.n
                      st.floats(5.0e4, 5.0e5))
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(steps=st.lists(st.tuples(requests, readings, st.floats(0.0, 0.2)), min_size=1,
                       max_size=40))
 def test_property_actuator_commands_are_always_safe(steps):

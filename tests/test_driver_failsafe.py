@@ -125,3 +125,14 @@ def test_rejected_commands_are_counted_and_do_not_refresh_the_timeout():
 def _health():
     from vbs_drivers.backends.base import LinkHealth
     return LinkHealth(backend="sim", connected=True, state="streaming", frames=1)
+
+
+def test_wall_time_stamps_are_copied_to_the_nanosecond():
+    """A float of ~1.8e9 s cannot hold nanoseconds: the exact stamp must pass through."""
+    import dataclasses
+
+    core = make_core()
+    stamp_ns = 1_797_186_140_029_765_103
+    f = dataclasses.replace(frame(stamp_ns * 1e-9), stamp_ns=stamp_ns)
+    out = core.on_telemetry(f)
+    assert out.stamp_ns == stamp_ns and out.command.stamp_ns == stamp_ns

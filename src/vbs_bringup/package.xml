@@ -12,6 +12,8 @@
   <exec_depend>vbs_sim</exec_depend>
   <exec_depend>vbs_drivers</exec_depend>
   <exec_depend>vbs_control</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -52,7 +52,7 @@ class NodeSpec:
                 "depth_controller": "vbs_control.nodes.depth_controller_node",
                 "recorder": "vbs_bringup.nodes.recorder_node",
                 "hil_plant": "vbs_drivers.nodes.hil_plant_node",
-                "mission": "vbs_bringup.nodes.mission_node"}[self.name]
+                "mission": "vbs_bringup.nodes.mission_node"}[self.executable]
 
 
 # hardware in the loop: the plant drives the compiled firmware in simavr, whose pty the
@@ -102,6 +102,11 @@ def build_parameters(args, run_dir: Path) -> dict:
         mode["/**/driver"] = {"ros__parameters": {"backend": "serial", "port": pty}}
     elif args.backend:
         mode["/**/driver"] = {"ros__parameters": {"backend": args.backend}}
+    if args.backend in (None, "sim", "hil"):
+        # a simulated unit has no calibration of its own: keep a real unit's file
+        # (~/.config/vbs/calibration.yaml) out of simulated runs
+        mode.setdefault("/**/driver", {"ros__parameters": {}})["ros__parameters"][
+            "calibration_file"] = str(run_dir / "calibration.yaml")
     params = deep_merge(params, mode)
     for item in args.param or []:   # node.name:=value or name:=value (all nodes)
         key, _, value = item.partition(":=")

@@ -24,6 +24,7 @@ from typing import Any
 
 import yaml
 
+from .hold import HoldConfig, HoldRegulator
 from .model import HeaveModel
 from .reference import (
     ReferenceConfig,
@@ -65,6 +66,7 @@ class ControllerConfig:
     hold_band_m: float = 0.5              # phase "hold" when the reference is this close [m]
     tank_margin_kg: float = 0.05          # stay this far from the tank limits [kg]
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    hold: HoldConfig = field(default_factory=HoldConfig)
 
 
 def load_controller_config(path: str | None = None) -> dict[str, Any]:
@@ -97,6 +99,7 @@ class DepthController(ABC):
         self.model = model
         self.cfg = config
         self.reference = ReferenceTrajectory(model, config.reference)
+        self.hold = HoldRegulator(model, config.hold)
         self._safe = False
         self.reset()
 
@@ -107,6 +110,9 @@ class DepthController(ABC):
         self._t_last: float | None = None
         self._pump_dir = 0
         self._t_switch = -math.inf
+        self._holding = False
+        self._hold_target_m = math.nan
+        self.hold.reset()
         self._reset_strategy()
 
     def set_safe_mode(self, enabled: bool) -> None:
@@ -135,22 +141,50 @@ class DepthController(ABC):
         if self._safe:
             self.reference.reset(z, w, b)
             self._reset_strategy()
+            self._holding = False
             return ControlOutput(-drain_max, z, w, True, PHASE_SAFE, -drain_max)
         lo, hi = self.setpoint_limits_m()
         target = min(max(setpoint_m, lo), hi)
-        if abs(self.reference.z - z) > self.cfg.resync_error_m:
+        if self._holding and (abs(z - target) > self.cfg.hold.exit_error_m
+                              or abs(target - self._hold_target_m) > self.cfg.hold_band_m):
+            self._leave_hold(z, w, b)
+        if not self._holding and abs(self.reference.z - z) > self.cfg.resync_error_m:
             self.reference.reset(z, w, b)           # anti-windup of the reference itself
             self._reset_strategy()
         ref = self.reference.step(dt, target, bias)
+        if not self._holding and self._arrived(target, ref):
+            self._holding, self._hold_target_m = True, target
+            self.hold.reset()
+        if self._holding:
+            return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max)
         u_raw = self._feedback(dt, estimate, ref, drain_max, fill_max)
         u = min(max(u_raw, -drain_max), fill_max)
         saturated = u != u_raw
         self._after_limits(u_raw, u)
         u = self._output_stage(t_s, u, z, m_w)
-        hold = abs(target - ref.depth_m) < self.cfg.hold_band_m and abs(
+        return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated, PHASE_TRANSIT, u_raw)
+
+    # -- hold -----------------------------------------------------------------------------
+    def _arrived(self, target: float, ref: ReferencePoint) -> bool:
+        """The reference has (nearly) stopped at the setpoint: hand over to the hold."""
+        return abs(target - ref.depth_m) < self.cfg.hold_band_m and abs(
             ref.velocity_mps) < 0.05 * self.model.terminal_velocity_mps(1.0)
-        return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated,
-                             PHASE_HOLD if hold else PHASE_TRANSIT, u_raw)
+
+    def _leave_hold(self, z: float, w: float, b: float) -> None:
+        self._holding = False
+        self.hold.reset()
+        self.reference.reset(z, w, b)
+        self._reset_strategy()
+
+    def _hold_output(self, dt, z, w, b, m_w, bias, ref, drain_max, fill_max) -> ControlOutput:
+        m, margin = self.model, self.cfg.tank_margin_kg
+        n = m.neutral_water_mass_kg
+        b_lim = (m.water_min_kg + margin - n + bias, m.water_max_kg - margin - n + bias)
+        cmd = self.hold.update(dt, z, w, b, m_w, ref.depth_m, ref.velocity_mps,
+                               ref.net_buoyancy_kg, drain_max, fill_max, b_lim)
+        u = cmd.rate_kg_s
+        self._pump_dir = (u > 0.0) - (u < 0.0)
+        return ControlOutput(u, ref.depth_m, ref.velocity_mps, False, PHASE_HOLD, u)
 
     # -- shared pieces ------------------------------------------------------------------
     def _rate_limits(self, depth_m: float, water_mass_kg: float) -> tuple[float, float]:
@@ -213,14 +247,17 @@ class DepthController(ABC):
 def build_config(values: dict[str, Any]) -> tuple[ControllerConfig, dict[str, Any]]:
     """Split flat parameters (``reference.x`` dotted for the reference) into the shared
     ControllerConfig and the strategy's own parameters."""
-    ref_values = {k.split(".", 1)[1]: v for k, v in values.items()
-                  if k.startswith("reference.")}
+    sections = {}
+    for prefix, cls in (("reference", ReferenceConfig), ("hold", HoldConfig)):
+        sub = {k.split(".", 1)[1]: v for k, v in values.items()
+               if k.startswith(prefix + ".")}
+        unknown = set(sub) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"controller: unknown {prefix} parameter(s) {sorted(unknown)}")
+        sections[prefix] = cls(**sub)
     flat = {k: v for k, v in values.items() if "." not in k}
     mine, rest = _split_config(ControllerConfig, flat)
-    unknown_ref = set(ref_values) - {f.name for f in fields(ReferenceConfig)}
-    if unknown_ref:
-        raise ValueError(f"controller: unknown reference parameter(s) {sorted(unknown_ref)}")
-    return ControllerConfig(reference=ReferenceConfig(**ref_values), **mine), rest
+    return ControllerConfig(**sections, **mine), rest
 
 
 def make_controller(name: str, profile=None, *, model: HeaveModel | None = None,

@@ -24,6 +24,7 @@ import numpy as np
 from .model import HeaveModel
 
 _Z, _W, _MW, _DELTA = range(4)
+_MIN_WATER_VAR_KG2 = 1.0e-8   # [kg^2] floor of a water-mass reading's variance (0.1 g)
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,7 @@ class EstimatorConfig:
     """Noise levels of the filter (SI; standard deviations unless named var)."""
 
     accel_noise_mps2: float = 2.0e-3        # unmodelled heave acceleration (white) [m/s^2]
+    drag_error_fraction: float = 0.2        # drag model error: adds this x k w^2 / (m + m_a) [-]
     rate_noise_frac: float = 0.05           # flow-rate error as a fraction of the rate [-]
     rate_noise_kgps: float = 5.0e-4         # flow-rate error floor [kg/s]
     bias_walk_kg_per_sqrt_s: float = 2.0e-3  # random walk of delta [kg/sqrt(s)]
@@ -79,6 +81,7 @@ class DepthEstimator:
     def reset(self, depth_m: float = 0.0, water_mass_kg: float | None = None,
               bias_kg: float = 0.0) -> None:
         m_w = self.model.neutral_water_mass_kg if water_mass_kg is None else water_mass_kg
+        self._water_var0: float | None = None
         self.x = np.array([depth_m, 0.0, m_w, bias_kg], dtype=float)
         c = self.cfg
         self.P = np.diag([c.initial_depth_var_m2, c.initial_velocity_var_m2ps2,
@@ -114,7 +117,10 @@ class DepthEstimator:
         F[_W, _W] = 1.0 + dt_s * dadw
         F[_W, _MW] = F[_W, _DELTA] = dt_s * dadb
         c = self.cfg
-        q_a = c.accel_noise_mps2**2 * dt_s
+        # unmodelled acceleration: a floor plus the drag model's error, which grows as w^2
+        # (eq. 13: a +-20 % C_D error is 0.2 k w^2 / (m + m_a) of acceleration)
+        sigma_a = c.accel_noise_mps2 + c.drag_error_fraction * k * w * w / inertia
+        q_a = sigma_a**2 * dt_s
         # white acceleration noise mapped to (z, w)
         Q = np.zeros((4, 4))
         Q[_Z, _Z] = q_a * dt_s**2 / 3.0
@@ -148,8 +154,24 @@ class DepthEstimator:
         self._update_scalar(_Z, depth_m, variance_m2, "depth")
 
     def update_water_mass(self, mass_kg: float, variance_kg2: float) -> None:
-        """Tank water mass from the flow-sensor count with its variance [kg^2]."""
-        self._update_scalar(_MW, mass_kg, variance_kg2, "water mass")
+        """Tank water mass from the flow-sensor count with its variance [kg^2].
+
+        The driver's variance is mostly the uncertainty of the initial tank content: an
+        offset common to every later reading, which in eq. 14 is indistinguishable from the
+        buoyancy bias delta. Treating it as fresh noise at every reading would make the
+        filter ignore the (precise) pulse increments and follow its own rate prediction.
+        So the filter uses only the variance GROWTH since its first reading (the pulse
+        errors), plus the quantisation of the count (one pulse, uniform: p^2 / 12); delta
+        carries the offset (its prior variance covers the initial content's)."""
+        if not variance_kg2 > 0.0:
+            raise ValueError(f"estimator: water mass variance must be > 0, got {variance_kg2}")
+        if not np.isfinite(mass_kg):
+            return
+        if self._water_var0 is None or variance_kg2 < self._water_var0:
+            self._water_var0 = variance_kg2
+        quant = self.model.flow_pulse_mass_kg ** 2 / 12.0
+        relative = variance_kg2 - self._water_var0 + quant
+        self._update_scalar(_MW, mass_kg, max(relative, _MIN_WATER_VAR_KG2), "water mass")
 
     @property
     def state(self) -> EstimatorState:

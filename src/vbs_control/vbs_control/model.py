@@ -15,6 +15,8 @@ from vbs_sim.pump import Pump
 from vbs_sim.tank import BallastTank
 from vbs_sim.valves import HydraulicCircuit
 
+LITRE_M3 = 1.0e-3   # [m^3/L]
+
 
 @dataclass(frozen=True)
 class HeaveModel:
@@ -37,6 +39,7 @@ class HeaveModel:
     circuit: HydraulicCircuit       # pump + valve paths (passive flow at depth)
     floor_depth_m: float | None = None
     inertia_scale: float = 1.0      # model error of m + m_a (1 = true) [-]
+    flow_pulse_mass_kg: float = 0.0  # water mass of one flow-sensor pulse (0 = ideal) [kg]
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -70,6 +73,7 @@ class HeaveModel:
             circuit=HydraulicCircuit(profile.valves, Pump.from_profile(profile)),
             tank=BallastTank.from_params(profile.tank),
             floor_depth_m=profile.sea.floor_depth_m,
+            flow_pulse_mass_kg=LITRE_M3 / profile.sensor.flow.pulses_per_litre * rho,
         )
 
     def scaled(self, *, mass_scale: float = 1.0, drag_scale: float = 1.0) -> HeaveModel:
@@ -145,3 +149,25 @@ class HeaveModel:
         p_tank = self.tank_pressure_pa(water_mass_kg)
         head = (p_tank - p_sea) if direction > 0 else (p_sea - p_tank)
         return self.pump.min_flow_m3ps(head) * self.density_kgpm3
+
+    def passive_rate_kgps(self, direction: int, depth_m: float, water_mass_kg: float) -> float:
+        """|flow| through the path of ``direction`` with its valve open and the pump off
+        [kg/s] (>= 0): orifice flow when the pressures push that way (vbs_sim.valves), e.g.
+        ~0.1 kg/s into the tank at 60 m. It flows while the valve opens and closes."""
+        p_sea = self.sea_pressure_pa(depth_m)
+        p_tank = self.tank_pressure_pa(water_mass_kg)
+        q_in, _, _ = self.circuit.flows(0.0, 0, direction > 0, direction < 0, p_sea, p_tank,
+                                        self.density_kgpm3)
+        return max(direction * q_in, 0.0) * self.density_kgpm3
+
+    def pulse_quantum_kg(self, direction: int, depth_m: float, water_mass_kg: float,
+                         period_s: float) -> float:
+        """Smallest water mass a ballast pulse moves in ``direction`` [kg]: with passive
+        flow, the valve is open for two control periods (it opens, then closes one period
+        later after the pump stop: vbs_drivers.sequencer) even for a one-period request;
+        without it, one period of the pump at its minimum (9 V) flow."""
+        passive = self.passive_rate_kgps(direction, depth_m, water_mass_kg)
+        if passive > 0.0:
+            return 2.0 * passive * period_s
+        return self.min_rate_kgps(direction, depth_m, water_mass_kg) * period_s
+

@@ -115,7 +115,8 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
                  profile_name: str = "standalone_vbs", duration_s: float | None = None,
                  period_s: float = 0.1, plant_dt_s: float = 0.1,
                  safe_mode_at_s: float | None = None, floor_depth_m: float | None = None,
-                 controller_overrides: dict | None = None) -> ScenarioRun:
+                 controller_overrides: dict | None = None,
+                 estimator_overrides: dict | None = None) -> ScenarioRun:
     """Simulate one leg (start at rest, neutral, at start_depth_m; setpoint target_depth_m)."""
     nominal, true = _profiles(scn, profile_name)
     if floor_depth_m is not None:
@@ -131,6 +132,7 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
                                     drag_scale=scn.drag_scale)
     cfg = load_controller_config()
     est_cfg = {k.split(".", 1)[1]: v for k, v in cfg.items() if k.startswith("estimator.")}
+    est_cfg.update(estimator_overrides or {})
     overrides = dict(controller_overrides or {})
     if floor_depth_m is not None:
         overrides.setdefault("floor_depth_m", floor_depth_m)

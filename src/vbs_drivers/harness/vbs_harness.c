@@ -61,6 +61,7 @@ static uint32_t adc0_mv = 0;
 static double flow_hz = 0.0;
 static uint64_t pulses_sent = 0;
 static int flow_level = 1;
+static avr_cycle_count_t flow_next = 0;   /* cycle of the pending D2 toggle */
 static uint32_t resets = 0;
 static uint64_t rx_dropped = 0;   /* host->Uno bytes lost (ring full) */
 static uint64_t tx_lost = 0;      /* Uno->host bytes lost (pty full, nobody reading) */
@@ -170,15 +171,24 @@ static avr_cycle_count_t flow_toggle(avr_t *a, avr_cycle_count_t when, void *par
   if (!flow_level) pulses_sent++;
   avr_raise_irq(flow_irq, flow_level);
   avr_cycle_count_t half = (avr_cycle_count_t)(a->frequency / (2.0 * flow_hz) + 0.5);
-  return when + (half ? half : 1);
+  flow_next = when + (half ? half : 1);
+  return flow_next;
 }
 
+/* A new rate keeps the wave's phase: the part of the half period still to run is scaled to
+ * the new rate, so a plant bridge that updates the rate every frame loses no pulses. */
 static void set_flow(double hz) {
+  double old_hz = flow_hz;
   flow_hz = hz < 0 ? 0 : hz;
   avr_cycle_timer_cancel(avr, flow_toggle, NULL);
   if (flow_hz > 0) {
     avr_cycle_count_t half = (avr_cycle_count_t)(avr->frequency / (2.0 * flow_hz) + 0.5);
-    avr_cycle_timer_register(avr, half ? half : 1, flow_toggle, NULL);
+    avr_cycle_count_t wait = half;
+    if (old_hz > 0 && flow_next >= avr->cycle)
+      wait = (avr_cycle_count_t)((flow_next - avr->cycle) * (old_hz / flow_hz) + 0.5);
+    if (!wait) wait = 1;
+    flow_next = avr->cycle + wait;
+    avr_cycle_timer_register(avr, wait, flow_toggle, NULL);
   } else {
     flow_level = 1;
     avr_raise_irq(flow_irq, 1);

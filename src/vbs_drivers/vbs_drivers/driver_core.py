@@ -210,7 +210,7 @@ class DriverCore:
 
     def on_telemetry(self, frame: RawTelemetry) -> TelemetryOutput:
         with self._lock:
-            stamp_ns = int(round(frame.stamp_s * NS_PER_S))
+            stamp_ns = frame.exact_stamp_ns
             pressure, tank = self.converter.convert(frame)
             reading = TankReading(tank.water_mass_kg, pressure.absolute_pa, tank.air_pressure_pa)
             if self._last_frame is not None:   # energy of the interval under the last command

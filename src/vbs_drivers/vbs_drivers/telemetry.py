@@ -50,6 +50,12 @@ class RawTelemetry:
     drain_valve_open: bool
     failsafe_active: bool
     rejected_commands: int
+    stamp_ns: int | None = None  # exact header stamp [ns] (a float of wall-time seconds
+                                 # cannot hold nanoseconds); None: from stamp_s
+
+    @property
+    def exact_stamp_ns(self) -> int:
+        return self.stamp_ns if self.stamp_ns is not None else int(round(self.stamp_s * 1e9))
 
 
 @dataclass(frozen=True)

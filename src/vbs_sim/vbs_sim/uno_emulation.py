@@ -13,7 +13,22 @@ from dataclasses import dataclass
 
 from vbs_sim.plant import ActuatorCommand, Plant
 
-PWM_TOP = 255   # 8-bit fast PWM compare value at 100 % duty
+PWM_TOP = 255   # Timer0 8-bit fast PWM: duty = (OCR + 1) / 256; 0 and 255 are constant
+
+
+def pwm_for_voltage(voltage_v: float, supply_v: float) -> int:
+    """Compare value the firmware writes for a pump voltage (nearest 1/256 duty step)."""
+    if voltage_v <= 0.0:
+        return 0
+    steps = round(voltage_v * (PWM_TOP + 1) / supply_v)
+    return max(0, min(PWM_TOP, steps - 1))
+
+
+def voltage_for_pwm(pwm: int, supply_v: float) -> float:
+    """[V] mean voltage the PWM driver gives the pump for a compare value."""
+    if pwm <= 0:
+        return 0.0
+    return supply_v if pwm >= PWM_TOP else supply_v * (pwm + 1) / (PWM_TOP + 1)
 
 
 @dataclass
@@ -60,7 +75,7 @@ class UnoEmulation:
             self.rejected_commands += 1
             return False
         self.direction = direction if on else 0
-        self.pwm = round(PWM_TOP * voltage_v / self.cfg.pump_supply_v) if on else 0
+        self.pwm = pwm_for_voltage(voltage_v, self.cfg.pump_supply_v) if on else 0
         self._valid_command(t_s)
         return True
 
@@ -85,7 +100,7 @@ class UnoEmulation:
     @property
     def pump_voltage_v(self) -> float:
         """Mean voltage the PWM driver gives the pump."""
-        return self.cfg.pump_supply_v * self.pwm / PWM_TOP if self.direction else 0.0
+        return voltage_for_pwm(self.pwm, self.cfg.pump_supply_v) if self.direction else 0.0
 
     # --- what reaches the driver --------------------------------------------------------
     def sample(self, plant: Plant, _dt_s: float) -> None:

@@ -199,7 +199,8 @@ class DepthControllerNode(Node):
         timeout = g.timeout_s or self.get_parameter("default_timeout_s").value
         if self.goal is not None and not self.goal_future.done():
             self.goal_future.set_result(GoalOutcome(True, False, "preempted by a newer goal"))
-        start_t = self.last_t_s if self.last_t_s is not None else 0.0
+        # no depth sample yet (real time, sensors still starting): the clock starts at the first
+        start_t = self.last_t_s if self.last_t_s is not None else math.nan
         tracker = GoalTracker(g.target_depth_m, tolerance, g.hold_time_s, timeout,
                               start_t, self.estimator.state.depth_m, self.pump_energy_j)
         future = Future()
@@ -223,6 +224,8 @@ class DepthControllerNode(Node):
         tracker, handle = self.goal, self.goal_handle
         if tracker is None or self.goal_future.done():
             return
+        if math.isnan(tracker.start_t_s):
+            tracker.start_t_s = t_s
         outcome = tracker.update(t_s, est.depth_m, self.pump_energy_j)
         if handle.is_cancel_requested:
             outcome = GoalOutcome(True, False, "canceled")

@@ -72,7 +72,7 @@ def raw_from_protocol(t: protocol.Telemetry, stamp_ns: int) -> RawTelemetry:
                         flow_pulses=t.flow_pulses, pump_pwm=t.pump_pwm,
                         pump_direction=t.pump_direction, fill_valve_open=t.fill_valve_open,
                         drain_valve_open=t.drain_valve_open, failsafe_active=t.failsafe_active,
-                        rejected_commands=t.rejected_commands)
+                        rejected_commands=t.rejected_commands, stamp_ns=stamp_ns)
 
 
 class _Stop(Exception):

@@ -26,8 +26,9 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 from rclpy.time import Time
 from sensor_msgs.msg import FluidPressure
 from vbs_sim.profile import ProfileError, load_profile
@@ -83,6 +84,7 @@ class DriverNode(Node):
         self.frame_id = params["frame_id"]
         self.pose_unknown_variance = params["pose_unknown_variance"]
         self.timeout_margin_s = params["calibration.timeout_margin_s"]
+        self._calibration_done: Future | None = None
 
         self.pump_pub = self.create_publisher(PumpCommand, topics.PUMP_COMMAND, QOS_DEPTH)
         self.valve_pub = self.create_publisher(ValveCommand, topics.VALVE_COMMAND, QOS_DEPTH)
@@ -153,11 +155,14 @@ class DriverNode(Node):
             pressure_adc_samples=msg.pressure_adc_samples, flow_pulses=msg.flow_pulses,
             pump_pwm=msg.pump_pwm, pump_direction=msg.pump_direction,
             fill_valve_open=msg.fill_valve_open, drain_valve_open=msg.drain_valve_open,
-            failsafe_active=msg.failsafe_active, rejected_commands=msg.rejected_commands))
+            failsafe_active=msg.failsafe_active, rejected_commands=msg.rejected_commands,
+            stamp_ns=_stamp_ns(msg.header.stamp)))
 
     def _on_frame(self, frame: RawTelemetry) -> None:
         """A telemetry frame from the backend (executor thread or the serial thread)."""
         out = self.core.on_telemetry(frame)
+        if self.core.procedure_done.is_set():
+            self._signal_calibration_done()
         if self.telemetry_pub is not None:
             self.telemetry_pub.publish(self._uno_msg(frame, out.stamp_ns))
         self._publish_estimates(out)
@@ -171,7 +176,9 @@ class DriverNode(Node):
         if not health.connected:   # no telemetry drives diagnostics: report from here
             self._publish_diagnostics(self.get_clock().now().nanoseconds)
 
-    def _on_calibrate(self, request: Calibrate.Request, response: Calibrate.Response):
+    async def _on_calibrate(self, request: Calibrate.Request, response: Calibrate.Response):
+        """Async, so the single-threaded executor keeps delivering the telemetry that the
+        procedure steps on while this waits (sim backend: telemetry comes as callbacks)."""
         response.calibration_file = self.calibration_path
         try:
             proc = self.core.start_calibration(int(request.kind), float(request.known_volume_l),
@@ -181,7 +188,17 @@ class DriverNode(Node):
             return response
         self.get_logger().info(f"calibration {type(proc).__name__} started "
                                f"({proc.expected_duration_s:.1f} s of telemetry time)")
-        self.core.procedure_done.wait(proc.expected_duration_s + self.timeout_margin_s)
+        self._calibration_done = Future()
+        if self.core.procedure_done.is_set():   # finished before the future existed
+            self._signal_calibration_done()
+        timeout = self.create_timer(proc.expected_duration_s + self.timeout_margin_s,
+                                    self._on_calibration_timeout,
+                                    clock=Clock(clock_type=ClockType.STEADY_TIME))
+        try:
+            await self._calibration_done
+        finally:
+            timeout.cancel()
+            self.destroy_timer(timeout)
         try:
             result = self.core.finish_calibration(self.calibration_path)
         except (CalibrationError, OSError) as exc:
@@ -191,6 +208,14 @@ class DriverNode(Node):
         response.values = [float(v) for v in result.values]
         self.get_logger().info(f"calibration: {result.message}")
         return response
+
+    def _on_calibration_timeout(self) -> None:
+        self._signal_calibration_done()
+
+    def _signal_calibration_done(self) -> None:
+        done = self._calibration_done
+        if done is not None and not done.done():
+            done.set_result(True)
 
     # -- outputs ---------------------------------------------------------------------------
     def _send(self, sc: StampedCommand) -> None:
@@ -284,7 +309,7 @@ def main(args=None) -> int:
     rc = 0
     try:
         node = DriverNode()
-        executor = rclpy.executors.SingleThreadedExecutor()
+        executor = SingleThreadedExecutor()   # faster than the multi-threaded one (lockstep)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

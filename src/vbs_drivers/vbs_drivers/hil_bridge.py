@@ -1,0 +1,203 @@
+"""Hardware in the loop without hardware: the plant's Uno stage backed by the compiled
+firmware running in simavr (vbs_drivers.emulator.UnoEmulator).
+
+The plant node (vbs_sim.nodes.plant_node.PlantNode) calls the same methods on this as on
+vbs_sim.uno_emulation.UnoEmulation, but the data path is the real one:
+
+    driver (serial backend) --pty--> firmware in simavr --pins--> EmulatedUno --> Plant
+    Plant --sensor voltage, flow--> EmulatedUno --A0, D2--> firmware --telemetry--> driver
+
+- pins -> plant (`actuator_command`): pump voltage = duty measured on D5 x the firmware's
+  pump supply (protocol.PUMP_SUPPLY_MV); direction from D7 (HIGH fill, LOW drain) while the
+  pump runs; valves from D8 (fill) and D9 (drain); the failsafe flag from the D13 LED.
+- plant -> pins (`sample`): A0 = the transducer output `plant.sensor_voltage_v()` (eq. 8-10
+  happen in the firmware's ADC and the driver), clipped to the ADC's 0..5 V input range; D2
+  = hall pulses at |water flow| x the profile's pulses per litre (the rotor stalls below its
+  minimum flow), the flow averaged over the last frame so that the pulses add up to the
+  volume that moved (the firmware sees it one frame, 1/telemetry_rate_hz, late).
+- Commands do not come on topics in this mode (the driver talks to the firmware over the
+  pty), so `command_pump` / `command_valves` do nothing, and the plant does not publish
+  `uno/telemetry` (`publishes_telemetry = False`): the driver publishes what it receives.
+
+No rclpy here; vbs_drivers.nodes.hil_plant_node adapts it to ROS.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from vbs_sim.plant import ActuatorCommand, Plant
+from vbs_sim.profile import VehicleProfile
+from vbs_sim.sensors import LPM_PER_M3PS, M3_PER_LITRE
+
+from vbs_drivers.emulator import EmulatorError, PinState, UnoEmulator
+from vbs_drivers.protocol import ADC_REFERENCE_MV, PUMP_SUPPLY_MV
+
+MV_PER_V = 1000.0
+MS_PER_S = 1000.0
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """How the plant's quantities map onto the emulated board's pins."""
+
+    pulses_per_m3: float                            # hall sensor pulses per m^3 of water
+    min_flow_m3ps: float = 0.0                      # [m^3/s] rotor stalls below this
+    pump_supply_v: float = PUMP_SUPPLY_MV / MV_PER_V  # [V] battery behind the PWM driver
+    adc_max_v: float = ADC_REFERENCE_MV / MV_PER_V    # [V] top of the A0 input range
+    timing_window_s: float = 10.0                   # [s, wall] window of the sim/wall ratio
+
+    def __post_init__(self):
+        if not self.pulses_per_m3 > 0.0:
+            raise ValueError(f"pulses_per_m3 = {self.pulses_per_m3}: must be > 0 "
+                             "(profile sensor.flow.pulses_per_litre)")
+        if not self.min_flow_m3ps >= 0.0:
+            raise ValueError(f"min_flow_m3ps = {self.min_flow_m3ps}: must be >= 0")
+        if not self.pump_supply_v > 0.0:
+            raise ValueError(f"pump_supply_v = {self.pump_supply_v} V: must be > 0")
+        if not self.timing_window_s > 0.0:
+            raise ValueError(f"timing_window_s = {self.timing_window_s} s: must be > 0")
+
+    @classmethod
+    def from_profile(cls, profile: VehicleProfile, **overrides) -> BridgeConfig:
+        flow = profile.sensor.flow
+        return cls(pulses_per_m3=flow.pulses_per_litre / M3_PER_LITRE,
+                   min_flow_m3ps=flow.min_flow_lpm / LPM_PER_M3PS, **overrides)
+
+
+def actuator_command_from_pins(pins: PinState, pump_supply_v: float) -> ActuatorCommand:
+    """What the board's output pins make the plant's actuators do."""
+    running = pins.pump_duty > 0.0
+    direction = (1 if pins.pump_dir_high else -1) if running else 0
+    return ActuatorCommand(pump_voltage_v=pins.pump_duty * pump_supply_v if running else 0.0,
+                           pump_direction=direction, fill_valve_open=pins.fill_open,
+                           drain_valve_open=pins.drain_open)
+
+
+def flow_pulse_rate_hz(volume_change_m3: float, dt_s: float, config: BridgeConfig) -> float:
+    """[pulses/s] hall sensor rate for the water that moved in dt (either direction)."""
+    if dt_s <= 0.0:
+        return 0.0
+    flow_m3ps = abs(volume_change_m3) / dt_s
+    if flow_m3ps < config.min_flow_m3ps:
+        return 0.0                                   # rotor stalled below its threshold
+    return flow_m3ps * config.pulses_per_m3
+
+
+def adc_input_v(sensor_v: float, config: BridgeConfig) -> float:
+    """[V] what reaches A0: the transducer output within the ADC's input range."""
+    return min(max(sensor_v, 0.0), config.adc_max_v)
+
+
+class RealTimeMonitor:
+    """Does the emulator keep wall time? Pairs of (wall, simulated) seconds give the overall
+    sim/wall ratio, the ratio over the last `window_s` and the worst such window ratio."""
+
+    def __init__(self, window_s: float):
+        self.window_s = window_s
+        self._first: tuple[float, float] | None = None
+        self._last: tuple[float, float] | None = None
+        self._window: deque[tuple[float, float]] = deque()
+        self.min_window_ratio = math.nan
+
+    def add(self, wall_s: float, sim_s: float) -> None:
+        if self._first is None:
+            self._first = (wall_s, sim_s)
+        self._last = (wall_s, sim_s)
+        self._window.append((wall_s, sim_s))
+        while len(self._window) > 2 and wall_s - self._window[1][0] >= self.window_s:
+            self._window.popleft()
+        w0, s0 = self._window[0]
+        if wall_s - w0 >= self.window_s:
+            ratio = (sim_s - s0) / (wall_s - w0)
+            if not ratio >= self.min_window_ratio:    # also replaces the initial NaN
+                self.min_window_ratio = ratio
+
+    @staticmethod
+    def _ratio(a: tuple[float, float] | None, b: tuple[float, float] | None) -> float:
+        if a is None or b is None or b[0] <= a[0]:
+            return math.nan
+        return (b[1] - a[1]) / (b[0] - a[0])
+
+    @property
+    def ratio(self) -> float:
+        """Simulated seconds per wall second since the first sample (1 = real time)."""
+        return self._ratio(self._first, self._last)
+
+    @property
+    def window_ratio(self) -> float:
+        return self._ratio(self._window[0] if self._window else None, self._last)
+
+    @property
+    def wall_s(self) -> float:
+        return self._last[0] - self._first[0] if self._first and self._last else 0.0
+
+
+class EmulatedUno:
+    """The plant's Uno stage on a running UnoEmulator (same methods as UnoEmulation)."""
+
+    publishes_telemetry = False   # the driver gets the firmware's telemetry over serial
+    # the count of refused commands lives in the firmware (its telemetry, read by the
+    # driver); the pins do not show it
+    rejected_commands = -1
+
+    def __init__(self, emulator: UnoEmulator, config: BridgeConfig, wall_clock):
+        if emulator.proc is None:
+            raise EmulatorError("EmulatedUno needs a started UnoEmulator")
+        self.emulator = emulator
+        self.cfg = config
+        self._wall = wall_clock            # () -> [s] monotonic wall time
+        self.timing = RealTimeMonitor(config.timing_window_s)
+        self._last_volume_m3: float | None = None
+        self.flow_rate_hz = 0.0
+        self.adc0_v = 0.0
+        self.pins: PinState | None = None
+        self.booted = False
+
+    def boot(self) -> None:
+        """Release the firmware (the harness starts paused); time it from here on."""
+        self.emulator.run()
+        self.booted = True
+
+    # --- commands: not on topics in HIL (the driver writes to the firmware's UART) ---------
+    def command_pump(self, direction: int, voltage_v: float, t_s: float) -> bool:
+        return False
+
+    def command_valves(self, fill_open: bool, drain_open: bool, t_s: float) -> bool:
+        return False
+
+    # --- pins -> plant -----------------------------------------------------------------------
+    def _pins(self) -> PinState:
+        state = self.emulator.last_state   # updated by every state line (changes included)
+        return state if state is not None else self.emulator.pin_state()
+
+    def actuator_command(self, t_s: float) -> ActuatorCommand:
+        self.pins = self._pins()
+        return actuator_command_from_pins(self.pins, self.cfg.pump_supply_v)
+
+    @property
+    def failsafe_active(self) -> bool:
+        pins = self.pins or self.emulator.last_state
+        return bool(pins and pins.led)
+
+    # --- plant -> pins -----------------------------------------------------------------------
+    def sample(self, plant: Plant, dt_s: float) -> None:
+        """Put the frame's transducer voltage on A0 and its water flow on D2; read the pins
+        back (a fresh state line) and time the emulator against the wall clock."""
+        self.adc0_v = adc_input_v(plant.sensor_voltage_v(), self.cfg)
+        self.emulator.set_adc0_voltage(self.adc0_v)
+        volume = plant.state.water_volume_m3
+        change = 0.0 if self._last_volume_m3 is None else volume - self._last_volume_m3
+        self._last_volume_m3 = volume
+        rate = flow_pulse_rate_hz(change, dt_s, self.cfg)
+        if rate != self.flow_rate_hz:
+            self.emulator.set_flow_rate_hz(rate)
+            self.flow_rate_hz = rate
+        self.pins = self.emulator.pin_state()
+        if self.booted:
+            self.timing.add(self._wall(), self.pins.t_ms / MS_PER_S)
+
+    def telemetry_fields(self, plant: Plant) -> dict:
+        raise RuntimeError("EmulatedUno: the firmware sends the telemetry over its serial "
+                           "port (publishes_telemetry is False); the plant must not publish it")

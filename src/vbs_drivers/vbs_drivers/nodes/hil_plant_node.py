@@ -1,0 +1,209 @@
+"""Hardware-in-the-loop plant node: vbs_sim's plant with the compiled Uno firmware (simavr)
+between it and the driver, instead of the plant's emulated Uno.
+
+    python -m vbs_bringup.launcher --backend hil --mission hil_short
+
+The launcher starts this as the node named `plant` with `pty_link:=<run dir>/uno.pty` and
+the driver with `backend: serial, port: <run dir>/uno.pty`. This node builds the firmware
+and the harness if needed (make), starts the harness (its pty is the Uno's UART0), links
+`pty_link` to that pty, and steps the plant in real time with vbs_drivers.hil_bridge
+between the plant and the emulated pins. The firmware boots `boot_delay_s` after the
+driver's command publishers appear (a real Uno resets when the host opens its port), so
+the driver sees the ready banner. Same topics as the plant node, except `uno/telemetry`
+(the driver publishes the frames it receives); /diagnostics adds "vbs: uno emulator" with
+the emulator's simulated/wall time ratio.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from std_msgs.msg import Header
+from vbs_sim.nodes.plant_node import PlantNode
+
+from vbs_drivers.emulator import EmulatorError, UnoEmulator
+from vbs_drivers.hil_bridge import BridgeConfig, EmulatedUno
+from vbs_sim import topics
+
+BOOT_POLL_S = 0.05   # [s, wall] how often to look for the driver before booting
+
+
+def _descriptor(description: str, low: float | None = None, high: float | None = None,
+                integer: bool = False) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=description)
+    if integer:
+        d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high))]
+    elif low is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
+    return d
+
+
+class HilPlantNode(PlantNode):
+    emulator: UnoEmulator | None = None
+    pty_link: Path | None = None
+
+    def __init__(self):
+        try:
+            super().__init__()
+        except EmulatorError as exc:
+            self.release_emulator()
+            raise SystemExit(f"hil_plant: {exc}") from None
+        except BaseException:
+            self.release_emulator()
+            raise
+
+    def make_uno(self, profile):
+        p = self.declare_parameter
+        p("pty_link", "", _descriptor(
+            "path of a symlink to create to the emulator's pty (the driver's port); '' = none"))
+        p("emulator_build", True, _descriptor(
+            "run make for the firmware and the harness first (incremental)"))
+        p("emulator_report_ms", 100, _descriptor(
+            "[ms, simulated] periodic pin-state lines of the harness (also sent on change)",
+            0, 10000, integer=True))
+        p("emulator_log", "", _descriptor("file for the harness's stderr; '' = discard"))
+        p("boot_delay_s", 0.5, _descriptor(
+            "[s, wall] boot the firmware this long after the driver's command publishers "
+            "appear; < 0: boot at start", -1.0, 60.0))
+        p("boot_timeout_s", 30.0, _descriptor(
+            "[s, wall] boot anyway if no driver appeared by then", 0.0, 600.0))
+        p("realtime_warn_ratio", 0.9, _descriptor(
+            "emulator simulated/wall time ratio over its window below which diagnostics warn",
+            0.0, 1.0))
+        for name in ("publish_clock", "lockstep", "use_sim_time"):
+            if self.get_parameter(name).value:
+                raise ValueError(
+                    f"{name} = true: hil_plant runs in real time only (the emulated Uno keeps "
+                    "wall time and the driver times its serial link in wall time); set "
+                    "publish_clock, lockstep and use_sim_time false (the launcher's "
+                    "--backend hil does)")
+        v = {name: self.get_parameter(name).value for name in (
+            "pty_link", "emulator_build", "emulator_report_ms", "emulator_log",
+            "boot_delay_s", "boot_timeout_s", "realtime_warn_ratio")}
+        self.hil = v
+        link = Path(v["pty_link"]) if v["pty_link"] else None
+        if link is not None and link.exists() and not link.is_symlink():
+            raise ValueError(f"pty_link = {link}: exists and is not a symlink; refusing to "
+                             "replace it")
+        config = BridgeConfig.from_profile(profile)   # ValueError names the profile key
+
+        self.emulator = UnoEmulator(speed=1.0, report_ms=v["emulator_report_ms"],
+                                    build_first=v["emulator_build"],
+                                    log_path=v["emulator_log"] or None)
+        self.emulator.start()                       # EmulatorError: toolchain, build, start
+        if link is not None:
+            tmp = link.with_name(f".{link.name}.{os.getpid()}")
+            os.symlink(self.emulator.pty_path, tmp)
+            os.replace(tmp, link)                  # atomic: never a missing or half link
+            self.pty_link = link
+        self.uno = EmulatedUno(self.emulator, config, time.monotonic)
+        self.uno.sample(self.plant, 0.0)            # A0 right before the firmware's first read
+
+        self.booted = False
+        self.boot_start = time.monotonic()
+        self.driver_seen_at: float | None = None
+        if v["boot_delay_s"] < 0:
+            self.boot("at start")
+        else:
+            self.boot_timer = self.create_timer(BOOT_POLL_S, self.on_boot_check,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"uno emulator: firmware {self.emulator.elf.name} on {self.emulator.pty_path}"
+            f"{f' (linked from {link})' if link else ''}, real time")
+        return self.uno
+
+    # --- boot, as a real Uno resets when the host opens the port ---------------------------
+    def on_boot_check(self):
+        now = time.monotonic()
+        if self.driver_seen_at is None and (self.count_publishers(topics.PUMP_COMMAND) > 0
+                                            and self.count_publishers(topics.VALVE_COMMAND) > 0):
+            self.driver_seen_at = now
+        if self.driver_seen_at is not None and now - self.driver_seen_at >= self.hil[
+                "boot_delay_s"]:
+            self.boot("driver present")
+        elif now - self.boot_start >= self.hil["boot_timeout_s"]:
+            self.boot(f"no driver after {self.hil['boot_timeout_s']:.0f} s")
+
+    def boot(self, why: str):
+        if self.booted:
+            return
+        self.uno.boot()
+        self.booted = True
+        if getattr(self, "boot_timer", None) is not None:
+            self.boot_timer.cancel()
+        self.get_logger().info(f"uno emulator: firmware booted ({why})")
+
+    # --- diagnostics ----------------------------------------------------------------------
+    def publish_diagnostics(self, header: Header):
+        super().publish_diagnostics(header)
+        timing, pins = self.uno.timing, self.uno.pins
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="vbs: uno emulator",
+                                  hardware_id="simavr atmega328p",
+                                  message="firmware running" if self.booted else "not booted")
+        window = timing.window_ratio
+        if self.booted and window < self.hil["realtime_warn_ratio"]:
+            status.level = DiagnosticStatus.WARN
+            status.message = f"emulator behind wall time (x{window:.3f})"
+        values = [("sim_wall_ratio", f"{timing.ratio:.4f}"),
+                  ("sim_wall_ratio_window", f"{window:.4f}"),
+                  ("sim_wall_ratio_min_window", f"{timing.min_window_ratio:.4f}"),
+                  ("window_s", f"{timing.window_s:g}"), ("wall_s", f"{timing.wall_s:.2f}"),
+                  ("pty", self.emulator.pty_path), ("adc0_v", f"{self.uno.adc0_v:.4f}"),
+                  ("flow_hz", f"{self.uno.flow_rate_hz:.3f}")]
+        if pins is not None:
+            values += [("emulator_t_ms", f"{pins.t_ms:.1f}"), ("pump_duty", f"{pins.pump_duty:.5f}"),
+                       ("resets", pins.resets), ("rx_dropped", pins.rx_dropped),
+                       ("tx_lost", pins.tx_lost), ("pulses_sent", pins.pulses_sent)]
+        status.values = [KeyValue(key=k, value=str(val)) for k, val in values]
+        self.diag_pub.publish(DiagnosticArray(header=header, status=[status]))
+
+    # --- shutdown -------------------------------------------------------------------------
+    def stop(self):
+        super().stop()
+        uno = getattr(self, "uno", None)
+        if uno is not None and self.emulator is not None:
+            t = uno.timing   # printed: after Ctrl-C the ROS context (rosout) is gone
+            print(f"hil_plant: uno emulator kept x{t.ratio:.4f} of wall time over "
+                  f"{t.wall_s:.1f} s (worst {t.window_s:g} s window x{t.min_window_ratio:.4f})",
+                  flush=True)
+        self.release_emulator()
+
+    def release_emulator(self):
+        """Stop the harness and remove the pty link (if it is still ours)."""
+        emulator, self.emulator = self.emulator, None
+        pty = emulator.pty_path if emulator is not None else None
+        if emulator is not None:
+            emulator.stop()
+        link, self.pty_link = self.pty_link, None
+        if link is not None and link.is_symlink() and os.readlink(link) == pty:
+            link.unlink()
+
+
+def main(args=None):
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = HilPlantNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as exc:
+        print(exc, file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

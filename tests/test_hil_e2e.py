@@ -1,0 +1,320 @@
+"""Hardware in the loop without hardware (issue 5): the whole graph with the compiled Uno
+firmware in simavr between the driver (serial backend, over the harness pty) and the plant
+(vbs_drivers.nodes.hil_plant_node), a short mission in real time through the launcher, then
+the recorded MCAP read back with rosbags. Plus the bridge's pin mapping, and the harness
+property the bridge relies on (flow-rate updates every frame lose no pulses)."""
+from __future__ import annotations
+
+import bisect
+import json
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from vbs_bringup.launcher import HIL_PTY_LINK
+from vbs_bringup.mission import load_mission
+from vbs_drivers.driver_params import default_driver_params
+from vbs_drivers.emulator import PinState
+from vbs_drivers.hil_bridge import (
+    BridgeConfig,
+    RealTimeMonitor,
+    actuator_command_from_pins,
+    adc_input_v,
+    flow_pulse_rate_hz,
+)
+from vbs_sim.profile import load_profile
+from vbs_sim.sensors import M3_PER_LITRE, PA_PER_MPA
+
+from vbs_drivers import emulator, protocol
+from vbs_sim import topics
+
+ROOT = Path(__file__).resolve().parents[1]
+NS = topics.DEFAULT_NAMESPACE
+MISSION = "hil_short"
+RUN_TIMEOUT_S = 180.0      # [s, wall] the mission takes ~35 s in real time; generous for load
+PROFILE = load_profile("standalone_vbs")
+SUPPLY_V = protocol.PUMP_SUPPLY_MV / 1000.0
+
+
+def _pins(**kw) -> PinState:
+    base = dict(t_ms=0.0, pwm_ocr=0, pwm_connected=False, pump_duty=0.0, pump_dir_high=False,
+                fill_open=False, drain_open=False, led=False, adc0_mv=0, flow_hz=0.0,
+                pulses_sent=0, resets=0, rx_dropped=0, tx_lost=0)
+    return PinState(**{**base, **kw})
+
+
+# --- the bridge's mapping (no emulator) ------------------------------------------------------
+def test_pump_pins_map_to_voltage_and_direction():
+    duty = (protocol.pump_pwm_for_mv(12000) + 1) / (protocol.PWM_TOP + 1)   # fast PWM duty
+    fill = actuator_command_from_pins(_pins(pump_duty=duty, pump_dir_high=True, fill_open=True),
+                                      SUPPLY_V)
+    assert fill.pump_direction == 1 and fill.fill_valve_open and not fill.drain_valve_open
+    # the firmware's PWM step is 1/256 of the supply: within half a step of 12 V
+    assert fill.pump_voltage_v == pytest.approx(12.0, abs=SUPPLY_V / 256 / 2)
+    drain = actuator_command_from_pins(_pins(pump_duty=duty, drain_open=True), SUPPLY_V)
+    assert drain.pump_direction == -1 and drain.drain_valve_open
+    # direction relay energised but no PWM: the pump is off, whatever D7 says
+    off = actuator_command_from_pins(_pins(pump_dir_high=True), SUPPLY_V)
+    assert (off.pump_direction, off.pump_voltage_v) == (0, 0.0)
+
+
+def test_flow_pulse_rate_from_volume_moved_and_stall():
+    cfg = BridgeConfig.from_profile(PROFILE)
+    ppl = PROFILE.sensor.flow.pulses_per_litre
+    litre_per_s = 4.5 / 60.0                      # the paper's pump at 12 V, 4.5 L/min
+    dt = 0.1
+    volume = litre_per_s * dt * M3_PER_LITRE
+    assert flow_pulse_rate_hz(+volume, dt, cfg) == pytest.approx(litre_per_s * ppl, rel=1e-12)
+    assert flow_pulse_rate_hz(-volume, dt, cfg) == pytest.approx(litre_per_s * ppl, rel=1e-12)
+    stalled = BridgeConfig(pulses_per_m3=cfg.pulses_per_m3, min_flow_m3ps=2 * volume / dt)
+    assert flow_pulse_rate_hz(volume, dt, stalled) == 0.0
+    assert flow_pulse_rate_hz(volume, 0.0, cfg) == 0.0
+
+
+def test_adc_input_clipped_to_the_converter_range():
+    cfg = BridgeConfig.from_profile(PROFILE)
+    assert adc_input_v(-0.2, cfg) == 0.0
+    assert adc_input_v(7.0, cfg) == protocol.ADC_REFERENCE_MV / 1000.0
+    assert adc_input_v(1.234, cfg) == 1.234
+
+
+def test_realtime_monitor_ratio_and_worst_window():
+    mon = RealTimeMonitor(window_s=2.0)
+    for k in range(41):            # 0..4 s wall; sim at full speed, then half speed for 2 s
+        wall = 0.1 * k
+        sim = wall if wall <= 2.0 else 2.0 + 0.5 * (wall - 2.0)
+        mon.add(wall, sim)
+    assert mon.ratio == pytest.approx(3.0 / 4.0)
+    assert mon.window_ratio == pytest.approx(0.5)
+    assert mon.min_window_ratio == pytest.approx(0.5)
+
+
+# --- the real firmware --------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def avr_toolchain() -> tuple[Path, Path]:
+    """The AVR toolchain and libsimavr from the project's own script (skip only if it cannot
+    be installed), then firmware + harness built."""
+    result = subprocess.run([str(ROOT / "scripts" / "setup_avr.sh")], capture_output=True,
+                            text=True, timeout=600)
+    if result.returncode != 0:
+        pytest.skip("AVR toolchain could not be installed by scripts/setup_avr.sh:\n"
+                    f"{(result.stdout + result.stderr)[-1500:]}")
+    return emulator.build()
+
+
+@pytest.mark.firmware
+def test_flow_rate_updated_every_frame_loses_no_pulses(avr_toolchain):
+    """The bridge sets the D2 pulse rate every plant frame (100 ms); the harness must keep the
+    square wave's phase, or rates whose half period is near the frame lose most pulses."""
+    rates_hz = [33.75, 30.0, 5.0, 3.0, 12.5, 0.0, 20.0, 7.0, 4.0, 2.0]
+    with emulator.UnoEmulator(build_first=False) as emu:
+        emu.run()
+        start = emu.pin_state()
+        expected, t_prev, r_prev = 0.0, None, 0.0
+        for rate in rates_hz * 3:
+            emu.set_flow_rate_hz(rate)
+            t = emu.pin_state().t_ms
+            if t_prev is not None:
+                expected += r_prev * (t - t_prev) / 1000.0
+            t_prev, r_prev = t, rate
+            time.sleep(0.1)
+        emu.set_flow_rate_hz(0.0)
+        end = emu.pin_state()
+        expected += r_prev * (end.t_ms - t_prev) / 1000.0
+    sent = end.pulses_sent - start.pulses_sent
+    # each start from 0 Hz may add half a pulse (the wave starts high); 3 starts here, so
+    # within 2 pulses + 2 % (the rates sampled between commands); a phase reset per update
+    # loses ~20 % here
+    assert abs(sent - expected) <= 2 + 0.02 * expected, (sent, expected)
+
+
+@dataclass
+class HilRun:
+    code: int
+    log: str
+    run_dir: Path
+    wall_s: float
+    result: dict
+    series: dict
+
+
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+@pytest.fixture(scope="module")
+def hil_run(avr_toolchain, tmp_path_factory) -> HilRun:
+    from conftest import NodeProcess
+
+    tmp = tmp_path_factory.mktemp("hil")
+    proc = NodeProcess([sys.executable, "-m", "vbs_bringup.launcher", "--backend", "hil",
+                        "--mission", MISSION, "--runs-dir", str(tmp), "--run-name", "hil",
+                        "--no-summary"], tmp / "launch.log")
+    t0 = time.monotonic()
+    try:
+        proc.proc.wait(timeout=RUN_TIMEOUT_S)
+    finally:
+        code = proc.stop()
+    wall_s = time.monotonic() - t0
+    run_dir = tmp / "hil"
+    log = proc.log_path.read_text(errors="replace")   # closed by stop()
+    result_file = run_dir / "mission.json"
+    result = json.loads(result_file.read_text()) if result_file.exists() else {}
+    series: dict[str, list] = {}
+    if (run_dir / "bag").exists():
+        with AnyReader([run_dir / "bag"]) as reader:
+            for conn, _, raw in reader.messages():
+                series.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return HilRun(code, log, run_dir, wall_s, result, series)
+
+
+def _last_status(run: HilRun, name: str) -> dict:
+    found = [s for m in run.series.get(topics.DIAGNOSTICS, []) for s in m.status
+             if s.name == name]
+    assert found, f"no '{name}' status on /diagnostics"
+    return {kv.key: kv.value for kv in found[-1].values}
+
+
+@pytest.mark.ros
+@pytest.mark.firmware
+@pytest.mark.slow
+def test_hil_mission_completes_through_the_firmware(hil_run):
+    assert hil_run.code == 0, hil_run.log[-4000:]
+    legs = hil_run.result["legs"]
+    assert [leg["success"] for leg in legs] == [True] * len(load_mission(MISSION).legs), legs
+    assert "firmware booted" in hil_run.log
+    link = _last_status(hil_run, "vbs_driver: link")
+    assert link["backend"] == "serial" and link["state"] == "streaming"
+    assert link["firmware_version"] == protocol.FIRMWARE_VERSION   # from the ready banner
+    # the driver never sends what the firmware refuses, and no reply went missing
+    assert (link["naks"], link["timeouts"], link["firmware_rejected_commands"]) == ("0", "0", "0")
+    print(f"\nHIL mission: {hil_run.wall_s:.1f} s wall for the launcher run; legs "
+          f"{[round(leg['elapsed_s'], 1) for leg in legs]} s")
+
+
+@pytest.mark.ros
+@pytest.mark.firmware
+@pytest.mark.slow
+def test_plant_ground_truth_reaches_each_goal_within_tolerance(hil_run):
+    mission = load_mission(MISSION)
+    states = hil_run.series[f"{NS}/{topics.PLANT_STATE}"]
+    t = np.array([_stamp_s(m) for m in states])
+    depth = np.array([m.depth_m for m in states])
+    for leg, res in zip(mission.legs, hil_run.result["legs"], strict=True):
+        start, end = res["start_time_s"], res["start_time_s"] + res["elapsed_s"]
+        inside = (t >= start) & (t <= end)
+        assert inside.sum() > 10, f"leg {res['leg']}: no plant state recorded"
+        err = np.abs(depth[inside] - leg.depth_m)
+        # the mission's band (on the driver's estimate) must hold on the true depth too:
+        # reached during the leg, and still there when the controller called it done
+        assert err.min() <= mission.tolerance_m, f"leg {res['leg']}: closest {err.min():.2f} m"
+        assert err[-1] <= mission.tolerance_m, f"leg {res['leg']}: ended {err[-1]:.2f} m off"
+    assert depth.max() >= mission.legs[0].depth_m - mission.tolerance_m
+
+
+@pytest.mark.ros
+@pytest.mark.firmware
+@pytest.mark.slow
+def test_telemetry_topic_carries_the_firmware_frames(hil_run):
+    frames = hil_run.series[f"{NS}/{topics.UNO_TELEMETRY}"]
+    assert len(frames) > 100
+    period_ms = default_driver_params()["serial.telemetry_period_ms"]   # set by the driver
+    seq = np.array([f.seq for f in frames])
+    uno_ms = np.array([f.uno_time_ms for f in frames])
+    assert np.all(np.diff(seq) == 1), "every firmware frame reached the topic once, in order"
+    # millis() of the firmware, one frame per period (1 ms: millis granularity + loop jitter)
+    assert np.all(np.abs(np.diff(uno_ms) - period_ms) <= 1), np.unique(np.diff(uno_ms))
+    assert all(f.pressure_adc_samples == protocol.OVERSAMPLE for f in frames)
+
+    # the ADC counts are what the plant put on A0: eq. 10 inverted (V = V_off + P_gauge/k)
+    # and eq. 9 inverted (counts = V / V_ref x 1023), from the plant's true pressure
+    transducer, adc = PROFILE.sensor.transducer, PROFILE.sensor.adc
+    press = hil_run.series[f"{NS}/{topics.PLANT_PRESSURE}"]
+    t_press = [_stamp_s(m) for m in press]
+    errors = []
+    for f in frames:
+        i = bisect.bisect_right(t_press, _stamp_s(f)) - 1   # latest plant frame before it
+        if i < 0:
+            continue
+        gauge_pa = press[i].fluid_pressure - PROFILE.sea.atmospheric_pressure_pa
+        volts = transducer.offset_v + gauge_pa / PA_PER_MPA / transducer.slope_mpa_per_v
+        errors.append(f.pressure_adc - volts / adc.vref_v * adc.eq9_counts_max)
+    errors = np.array(errors)
+    noise_counts = transducer.noise_std_v / adc.vref_v * adc.eq9_counts_max
+    # analogRead truncates (error in (-1, 0] count), plus the transducer noise (one draw per
+    # frame, 16 identical reads), plus up to a frame of motion (< 0.4 m/s x 0.1 s = 0.2 count)
+    assert abs(errors.mean()) <= 1.0, errors.mean()
+    assert np.abs(errors).max() <= 1.0 + 5 * noise_counts + 0.2, np.abs(errors).max()
+
+    # flow pulses: the firmware counted the water the plant moved (450 pulses/L, eq. of
+    # the hall sensor), within 3 % + 5 pulses (the bridge lags a frame; each start from 0 Hz
+    # may add half a pulse)
+    volume = np.array([m.water_volume_m3 for m in hil_run.series[f"{NS}/{topics.PLANT_TANK}"]])
+    moved_pulses = np.abs(np.diff(volume)).sum() / M3_PER_LITRE * \
+        PROFILE.sensor.flow.pulses_per_litre
+    counted = frames[-1].flow_pulses - frames[0].flow_pulses
+    assert moved_pulses > 100, "the mission moves water"
+    assert abs(counted - moved_pulses) <= 5 + 0.03 * moved_pulses, (counted, moved_pulses)
+
+
+@pytest.mark.ros
+@pytest.mark.firmware
+@pytest.mark.slow
+def test_pump_commands_within_limits_at_driver_and_firmware(hil_run):
+    pump = PROFILE.pump
+    cmds = hil_run.series[f"{NS}/{topics.PUMP_COMMAND}"]
+    assert any(c.direction == 1 for c in cmds) and any(c.direction == -1 for c in cmds)
+    for c in cmds:
+        assert c.direction in (-1, 0, 1)
+        if c.direction != 0:
+            assert pump.min_voltage_v <= c.voltage_v <= pump.max_voltage_v, c
+    pwm_low = protocol.pump_pwm_for_mv(round(pump.min_voltage_v * 1000))
+    pwm_high = protocol.pump_pwm_for_mv(round(pump.max_voltage_v * 1000))
+    frames = hil_run.series[f"{NS}/{topics.UNO_TELEMETRY}"]
+    running = [f for f in frames if f.pump_direction != 0]
+    assert running, "the firmware ran the pump"
+    assert all(pwm_low <= f.pump_pwm <= pwm_high for f in running)
+    assert all(f.pump_pwm == 0 for f in frames if f.pump_direction == 0)
+    assert not any(f.fill_valve_open and f.drain_valve_open for f in frames)
+
+
+@pytest.mark.ros
+@pytest.mark.firmware
+@pytest.mark.slow
+def test_emulator_keeps_wall_time_with_the_graph_running(hil_run):
+    emu = _last_status(hil_run, "vbs: uno emulator")
+    ratio, worst = float(emu["sim_wall_ratio"]), float(emu["sim_wall_ratio_min_window"])
+    # independent of the harness: the firmware's millis() against the driver's wall stamps
+    frames = hil_run.series[f"{NS}/{topics.UNO_TELEMETRY}"]
+    firmware_ratio = ((frames[-1].uno_time_ms - frames[0].uno_time_ms) / 1000.0
+                      / (_stamp_s(frames[-1]) - _stamp_s(frames[0])))
+    print(f"\nemulator sim/wall: x{ratio:.4f} over {float(emu['wall_s']):.1f} s (worst "
+          f"{emu['window_s']} s window x{worst:.4f}); firmware millis/wall x{firmware_ratio:.4f}")
+    # 5 % behind would stretch the firmware's watchdog and telemetry period by as much
+    assert 0.95 <= ratio <= 1.05 and 0.95 <= firmware_ratio <= 1.05
+    assert worst >= 0.9
+    assert emu["rx_dropped"] == "0" and emu["tx_lost"] == "0"
+
+
+@pytest.mark.ros
+@pytest.mark.firmware
+@pytest.mark.slow
+def test_pty_link_removed_after_the_run(hil_run):
+    link = hil_run.run_dir / HIL_PTY_LINK
+    assert not link.is_symlink() and not link.exists()
+
+
+@pytest.mark.ros
+@pytest.mark.firmware
+def test_hil_plant_refuses_lockstep(avr_toolchain, start_python, tmp_path):
+    node = start_python("-m", "vbs_drivers.nodes.hil_plant_node", "--ros-args",
+                        "-p", "publish_clock:=true", "-p", "lockstep:=true",
+                        "-p", f"pty_link:={tmp_path / 'uno.pty'}", name="hil_plant")
+    assert node.proc.wait(timeout=30) == 2, node.output()[-2000:]
+    assert "real time only" in node.output() and "publish_clock" in node.output()
+    assert not (tmp_path / "uno.pty").exists(), "no emulator started, no link left"

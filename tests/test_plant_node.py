@@ -1,0 +1,121 @@
+"""The plant node and the Uno stage it emulates for the sim backend (issue 4)."""
+import sys
+import time
+
+import pytest
+from rosgraph_msgs.msg import Clock
+
+from vbs_drivers import protocol
+from vbs_interfaces.msg import PumpCommand, UnoTelemetry, ValveCommand
+from vbs_sim import topics
+from vbs_sim.plant import Plant
+from vbs_sim.profile import load_profile
+from vbs_sim.uno_emulation import UnoConfig, UnoEmulation, pwm_for_voltage, voltage_for_pwm
+
+PLANT = "vbs_sim.nodes.plant_node"
+
+
+def test_emulated_uno_matches_the_firmware_definition():
+    """One truth: the sim backend's Uno uses the firmware's numbers (protocol.py)."""
+    cfg = UnoConfig()
+    assert cfg.oversample == protocol.OVERSAMPLE
+    assert cfg.pump_supply_v == pytest.approx(protocol.PUMP_SUPPLY_MV / 1000.0)
+    assert cfg.watchdog_s == pytest.approx(protocol.WATCHDOG_MS_DEFAULT / 1000.0)
+    assert cfg.pump_min_v * 1000 == protocol.PUMP_MV_MIN
+    assert cfg.pump_max_v * 1000 == protocol.PUMP_MV_MAX
+    for mv in range(protocol.PUMP_MV_MIN, protocol.PUMP_MV_MAX + 1, 250):
+        pwm = pwm_for_voltage(mv / 1000.0, cfg.pump_supply_v)
+        assert pwm == protocol.pump_pwm_for_mv(mv), mv
+        assert voltage_for_pwm(pwm, cfg.pump_supply_v) == pytest.approx(
+            protocol.pump_voltage_for_pwm(pwm))
+
+
+def test_emulated_uno_refuses_out_of_range_pump_and_fails_safe_when_silent():
+    uno = UnoEmulation(UnoConfig())
+    assert uno.command_pump(+1, 12.0, 0.0)
+    assert not uno.command_pump(+1, 20.0, 0.1) and not uno.command_pump(+1, 5.0, 0.1)
+    assert not uno.command_pump(3, 12.0, 0.1)
+    assert uno.rejected_commands == 3
+    assert uno.actuator_command(0.5).pump_direction == +1, "the valid command still holds"
+    cmd = uno.actuator_command(0.1 + UnoConfig().watchdog_s + 0.01)
+    assert uno.failsafe_active
+    assert (cmd.pump_direction, cmd.fill_valve_open, cmd.drain_valve_open) == (0, False, True)
+    uno.command_valves(True, False, 3.0)
+    assert not uno.failsafe_active, "a valid command clears the failsafe"
+
+
+def test_oversampled_reading_at_the_surface_is_the_offset_voltage():
+    """The ATmega328P ADC truncates: counts = floor(1024 V / 5 V); with noise dithering the
+    mean of 16 samples is 1024 V / 5 - 0.5 (0.5 V offset at zero gauge pressure -> 101.9)."""
+    plant = Plant(load_profile("standalone_vbs"), seed=1)
+    uno = UnoEmulation(UnoConfig())
+    p_gauge = plant.state.sea_pressure_pa - 101325.0
+    expected = (0.5 + p_gauge / 0.4e6) * 1024 / 5.0 - 0.5
+    means = []
+    for _ in range(20):
+        uno.sample(plant, 0.1)
+        means.append(uno.adc_mean)
+    # std of one 16-sample mean ~0.18 count (0.41 count noise + quantisation); 20 means
+    # average to within 0.15 count (> 3 sigma)
+    assert sum(means) / len(means) == pytest.approx(expected, abs=0.15)
+
+
+@pytest.mark.ros
+def test_invalid_parameter_stops_the_node_naming_it(start_python):
+    node = start_python("-m", PLANT, "--ros-args", "-p", "telemetry_rate_hz:=500.0")
+    assert node.proc.wait(timeout=30) != 0
+    assert "telemetry_rate_hz" in node.output()
+
+
+@pytest.mark.ros
+def test_sim_time_clock_and_telemetry_agree(ros, start_python):
+    clock = ros.collect(Clock, topics.CLOCK)
+    telemetry = ros.collect(UnoTelemetry, f"/t1/{topics.UNO_TELEMETRY}")
+    node = start_python("-m", PLANT, "--ros-args", "-r", "__ns:=/t1", "-p", "publish_clock:=true",
+                        "-p", "real_time_factor:=20.0", "-p", "seed:=3")
+    assert ros.wait_for(lambda: len(telemetry) >= 40, 30), node.output()
+    t_clock = [c.clock.sec + c.clock.nanosec * 1e-9 for c in list(clock)]
+    assert all(b >= a for a, b in zip(t_clock, t_clock[1:]))
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in list(telemetry)]
+    steps = [round(b - a, 9) for a, b in zip(stamps, stamps[1:])]
+    assert set(steps) == {0.1}, "one frame per 0.1 s of simulated time, no drift"
+    assert all(m.pressure_adc_samples == protocol.OVERSAMPLE for m in telemetry)
+    # no driver: the emulated firmware watchdog takes over after 2 s of simulated time
+    late = [m for m in list(telemetry) if m.uno_time_ms > 2500]
+    assert late and all(m.failsafe_active and m.drain_valve_open for m in late)
+
+
+@pytest.mark.ros
+def test_lockstep_plant_waits_for_the_answer_to_each_frame(ros, start_python):
+    """Each telemetry frame stamped t is answered by pump+valve commands stamped t; the
+    plant must not step before. Here the test answers only every other frame promptly."""
+    ns = "/t2"
+    telemetry = []
+    pump_pub = ros.node.create_publisher(PumpCommand, f"{ns}/{topics.PUMP_COMMAND}", 10)
+    valve_pub = ros.node.create_publisher(ValveCommand, f"{ns}/{topics.VALVE_COMMAND}", 10)
+
+    def answer(msg):
+        telemetry.append((time.monotonic(), msg))
+        if msg.seq % 2 == 0:
+            pump_pub.publish(PumpCommand(header=msg.header))
+            valve_pub.publish(ValveCommand(header=msg.header))
+
+    ros.node.create_subscription(UnoTelemetry, f"{ns}/{topics.UNO_TELEMETRY}", answer, 10)
+    node = start_python("-m", PLANT, "--ros-args", "-r", f"__ns:={ns}",
+                        "-p", "publish_clock:=true", "-p", "lockstep:=true",
+                        "-p", "lockstep_timeout_s:=0.5")
+    assert ros.wait_for(lambda: len(telemetry) >= 8, 40), node.output()
+    # unanswered (odd) frames are followed by the 0.5 s timeout, answered ones are not
+    gaps = [(b[0] - a[0], a[1].seq) for a, b in zip(telemetry, telemetry[1:])]
+    slow = [g for g, seq in gaps if seq % 2 == 1]
+    fast = [g for g, seq in gaps if seq % 2 == 0]
+    assert min(slow) >= 0.45, gaps
+    assert max(fast) < 0.45, gaps
+
+
+def test_plant_node_module_has_no_physics_of_its_own():
+    """The node adapts vbs_sim.plant.Plant; no heave/tank formula in the node."""
+    source = (sys.modules.get(PLANT) or __import__(PLANT, fromlist=["x"])).__file__
+    text = open(source).read()
+    for symbol in ("drag_coefficient", "displaced_volume", "9.81", "1025"):
+        assert symbol not in text
