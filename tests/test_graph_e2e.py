@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
-
 from vbs_bringup.mission import load_mission
-from vbs_sim import topics
 from vbs_sim.profile import load_profile
+
+from vbs_sim import topics
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

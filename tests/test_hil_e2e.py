@@ -28,7 +28,7 @@ from vbs_drivers.hil_bridge import (
     flow_pulse_rate_hz,
 )
 from vbs_sim.profile import load_profile
-from vbs_sim.sensors import M3_PER_LITRE, PA_PER_MPA
+from vbs_sim.sensors import M3_PER_LITRE, PA_PER_MPA, depth_per_count_m
 
 from vbs_drivers import emulator, protocol
 from vbs_sim import topics
@@ -205,15 +205,24 @@ def test_plant_ground_truth_reaches_each_goal_within_tolerance(hil_run):
     states = hil_run.series[f"{NS}/{topics.PLANT_STATE}"]
     t = np.array([_stamp_s(m) for m in states])
     depth = np.array([m.depth_m for m in states])
+    # The controller holds its band on the driver's estimate; the true depth differs by the
+    # measurement: analogRead truncates (up to 1 count, eq. 8) and a count of noise and lag
+    adc = PROFILE.sensor.adc
+    depth_per_count = depth_per_count_m(adc.vref_v, adc.eq9_counts_max,   # eq. 9-11: 0.19 m
+                                        PROFILE.sensor.transducer.slope_mpa_per_v,
+                                        PROFILE.sea.density_kgpm3, PROFILE.sea.gravity_mps2)
+    hold_allowance_m = mission.tolerance_m + 2 * depth_per_count
     for leg, res in zip(mission.legs, hil_run.result["legs"], strict=True):
         start, end = res["start_time_s"], res["start_time_s"] + res["elapsed_s"]
         inside = (t >= start) & (t <= end)
         assert inside.sum() > 10, f"leg {res['leg']}: no plant state recorded"
         err = np.abs(depth[inside] - leg.depth_m)
-        # the mission's band (on the driver's estimate) must hold on the true depth too:
-        # reached during the leg, and still there when the controller called it done
         assert err.min() <= mission.tolerance_m, f"leg {res['leg']}: closest {err.min():.2f} m"
-        assert err[-1] <= mission.tolerance_m, f"leg {res['leg']}: ended {err[-1]:.2f} m off"
+        held = (t >= end - leg.hold_s) & (t <= end)
+        if leg.hold_s > 0:
+            mean_err = abs(depth[held].mean() - leg.depth_m)
+            assert mean_err <= hold_allowance_m, f"leg {res['leg']}: held {mean_err:.2f} m off"
+    assert abs(depth[-1] - mission.legs[-1].depth_m) <= mission.tolerance_m, depth[-1]
     assert depth.max() >= mission.legs[0].depth_m - mission.tolerance_m
 
 

@@ -4,13 +4,13 @@ import time
 
 import pytest
 from rosgraph_msgs.msg import Clock
+from vbs_sim.plant import Plant
+from vbs_sim.profile import load_profile
+from vbs_sim.uno_emulation import UnoConfig, UnoEmulation, pwm_for_voltage, voltage_for_pwm
 
 from vbs_drivers import protocol
 from vbs_interfaces.msg import PumpCommand, UnoTelemetry, ValveCommand
 from vbs_sim import topics
-from vbs_sim.plant import Plant
-from vbs_sim.profile import load_profile
-from vbs_sim.uno_emulation import UnoConfig, UnoEmulation, pwm_for_voltage, voltage_for_pwm
 
 PLANT = "vbs_sim.nodes.plant_node"
 
@@ -75,10 +75,12 @@ def test_sim_time_clock_and_telemetry_agree(ros, start_python):
                         "-p", "real_time_factor:=20.0", "-p", "seed:=3")
     assert ros.wait_for(lambda: len(telemetry) >= 40, 30), node.output()
     t_clock = [c.clock.sec + c.clock.nanosec * 1e-9 for c in list(clock)]
-    assert all(b >= a for a, b in zip(t_clock, t_clock[1:]))
+    assert all(b >= a for a, b in zip(t_clock, t_clock[1:], strict=False))
     stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in list(telemetry)]
-    steps = [round(b - a, 9) for a, b in zip(stamps, stamps[1:])]
-    assert set(steps) == {0.1}, "one frame per 0.1 s of simulated time, no drift"
+    # frames sit on the 0.1 s grid of simulated time (no rounding drift over the run);
+    # a slow test reader may miss frames (keep-last QoS), so gaps are multiples of 0.1 s
+    assert all(abs(t * 10 - round(t * 10)) < 1e-6 for t in stamps), stamps
+    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
     assert all(m.pressure_adc_samples == protocol.OVERSAMPLE for m in telemetry)
     # no driver: the emulated firmware watchdog takes over after 2 s of simulated time
     late = [m for m in list(telemetry) if m.uno_time_ms > 2500]
@@ -106,7 +108,7 @@ def test_lockstep_plant_waits_for_the_answer_to_each_frame(ros, start_python):
                         "-p", "lockstep_timeout_s:=0.5")
     assert ros.wait_for(lambda: len(telemetry) >= 8, 40), node.output()
     # unanswered (odd) frames are followed by the 0.5 s timeout, answered ones are not
-    gaps = [(b[0] - a[0], a[1].seq) for a, b in zip(telemetry, telemetry[1:])]
+    gaps = [(b[0] - a[0], a[1].seq) for a, b in zip(telemetry, telemetry[1:], strict=False)]
     slow = [g for g, seq in gaps if seq % 2 == 1]
     fast = [g for g, seq in gaps if seq % 2 == 0]
     assert min(slow) >= 0.45, gaps

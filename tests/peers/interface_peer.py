@@ -2,6 +2,7 @@
 message type from ``echo_in/<Type>`` to ``echo_out/<Type>``, serves SetMode and Calibrate,
 and runs a GoToDepth action server that sends feedback and a result computed from the goal."""
 import sys
+import time
 
 import rclpy
 from rclpy.action import ActionServer
@@ -45,6 +46,7 @@ class InterfacePeer(Node):
 
     def _on_goal(self, goal_handle):
         target = goal_handle.request.target_depth_m
+        time.sleep(0.5)   # let the client's feedback subscription match (volatile topic)
         for i in range(3):
             feedback = GoToDepth.Feedback()
             feedback.current_depth_m = target * (i + 1) / 3.0

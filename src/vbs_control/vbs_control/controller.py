@@ -152,10 +152,11 @@ class DepthController(ABC):
             self.reference.reset(z, w, b)           # anti-windup of the reference itself
             self._reset_strategy()
         ref = self.reference.step(dt, target, bias)
-        if not self._holding and self._arrived(target, ref):
+        if not self._holding and self._arrived(target, ref, z, m_w):
             self._holding, self._hold_target_m = True, target
             self.hold.reset()
         if self._holding:
+            self._hold_target_m = target
             return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max)
         u_raw = self._feedback(dt, estimate, ref, drain_max, fill_max)
         u = min(max(u_raw, -drain_max), fill_max)
@@ -165,10 +166,12 @@ class DepthController(ABC):
         return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated, PHASE_TRANSIT, u_raw)
 
     # -- hold -----------------------------------------------------------------------------
-    def _arrived(self, target: float, ref: ReferencePoint) -> bool:
-        """The reference has (nearly) stopped at the setpoint: hand over to the hold."""
-        return abs(target - ref.depth_m) < self.cfg.hold_band_m and abs(
-            ref.velocity_mps) < 0.05 * self.model.terminal_velocity_mps(1.0)
+    def _arrived(self, target: float, ref: ReferencePoint, z: float, m_w: float) -> bool:
+        """Hand over to the hold when the reference has stopped at the setpoint: within the
+        hold band and slower than what one resolution step stops within it."""
+        w_res = self.hold.stoppable_speed_mps(z, m_w, self.cfg.period_s)
+        return (abs(target - ref.depth_m) < self.cfg.hold.band_m
+                and abs(ref.velocity_mps) < w_res and abs(target - z) < self.cfg.hold_band_m)
 
     def _leave_hold(self, z: float, w: float, b: float) -> None:
         self._holding = False
@@ -180,8 +183,10 @@ class DepthController(ABC):
         m, margin = self.model, self.cfg.tank_margin_kg
         n = m.neutral_water_mass_kg
         b_lim = (m.water_min_kg + margin - n + bias, m.water_max_kg - margin - n + bias)
-        cmd = self.hold.update(dt, z, w, b, m_w, ref.depth_m, ref.velocity_mps,
-                               ref.net_buoyancy_kg, drain_max, fill_max, b_lim)
+        # the hold regulates to the setpoint itself (at rest, neutral): the reference's
+        # nominal model cannot fill below the rated depth and would lead it astray there
+        cmd = self.hold.update(dt, z, w, b, m_w, self._hold_target_m, drain_max, fill_max,
+                               b_lim)
         u = cmd.rate_kg_s
         self._pump_dir = (u > 0.0) - (u < 0.0)
         return ControlOutput(u, ref.depth_m, ref.velocity_mps, False, PHASE_HOLD, u)

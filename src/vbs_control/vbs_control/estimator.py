@@ -41,10 +41,11 @@ class EstimatorConfig:
     initial_water_var_kg2: float = 1.0e-4
     initial_bias_var_kg2: float = 0.25
     surface_depth_m: float = 0.0             # depth at which the body floats [m]
+    surface_zone_m: float = 0.5              # depth readings shallower: no buoyancy learning [m]
 
     def __post_init__(self):
         for name, value in self.__dict__.items():
-            if name == "surface_depth_m":
+            if name in ("surface_depth_m", "surface_zone_m"):
                 continue
             if not value > 0.0:
                 raise ValueError(f"estimator: '{name}' must be > 0, got {value}")
@@ -81,7 +82,7 @@ class DepthEstimator:
     def reset(self, depth_m: float = 0.0, water_mass_kg: float | None = None,
               bias_kg: float = 0.0) -> None:
         m_w = self.model.neutral_water_mass_kg if water_mass_kg is None else water_mass_kg
-        self._water_var0: float | None = None
+        self._water_var_last: float | None = None
         self.x = np.array([depth_m, 0.0, m_w, bias_kg], dtype=float)
         c = self.cfg
         self.P = np.diag([c.initial_depth_var_m2, c.initial_velocity_var_m2ps2,
@@ -136,7 +137,10 @@ class DepthEstimator:
         self.P = F @ self.P @ F.T + Q
 
     # -- measurements -----------------------------------------------------------------
-    def _update_scalar(self, index: int, value: float, variance: float, name: str) -> None:
+    def _update_scalar(self, index: int, value: float, variance: float, name: str,
+                       frozen: tuple[int, ...] = ()) -> None:
+        """Scalar update; the states in ``frozen`` keep their value (gain 0: a suboptimal
+        gain, so the Joseph form keeps P consistent)."""
         if not variance > 0.0:
             raise ValueError(f"estimator: {name} variance must be > 0, got {variance}")
         if not np.isfinite(value):
@@ -145,33 +149,45 @@ class DepthEstimator:
         h[index] = 1.0
         s = float(h @ self.P @ h) + variance
         gain = self.P @ h / s
+        for i in frozen:
+            gain[i] = 0.0
         self.x = self.x + gain * (value - self.x[index])
         i_kh = np.eye(4) - np.outer(gain, h)
         self.P = i_kh @ self.P @ i_kh.T + variance * np.outer(gain, gain)   # Joseph form
 
     def update_depth(self, depth_m: float, variance_m2: float) -> None:
-        """Depth from the pressure sensor (eq. 11) with its variance [m^2]."""
-        self._update_scalar(_Z, depth_m, variance_m2, "depth")
+        """Depth from the pressure sensor (eq. 11) with its variance [m^2].
+
+        Near the surface (estimate or reading shallower than ``surface_zone_m``) the hull may
+        pierce it (eq. 14's V_sub drops) and the reading is clipped at the sensor's zero, so
+        a body that sinks slowly there looks as if it did not move: the buoyancy states are
+        not learned from such readings (else a filling vehicle at the surface teaches the
+        filter a large negative bias)."""
+        shallow = min(depth_m, self.x[_Z]) < self.cfg.surface_depth_m + self.cfg.surface_zone_m
+        self._update_scalar(_Z, depth_m, variance_m2, "depth",
+                            frozen=(_MW, _DELTA) if shallow else ())
 
     def update_water_mass(self, mass_kg: float, variance_kg2: float) -> None:
         """Tank water mass from the flow-sensor count with its variance [kg^2].
 
-        The driver's variance is mostly the uncertainty of the initial tank content: an
-        offset common to every later reading, which in eq. 14 is indistinguishable from the
-        buoyancy bias delta. Treating it as fresh noise at every reading would make the
-        filter ignore the (precise) pulse increments and follow its own rate prediction.
-        So the filter uses only the variance GROWTH since its first reading (the pulse
-        errors), plus the quantisation of the count (one pulse, uniform: p^2 / 12); delta
-        carries the offset (its prior variance covers the initial content's)."""
+        The count's error is a random walk (each pulse adds a little) on top of the initial
+        tank content's uncertainty: an OFFSET of every later reading, which in eq. 14 is
+        indistinguishable from the buoyancy bias. Treating the driver's (absolute) variance
+        as fresh noise at every reading would make the filter ignore the precise pulse
+        increments and follow its own rate prediction instead. So the state m_w follows
+        the count (reading variance: the count's quantisation, one pulse uniform, p^2/12)
+        and the offset lives in delta: the initial uncertainty is in delta's prior, and the
+        growth of the driver's variance since the previous reading is added to delta's
+        variance (the pulses' random walk)."""
         if not variance_kg2 > 0.0:
             raise ValueError(f"estimator: water mass variance must be > 0, got {variance_kg2}")
         if not np.isfinite(mass_kg):
             return
-        if self._water_var0 is None or variance_kg2 < self._water_var0:
-            self._water_var0 = variance_kg2
+        if self._water_var_last is not None and variance_kg2 > self._water_var_last:
+            self.P[_DELTA, _DELTA] += variance_kg2 - self._water_var_last
+        self._water_var_last = variance_kg2
         quant = self.model.flow_pulse_mass_kg ** 2 / 12.0
-        relative = variance_kg2 - self._water_var0 + quant
-        self._update_scalar(_MW, mass_kg, max(relative, _MIN_WATER_VAR_KG2), "water mass")
+        self._update_scalar(_MW, mass_kg, max(quant, _MIN_WATER_VAR_KG2), "water mass")
 
     @property
     def state(self) -> EstimatorState:

@@ -1,28 +1,30 @@
-"""Depth hold: put the tank at the water mass that makes the vehicle neutral, valves closed.
+"""Depth hold: the tank at (almost) the neutral water mass, valves closed, few manoeuvres.
 
 Physics (eq. 14-17): with the valves closed the water mass is constant, and the hull and the
-air-cushion tank are passive: the model has no compressibility (constant V_di, constant
-density), so a closed tank at the neutral water mass holds depth for ever, and a mass error
-dm only makes the vehicle drift with the acceleration g dm / (m + m_a) (drag is quadratic:
-it does not damp a slow drift). Holding is therefore a question of ballast MASS, not of a
-ballast RATE: the regulator computes the net buoyancy that brings the depth error to rest
-and moves the tank to it in a few short pulses, then closes the valves.
+air-cushion tank are passive. The model has no compressibility (constant V_di, constant
+density), so nothing restores depth: a closed tank exactly at the neutral mass would hold
+for ever, and a mass error dm makes the vehicle drift with a = g dm / (m + m_a) (drag is
+quadratic: it barely damps a slow drift). The tank cannot be set exactly: the actuator
+moves water in quanta (vbs_control.model.pulse_quantum_kg: at 60 m one fill pulse passes
+~20 g through the open valve, one drain period ~1.1 g at the pump's 9 V flow) and the flow
+sensor sees it in pulses of ~2.3 g. So a hold is a limit cycle, and what can be chosen is
+its shape. The one with the fewest manoeuvres is the bang-bang "bounce": the vehicle coasts
+between -band and +band, and the buoyancy changes sign once per half cycle, when it is
+moving away from the setpoint; with a resolution r (a = g r / (m + m_a)) the period is
+4 sqrt(2 band / a) and the RMS error about 0.73 band (parabolic arcs).
 
-1. Wanted net buoyancy (a PD on the double integrator z'' = g dB / (m + m_a), eq. 17 at w ~ 0;
-   the estimator's buoyancy bias is the "integral": no integrator to wind up):
-       dB* = dB_r - (m + m_a) / g (omega_h^2 (z - z_r) + 2 zeta omega_h (w - w_r))
-   (z_r, w_r, dB_r) from the reference trajectory, which settles on the setpoint.
-2. Mass error dm = dB* - dB_est [kg] (+ = the tank must take water).
-3. Quantised mass servo: the actuator moves water in quanta q (vbs_control.model
-   pulse_quantum_kg: at 60 m one fill pulse passes ~20 g through the open valve, one drain
-   period ~1.1 g at the pump's 9 V flow) and the flow sensor sees it in pulses of p (~2.3 g).
-   A pulse starts when |dm| > start_fraction q + p (a pulse smaller than that would not
-   reduce the error, or would not be seen), runs while one more period brings the tank
-   closer (accounting for the flow that still passes while the valve closes) and stops.
-4. Bandwidth from the actuator, not from hand tuning: a mass resolution r = max(drain
-   quantum, p) must correspond to a depth error of ``depth_resolution_m``:
-       omega_h = sqrt(g r / ((m + m_a) depth_resolution_m))
-   (a stiffer loop would pulse on sensor noise, a softer one would hold less tightly).
+1. Plan (``planned_buoyancy_kg``): while the vehicle moves AWAY from the setpoint, the net
+   buoyancy must stop it at the band edge: deceleration w^2 / (2 room) (room: distance to
+   the edge), less the drag's help (~k w^2 / 2 over the stop, eq. 13), i.e.
+       dB_new = -sign(w) (m + m_a) / g (w^2 / (2 room) - k w^2 / (2 (m + m_a))).
+   Nothing is done while the present buoyancy already stops it in time, or the change is
+   below the resolution (it is then done later, when it has grown). Outside the band at
+   rest: one resolution step back towards the setpoint. The estimator's buoyancy bias is
+   in dB_est, so this is also the integral action (nothing to wind up).
+2. Manoeuvre: the tank is moved to water_mass + (dB_new - dB_est), a fixed target (noise
+   does not re-plan it mid-way), with the flow that still passes while the valve closes
+   accounted for; a fill at depth that overshoots by most of its ~20 g quantum drains back
+   once. Then the valves stay closed for at least ``dwell_s``.
 """
 from __future__ import annotations
 
@@ -36,16 +38,17 @@ from .model import HeaveModel
 class HoldConfig:
     """Parameters of the hold regulator (units in the names; ranges in controller.yaml)."""
 
-    depth_resolution_m: float = 0.05    # [m] depth error one mass resolution step corrects
-    damping_ratio: float = 1.0          # [-] of the two poles of the hold loop
-    start_fraction: float = 0.5         # [-] a pulse starts beyond this x its quantum (+ p)
+    band_m: float = 0.1                 # [m] turnaround depth error of the limit cycle
+    start_fraction: float = 0.5         # [-] resolution: this x the drain quantum + 1 pulse
+    min_room_fraction: float = 0.5      # [-] stop within at least this x band_m from here
     servo_time_s: float = 1.0           # [s] a mass error is pumped in about this time
+    dwell_s: float = 2.0                # [s] no new manoeuvre this soon after the last one
     exit_error_m: float = 1.0           # [m] back to transit beyond this depth error
 
     def __post_init__(self):
-        checks = (("depth_resolution_m", 1e-3, 5.0), ("damping_ratio", 0.1, 5.0),
-                  ("start_fraction", 0.0, 5.0), ("servo_time_s", 0.01, 60.0),
-                  ("exit_error_m", 0.05, 100.0))
+        checks = (("band_m", 1e-3, 10.0), ("start_fraction", 0.0, 5.0),
+                  ("min_room_fraction", 0.01, 1.0), ("servo_time_s", 0.01, 60.0),
+                  ("dwell_s", 0.0, 600.0), ("exit_error_m", 0.05, 100.0))
         for name, lo, hi in checks:
             v = getattr(self, name)
             if not lo <= v <= hi:
@@ -55,12 +58,12 @@ class HoldConfig:
 @dataclass(frozen=True)
 class HoldCommand:
     rate_kg_s: float              # ballast rate to request now, + fills [kg/s]
-    target_water_mass_kg: float   # water mass the regulator wants in the tank [kg]
-    mass_error_kg: float          # dB* - dB_est [kg]
+    target_water_mass_kg: float   # water mass the manoeuvre aims at (or now, if none) [kg]
+    mass_error_kg: float          # target - water mass now [kg]
 
 
 class HoldRegulator:
-    """Stateful: remembers the direction of the pulse in progress."""
+    """Stateful: the manoeuvre in progress (target mass, direction) and the dwell."""
 
     def __init__(self, model: HeaveModel, config: HoldConfig | None = None):
         self.model = model
@@ -68,52 +71,85 @@ class HoldRegulator:
         self.reset()
 
     def reset(self) -> None:
-        self._dir = 0          # pulse in progress: +1 fill, -1 drain, 0 valves closed
+        self._dir = 0                        # +1 fill, -1 drain, 0 valves closed
+        self._target: float | None = None    # water mass of the manoeuvre in progress [kg]
+        self._reversed = False               # it already changed direction once
+        self._idle_s = math.inf              # time since the last manoeuvre ended [s]
+        self.manoeuvres = 0                  # manoeuvres started (diagnostics)
 
     @property
     def pulsing(self) -> int:
         return self._dir
 
-    def bandwidth_radps(self, depth_m: float, water_mass_kg: float, period_s: float) -> float:
-        """omega_h = sqrt(g r / ((m + m_a) depth_resolution_m)) (module docstring, 4)."""
+    def resolution_kg(self, depth_m: float, water_mass_kg: float, period_s: float) -> float:
+        """Smallest buoyancy change worth a manoeuvre [kg]: start_fraction of the drain
+        quantum (the fine direction: a fill that overshoots drains back) plus one flow-sensor
+        pulse (a smaller change would not even be seen)."""
         m = self.model
-        r = max(m.pulse_quantum_kg(-1, depth_m, water_mass_kg, period_s), m.flow_pulse_mass_kg)
-        return math.sqrt(m.gravity_mps2 * r / (m.inertia_kg * self.cfg.depth_resolution_m))
+        q = m.pulse_quantum_kg(-1, depth_m, water_mass_kg, period_s)
+        return self.cfg.start_fraction * q + m.flow_pulse_mass_kg
+
+    def stoppable_speed_mps(self, depth_m: float, water_mass_kg: float,
+                            period_s: float) -> float:
+        """Speed that one resolution step stops within band_m: sqrt(2 g r band / (m + m_a))."""
+        m = self.model
+        r = self.resolution_kg(depth_m, water_mass_kg, period_s)
+        return math.sqrt(2.0 * m.gravity_mps2 * r * self.cfg.band_m / m.inertia_kg)
+
+    def planned_buoyancy_kg(self, error_m: float, velocity_mps: float, net_buoyancy_kg: float,
+                            resolution_kg: float) -> float | None:
+        """Net buoyancy of the next manoeuvre, or None while none is needed (docstring, 1)."""
+        m, c = self.model, self.cfg
+        g, inertia, k = m.gravity_mps2, m.inertia_kg, m.drag_k_kgpm
+        e, w, band = error_m, velocity_mps, c.band_m
+        a = m.acceleration_mps2(w, net_buoyancy_kg)                          # eq. 17
+        if e * w > 0.0:
+            s = 1.0 if w > 0.0 else -1.0
+            room = max(band - abs(e), c.min_room_fraction * band)
+            a_req = max(w * w / (2.0 * room) - 0.5 * k * w * w / inertia, 0.0)
+            if -s * a >= a_req:
+                return None                       # the present buoyancy stops it in time
+            return -s * inertia * a_req / g
+        w_res = math.sqrt(2.0 * g * resolution_kg / inertia * band)  # speed one step stops
+        if abs(e) > band and e * a >= 0.0 and abs(w) < w_res:
+            return -math.copysign(resolution_kg, e)   # outside, at rest: push back
+        return None
 
     def update(self, dt_s: float, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
-               water_mass_kg: float, ref_depth_m: float, ref_velocity_mps: float,
-               ref_net_buoyancy_kg: float, drain_max_kgps: float, fill_max_kgps: float,
-               b_limits_kg: tuple[float, float]) -> HoldCommand:
+               water_mass_kg: float, target_depth_m: float, drain_max_kgps: float,
+               fill_max_kgps: float, b_limits_kg: tuple[float, float]) -> HoldCommand:
+        """One control period: (rate to request, target mass, mass error)."""
         m, c = self.model, self.cfg
-        g, inertia = m.gravity_mps2, m.inertia_kg
-        omega = self.bandwidth_radps(depth_m, water_mass_kg, dt_s)
-        # 1. wanted net buoyancy: PD on the double integrator (eq. 17 at w ~ 0)
-        b_star = ref_net_buoyancy_kg - inertia / g * (
-            omega * omega * (depth_m - ref_depth_m)
-            + 2.0 * c.damping_ratio * omega * (velocity_mps - ref_velocity_mps))
-        b_star = min(max(b_star, b_limits_kg[0]), b_limits_kg[1])
-        dm = b_star - net_buoyancy_kg                                  # 2. mass error
-        target = water_mass_kg + dm
         limits = {1: fill_max_kgps, -1: drain_max_kgps}
-        # 3. quantised servo
-        if self._dir != 0:
-            d = self._dir
-            committed = m.passive_rate_kgps(d, depth_m, water_mass_kg) * dt_s
-            rate = self._rate(d, d * dm - committed, depth_m, water_mass_kg, limits[d])
-            if limits[d] <= 0.0 or d * dm - committed <= 0.5 * rate * dt_s:
-                self._dir = 0
-        if self._dir == 0:
-            p = m.flow_pulse_mass_kg
-            for d in (1, -1):
-                q = m.pulse_quantum_kg(d, depth_m, water_mass_kg, dt_s)
-                if limits[d] > 0.0 and d * dm > c.start_fraction * q + p:
-                    self._dir = d
-        if self._dir == 0:
-            return HoldCommand(0.0, target, dm)
+        self._idle_s += dt_s
+        if self._target is None and self._idle_s >= c.dwell_s:
+            res = self.resolution_kg(depth_m, water_mass_kg, dt_s)
+            b_new = self.planned_buoyancy_kg(depth_m - target_depth_m, velocity_mps,
+                                             net_buoyancy_kg, res)
+            if b_new is not None:
+                dm = min(max(b_new, b_limits_kg[0]), b_limits_kg[1]) - net_buoyancy_kg
+                d = 1 if dm > 0.0 else -1
+                if limits[d] > 0.0 and abs(dm) >= res:
+                    self._target, self._dir, self._reversed = water_mass_kg + dm, d, False
+                    self.manoeuvres += 1
+        if self._target is None:
+            return HoldCommand(0.0, water_mass_kg, 0.0)
         d = self._dir
+        error = self._target - water_mass_kg
         committed = m.passive_rate_kgps(d, depth_m, water_mass_kg) * dt_s
-        rate = self._rate(d, d * dm - committed, depth_m, water_mass_kg, limits[d])
-        return HoldCommand(d * rate, target, dm)
+        remaining = d * error - committed          # still to move after what is committed
+        rate = self._rate(d, remaining, depth_m, water_mass_kg, limits[d])
+        if limits[d] <= 0.0 or remaining <= 0.5 * rate * dt_s:
+            back = -d
+            quantum = m.pulse_quantum_kg(back, depth_m, water_mass_kg, dt_s)
+            if (not self._reversed and limits[back] > 0.0
+                    and back * error > 0.5 * quantum + m.flow_pulse_mass_kg):
+                self._dir, self._reversed = back, True      # overshot: come back once
+                rate = self._rate(back, back * error, depth_m, water_mass_kg, limits[back])
+                return HoldCommand(back * rate, self._target, error)
+            self._target, self._dir, self._idle_s = None, 0, 0.0
+            return HoldCommand(0.0, water_mass_kg, error)
+        return HoldCommand(d * rate, self._target, error)
 
     def _rate(self, direction: int, remaining_kg: float, depth_m: float, water_mass_kg: float,
               limit_kgps: float) -> float:

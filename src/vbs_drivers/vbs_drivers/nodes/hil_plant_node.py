@@ -100,8 +100,12 @@ class HilPlantNode(PlantNode):
         self.emulator.start()                       # EmulatorError: toolchain, build, start
         if link is not None:
             tmp = link.with_name(f".{link.name}.{os.getpid()}")
-            os.symlink(self.emulator.pty_path, tmp)
-            os.replace(tmp, link)                  # atomic: never a missing or half link
+            try:
+                tmp.unlink(missing_ok=True)
+                os.symlink(self.emulator.pty_path, tmp)
+                os.replace(tmp, link)              # atomic: never a missing or half link
+            except OSError as exc:
+                raise ValueError(f"pty_link = {link}: cannot create the link ({exc})") from None
             self.pty_link = link
         self.uno = EmulatedUno(self.emulator, config, time.monotonic)
         self.uno.sample(self.plant, 0.0)            # A0 right before the firmware's first read
