@@ -41,13 +41,15 @@ class HoldConfig:
     band_m: float = 0.1                 # [m] turnaround depth error of the limit cycle
     start_fraction: float = 0.5         # [-] resolution: this x the drain quantum + 1 pulse
     min_room_fraction: float = 0.5      # [-] stop within at least this x band_m from here
+    return_fraction: float = 0.5        # [-] |dB| of the return leg / the resolution
     servo_time_s: float = 1.0           # [s] a mass error is pumped in about this time
     dwell_s: float = 2.0                # [s] no new manoeuvre this soon after the last one
     exit_error_m: float = 1.0           # [m] back to transit beyond this depth error
 
     def __post_init__(self):
         checks = (("band_m", 1e-3, 10.0), ("start_fraction", 0.0, 5.0),
-                  ("min_room_fraction", 0.01, 1.0), ("servo_time_s", 0.01, 60.0),
+                  ("min_room_fraction", 0.01, 1.0), ("return_fraction", 0.0, 5.0),
+                  ("servo_time_s", 0.01, 60.0),
                   ("dwell_s", 0.0, 600.0), ("exit_error_m", 0.05, 100.0))
         for name, lo, hi in checks:
             v = getattr(self, name)
@@ -110,9 +112,14 @@ class HoldRegulator:
             if -s * a >= a_req:
                 return None                       # the present buoyancy stops it in time
             return -s * inertia * a_req / g
+        # moving towards the setpoint, or at rest
+        b, toward = net_buoyancy_kg, (-1.0 if e > 0.0 else 1.0)
+        r_ret = c.return_fraction * resolution_kg
+        if toward * b > r_ret + resolution_kg:
+            return toward * r_ret                 # returning too fast: slow it (damping)
         w_res = math.sqrt(2.0 * g * resolution_kg / inertia * band)  # speed one step stops
-        if abs(e) > band and e * a >= 0.0 and abs(w) < w_res:
-            return -math.copysign(resolution_kg, e)   # outside, at rest: push back
+        if abs(e) > band and toward * b <= 0.0 and abs(w) < w_res:
+            return toward * resolution_kg         # outside, at rest, not coming back
         return None
 
     def update(self, dt_s: float, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
