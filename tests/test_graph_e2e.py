@@ -140,3 +140,21 @@ def test_two_launchers_side_by_side_share_one_domain(start_process, tmp_path):
     assert all(leg["success"] for leg in result["legs"])
     assert board.alive(), "the board launcher keeps running until stopped"
     assert board.stop() in (0, 130, -2), board.output()[-2000:]
+
+
+def test_live_goal_results_match_the_metrics_computed_from_the_bag(recorded_run):
+    """The controller's GoToDepth results (live, on its estimate, the driver's energy
+    estimate) agree with vbs_control.metrics on the recorded ground truth (issue 7)."""
+    from vbs_bringup.bag.analysis import leg_table, load_run
+
+    _, _, run_dir = recorded_run
+    live = json.loads((run_dir / "mission.json").read_text())["legs"]
+    bag = leg_table(load_run(run_dir / "bag")).to_dict(orient="records")
+    assert [round(b["target_depth_m"], 3) for b in bag] == [leg["target_depth_m"] for leg in live]
+    for b, leg in zip(bag, live, strict=True):
+        # arrival: one telemetry frame (0.1 s) plus the estimator's lag behind the truth
+        assert abs(b["arrival_time_s"] - leg["arrival_time_s"]) <= 1.0, (b, leg)
+        # overshoot: estimate vs truth, depth std ~0.06 m with the 10-bit sensor
+        assert abs(b["overshoot_m"] - leg["overshoot_m"]) <= 0.15, (b, leg)
+        # energy: the driver's pump model estimate vs the plant's; same model, 10 %
+        assert leg["pump_energy_j"] == pytest.approx(b["pump_energy_j"], rel=0.10, abs=20.0)

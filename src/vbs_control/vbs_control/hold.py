@@ -139,6 +139,10 @@ class HoldRegulator:
                 if limits[d] > 0.0 and abs(dm) >= res:
                     self._target, self._dir, self._reversed = water_mass_kg + dm, d, False
                     self.manoeuvres += 1
+                    # a started manoeuvre opens its valve at least once (at depth a fill
+                    # passes more than asked: it drains back)
+                    rate = self._rate(d, abs(dm), depth_m, water_mass_kg, limits[d])
+                    return HoldCommand(d * rate, self._target, dm)
         if self._target is None:
             return HoldCommand(0.0, water_mass_kg, 0.0)
         d = self._dir

@@ -16,16 +16,14 @@ the emulator's simulated/wall time ratio.
 from __future__ import annotations
 
 import os
-import sys
 import time
 from pathlib import Path
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import Header
+from vbs_sim.nodes import plant_node
 from vbs_sim.nodes.plant_node import PlantNode
 
 from vbs_drivers.emulator import EmulatorError, UnoEmulator
@@ -191,22 +189,7 @@ class HilPlantNode(PlantNode):
 
 
 def main(args=None):
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
-    try:
-        node = HilPlantNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SystemExit as exc:
-        print(exc, file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    plant_node.main(args, node_class=HilPlantNode)
 
 
 if __name__ == "__main__":

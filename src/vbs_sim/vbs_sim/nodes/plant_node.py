@@ -257,11 +257,12 @@ class PlantNode(Node):
             self.answered.notify_all()
 
 
-def main(args=None):
+def main(args=None, node_class=PlantNode):
+    """Run the plant (or a subclass of it, e.g. vbs_drivers' HIL plant) until Ctrl-C."""
     rclpy.init(args=args if args is not None else sys.argv)
     node = None
     try:
-        node = PlantNode()
+        node = node_class()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
