@@ -97,8 +97,11 @@ class PlantNode(Node):
         except (ProfileError, ValueError) as exc:
             raise SystemExit(f"plant: invalid parameter: {exc}") from None
 
-        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, 10)
-        self.telemetry_pub = self.create_publisher(UnoTelemetry, topics.UNO_TELEMETRY, 10)
+        # only what this plant really publishes, so other nodes see the true graph
+        if v["publish_clock"]:
+            self.clock_pub = self.create_publisher(Clock, topics.CLOCK, 10)
+        if self.uno.publishes_telemetry:
+            self.telemetry_pub = self.create_publisher(UnoTelemetry, topics.UNO_TELEMETRY, 10)
         self.pressure_pub = self.create_publisher(FluidPressure, topics.PLANT_PRESSURE, 10)
         self.state_pub = self.create_publisher(VehicleState, topics.PLANT_STATE, 10)
         self.tank_pub = self.create_publisher(TankState, topics.PLANT_TANK, 10)
