@@ -156,5 +156,13 @@ def test_live_goal_results_match_the_metrics_computed_from_the_bag(recorded_run)
         assert abs(b["arrival_time_s"] - leg["arrival_time_s"]) <= 1.0, (b, leg)
         # overshoot: estimate vs truth, depth std ~0.06 m with the 10-bit sensor
         assert abs(b["overshoot_m"] - leg["overshoot_m"]) <= 0.15, (b, leg)
-        # energy: the driver's pump model estimate vs the plant's; same model, 10 %
-        assert leg["pump_energy_j"] == pytest.approx(b["pump_energy_j"], rel=0.10, abs=20.0)
+    # energy over each goal's own interval: the driver's estimate (what the controller
+    # reports) vs the plant's ground truth; same pump model, the head from estimates: 5 %
+    _, series = _read_run(run_dir / "bag")
+    state = series[f"{NS}/{topics.PLANT_STATE}"]
+    t = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in state])
+    energy = np.array([m.pump_energy_j for _, m in state])
+    for leg in live:
+        start, end = leg["start_time_s"], leg["start_time_s"] + leg["elapsed_s"]
+        truth = np.interp(end, t, energy) - np.interp(start, t, energy)
+        assert leg["pump_energy_j"] == pytest.approx(truth, rel=0.05, abs=10.0), leg
