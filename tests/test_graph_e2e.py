@@ -152,7 +152,9 @@ def test_live_goal_results_match_the_metrics_computed_from_the_bag(recorded_run)
     bag = leg_table(load_run(run_dir / "bag")).to_dict(orient="records")
     assert [round(b["target_depth_m"], 3) for b in bag] == [leg["target_depth_m"] for leg in live]
     for b, leg in zip(bag, live, strict=True):
-        # arrival: one telemetry frame (0.1 s) plus the estimator's lag behind the truth
+        # arrival: the live tracker uses the estimate, the bag the truth; they differ by
+        # a frame (0.1 s), the estimator's lag and the 10-bit reading's shallow bias
+        # (~0.07 m at 10 m) at the approach speed (~0.1-0.3 m/s): within 1 s
         assert abs(b["arrival_time_s"] - leg["arrival_time_s"]) <= 1.0, (b, leg)
         # overshoot: estimate vs truth, depth std ~0.06 m with the 10-bit sensor
         assert abs(b["overshoot_m"] - leg["overshoot_m"]) <= 0.15, (b, leg)

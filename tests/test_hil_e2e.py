@@ -261,14 +261,18 @@ def test_telemetry_topic_carries_the_firmware_frames(hil_run):
     assert np.abs(errors).max() <= 1.0 + 5 * noise_counts + 0.2, np.abs(errors).max()
 
     # flow pulses: the firmware counted the water the plant moved (450 pulses/L, eq. of
-    # the hall sensor), within 3 % + 5 pulses (the bridge lags a frame; each start from 0 Hz
-    # may add half a pulse)
+    # the hall sensor), within 3 % + 5 pulses (the bridge lags a frame) plus one pulse per
+    # burst of flow (a pulse train that starts from 0 Hz and stops within a pulse period
+    # loses or gains up to one edge; the hold's short valve pulses make many such bursts)
     volume = np.array([m.water_volume_m3 for m in hil_run.series[f"{NS}/{topics.PLANT_TANK}"]])
-    moved_pulses = np.abs(np.diff(volume)).sum() / M3_PER_LITRE * \
-        PROFILE.sensor.flow.pulses_per_litre
+    moved = np.abs(np.diff(volume))
+    moved_pulses = moved.sum() / M3_PER_LITRE * PROFILE.sensor.flow.pulses_per_litre
+    flowing = moved > 1e-9
+    bursts = int(np.count_nonzero(flowing[1:] & ~flowing[:-1]) + flowing[0])
     counted = frames[-1].flow_pulses - frames[0].flow_pulses
     assert moved_pulses > 100, "the mission moves water"
-    assert abs(counted - moved_pulses) <= 5 + 0.03 * moved_pulses, (counted, moved_pulses)
+    assert abs(counted - moved_pulses) <= 5 + 0.03 * moved_pulses + bursts, \
+        (counted, moved_pulses, bursts)
 
 
 @pytest.mark.ros

@@ -11,7 +11,11 @@ same for every strategy:
 - the output stage against valve chatter: the pump cannot run below its 9 V flow, so a
   small |rate| becomes on/off with hysteresis (on above ``on_fraction`` of the 9 V flow,
   off below ``off_fraction``) and a minimum dwell in each state;
-- safe mode: drain at the maximum rate (emergency surface), reference following the estimate.
+- safe mode: drain at the maximum rate (emergency surface), reference following the estimate;
+- the hold (hold.py): once the reference has stopped at the setpoint and the vehicle is
+  close and slow, the ballast is moved in short manoeuvres to the mass that keeps the
+  vehicle in a narrow limit cycle, valves closed in between (phase "hold", still a rate
+  command: the node needs no change); beyond ``hold.exit_error_m`` or too fast, transit.
 Tuning is derived from the model (see reference.loop_bandwidth_radps), not hand-picked.
 """
 from __future__ import annotations
@@ -38,6 +42,8 @@ CONFIG_FILE = "controller.yaml"
 PHASE_TRANSIT = "transit"
 PHASE_HOLD = "hold"
 PHASE_SAFE = "safe"
+# the hold is left above this x the speed it accepts on entry (hysteresis: no flip-flop)
+HOLD_EXIT_SPEED_HYSTERESIS = 1.5
 
 
 @dataclass(frozen=True)
@@ -65,6 +71,7 @@ class ControllerConfig:
     resync_error_m: float = 3.0           # reference re-synced when tracking error exceeds [m]
     hold_band_m: float = 0.5              # phase "hold" when the reference is this close [m]
     tank_margin_kg: float = 0.05          # stay this far from the tank limits [kg]
+    fill_margin_counts: float = 0.0       # no fill request this many depth counts above rated [-]
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     hold: HoldConfig = field(default_factory=HoldConfig)
 
@@ -145,14 +152,17 @@ class DepthController(ABC):
             return ControlOutput(-drain_max, z, w, True, PHASE_SAFE, -drain_max)
         lo, hi = self.setpoint_limits_m()
         target = min(max(setpoint_m, lo), hi)
+        w_max = self.cfg.hold.max_speed_factor * self.hold.stoppable_speed_mps(
+            z, m_w, self.cfg.period_s)
         if self._holding and (abs(z - target) > self.cfg.hold.exit_error_m
+                              or abs(w) > HOLD_EXIT_SPEED_HYSTERESIS * w_max
                               or abs(target - self._hold_target_m) > self.cfg.hold_band_m):
             self._leave_hold(z, w, b)
         if not self._holding and abs(self.reference.z - z) > self.cfg.resync_error_m:
             self.reference.reset(z, w, b)           # anti-windup of the reference itself
             self._reset_strategy()
         ref = self.reference.step(dt, target, bias)
-        if not self._holding and self._arrived(target, ref, z, m_w):
+        if not self._holding and self._arrived(target, ref, z, w, b, m_w):
             self._holding, self._hold_target_m = True, target
             self.hold.reset()
         if self._holding:
@@ -166,12 +176,17 @@ class DepthController(ABC):
         return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated, PHASE_TRANSIT, u_raw)
 
     # -- hold -----------------------------------------------------------------------------
-    def _arrived(self, target: float, ref: ReferencePoint, z: float, m_w: float) -> bool:
-        """Hand over to the hold when the reference has stopped at the setpoint: within the
-        hold band and slower than what one resolution step stops within it."""
+    def _arrived(self, target: float, ref: ReferencePoint, z: float, w: float, b: float,
+                 m_w: float) -> bool:
+        """Hand over to the hold when the reference has stopped at the setpoint and the
+        vehicle is close and slow: within the hold band of it and slower than a few times what
+        one resolution step of the hold stops within its band (hold.max_speed_factor)."""
         w_res = self.hold.stoppable_speed_mps(z, m_w, self.cfg.period_s)
         return (abs(target - ref.depth_m) < self.cfg.hold.band_m
-                and abs(ref.velocity_mps) < w_res and abs(target - z) < self.cfg.hold_band_m)
+                and abs(ref.velocity_mps) < w_res and abs(target - z) < self.cfg.hold_band_m
+                and abs(w) < self.cfg.hold.max_speed_factor * w_res
+                and abs(b) <= self.hold.max_buoyancy_kg(
+                    self.hold.resolution_kg(z, m_w, self.cfg.period_s)))
 
     def _leave_hold(self, z: float, w: float, b: float) -> None:
         self._holding = False
@@ -197,7 +212,7 @@ class DepthController(ABC):
         fill = m.max_rate_kgps(+1, depth_m, water_mass_kg)
         drain = m.max_rate_kgps(-1, depth_m, water_mass_kg)
         if water_mass_kg >= m.water_max_kg - self.cfg.tank_margin_kg or (
-                depth_m >= m.rated_depth_m):
+                depth_m >= m.fill_limit_depth_m(self.cfg.fill_margin_counts)):
             fill = 0.0
         if water_mass_kg <= m.water_min_kg + self.cfg.tank_margin_kg:
             drain = 0.0
@@ -250,7 +265,7 @@ class DepthController(ABC):
 
 
 def build_config(values: dict[str, Any]) -> tuple[ControllerConfig, dict[str, Any]]:
-    """Split flat parameters (``reference.x`` dotted for the reference) into the shared
+    """Split flat parameters (``reference.x`` / ``hold.x`` dotted) into the shared
     ControllerConfig and the strategy's own parameters."""
     sections = {}
     for prefix, cls in (("reference", ReferenceConfig), ("hold", HoldConfig)):
@@ -270,7 +285,8 @@ def make_controller(name: str, profile=None, *, model: HeaveModel | None = None,
     """A controller by name ("cascaded_pid" or "sliding_mode") for a vbs_sim profile.
 
     Parameters: controller.yaml's common section, then its section for ``name``, then the
-    profile's ``controller`` section, then ``overrides`` (flat names; ``reference.*``).
+    profile's ``controller`` section, then ``overrides`` (flat names; ``reference.*``,
+    ``hold.*``).
     ``model`` replaces the profile's model (e.g. a deliberately wrong one).
     """
     from .controllers import STRATEGIES

@@ -12,8 +12,11 @@ Process model (eq. 17-18, nominal parameters of the controller's HeaveModel):
   dw/dt = (g dB - k |w| w) / (m + m_a),   dz/dt = w,   dm_w/dt = rate (commanded or
   measured flow), d(delta)/dt = noise.
 Measurements: depth from the pressure sensor (eq. 8-11, quantised), water mass from the
-flow-sensor count. At the surface the body cannot rise further: the estimate is clamped to
-z >= 0, w >= 0 and the buoyancy states are not learned from depth there.
+flow-sensor count (m_w follows the count; the count's offset is carried by delta, see
+update_water_mass). At the surface the body cannot rise further: the estimate is clamped to
+z >= 0, w >= 0 and, while it floats light, the model's acceleration is zero (known limit: a
+vehicle filling at the surface, whose reading stays at the sensor's zero, teaches delta a
+negative value of ~0.1 kg that the random walk then unlearns).
 """
 from __future__ import annotations
 
@@ -31,21 +34,19 @@ _MIN_WATER_VAR_KG2 = 1.0e-8   # [kg^2] floor of a water-mass reading's variance 
 class EstimatorConfig:
     """Noise levels of the filter (SI; standard deviations unless named var)."""
 
-    accel_noise_mps2: float = 2.0e-3        # unmodelled heave acceleration (white) [m/s^2]
-    drag_error_fraction: float = 0.2        # drag model error: adds this x k w^2 / (m + m_a) [-]
+    accel_noise_mps2: float = 2.0e-4        # unmodelled heave acceleration (white) [m/s^2]
     rate_noise_frac: float = 0.05           # flow-rate error as a fraction of the rate [-]
     rate_noise_kgps: float = 5.0e-4         # flow-rate error floor [kg/s]
-    bias_walk_kg_per_sqrt_s: float = 2.0e-3  # random walk of delta [kg/sqrt(s)]
+    bias_walk_kg_per_sqrt_s: float = 2.0e-4  # random walk of delta [kg/sqrt(s)]
     initial_depth_var_m2: float = 0.05
     initial_velocity_var_m2ps2: float = 1.0e-3
     initial_water_var_kg2: float = 1.0e-4
     initial_bias_var_kg2: float = 0.25
     surface_depth_m: float = 0.0             # depth at which the body floats [m]
-    surface_zone_m: float = 0.5              # depth readings shallower: no buoyancy learning [m]
 
     def __post_init__(self):
         for name, value in self.__dict__.items():
-            if name in ("surface_depth_m", "surface_zone_m"):
+            if name == "surface_depth_m":
                 continue
             if not value > 0.0:
                 raise ValueError(f"estimator: '{name}' must be > 0, got {value}")
@@ -83,6 +84,7 @@ class DepthEstimator:
               bias_kg: float = 0.0) -> None:
         m_w = self.model.neutral_water_mass_kg if water_mass_kg is None else water_mass_kg
         self._water_var_last: float | None = None
+        self._water_last: float | None = None
         self.x = np.array([depth_m, 0.0, m_w, bias_kg], dtype=float)
         c = self.cfg
         self.P = np.diag([c.initial_depth_var_m2, c.initial_velocity_var_m2ps2,
@@ -118,10 +120,7 @@ class DepthEstimator:
         F[_W, _W] = 1.0 + dt_s * dadw
         F[_W, _MW] = F[_W, _DELTA] = dt_s * dadb
         c = self.cfg
-        # unmodelled acceleration: a floor plus the drag model's error, which grows as w^2
-        # (eq. 13: a +-20 % C_D error is 0.2 k w^2 / (m + m_a) of acceleration)
-        sigma_a = c.accel_noise_mps2 + c.drag_error_fraction * k * w * w / inertia
-        q_a = sigma_a**2 * dt_s
+        q_a = c.accel_noise_mps2**2 * dt_s
         # white acceleration noise mapped to (z, w)
         Q = np.zeros((4, 4))
         Q[_Z, _Z] = q_a * dt_s**2 / 3.0
@@ -137,10 +136,7 @@ class DepthEstimator:
         self.P = F @ self.P @ F.T + Q
 
     # -- measurements -----------------------------------------------------------------
-    def _update_scalar(self, index: int, value: float, variance: float, name: str,
-                       frozen: tuple[int, ...] = ()) -> None:
-        """Scalar update; the states in ``frozen`` keep their value (gain 0: a suboptimal
-        gain, so the Joseph form keeps P consistent)."""
+    def _update_scalar(self, index: int, value: float, variance: float, name: str) -> None:
         if not variance > 0.0:
             raise ValueError(f"estimator: {name} variance must be > 0, got {variance}")
         if not np.isfinite(value):
@@ -149,23 +145,13 @@ class DepthEstimator:
         h[index] = 1.0
         s = float(h @ self.P @ h) + variance
         gain = self.P @ h / s
-        for i in frozen:
-            gain[i] = 0.0
         self.x = self.x + gain * (value - self.x[index])
         i_kh = np.eye(4) - np.outer(gain, h)
         self.P = i_kh @ self.P @ i_kh.T + variance * np.outer(gain, gain)   # Joseph form
 
     def update_depth(self, depth_m: float, variance_m2: float) -> None:
-        """Depth from the pressure sensor (eq. 11) with its variance [m^2].
-
-        Near the surface (estimate or reading shallower than ``surface_zone_m``) the hull may
-        pierce it (eq. 14's V_sub drops) and the reading is clipped at the sensor's zero, so
-        a body that sinks slowly there looks as if it did not move: the buoyancy states are
-        not learned from such readings (else a filling vehicle at the surface teaches the
-        filter a large negative bias)."""
-        shallow = min(depth_m, self.x[_Z]) < self.cfg.surface_depth_m + self.cfg.surface_zone_m
-        self._update_scalar(_Z, depth_m, variance_m2, "depth",
-                            frozen=(_MW, _DELTA) if shallow else ())
+        """Depth from the pressure sensor (eq. 11) with its variance [m^2]."""
+        self._update_scalar(_Z, depth_m, variance_m2, "depth")
 
     def update_water_mass(self, mass_kg: float, variance_kg2: float) -> None:
         """Tank water mass from the flow-sensor count with its variance [kg^2].
@@ -183,10 +169,19 @@ class DepthEstimator:
             raise ValueError(f"estimator: water mass variance must be > 0, got {variance_kg2}")
         if not np.isfinite(mass_kg):
             return
+        quant = self.model.flow_pulse_mass_kg ** 2 / 12.0
         if self._water_var_last is not None and variance_kg2 > self._water_var_last:
             self.P[_DELTA, _DELTA] += variance_kg2 - self._water_var_last
-        self._water_var_last = variance_kg2
-        quant = self.model.flow_pulse_mass_kg ** 2 / 12.0
+        if self._water_last is not None and mass_kg != self._water_last:
+            # the count moved: where the true mass sits inside the last pulse is new (the
+            # filter had averaged the old one into delta)
+            self.P[_DELTA, _DELTA] += quant
+        self._water_var_last, self._water_last = variance_kg2, mass_kg
+        # flow the prediction did not know of (water passes while a valve opens and closes
+        # with no pump rate commanded): process noise of m_w sized by the innovation itself
+        innovation = mass_kg - self.x[_MW]
+        if innovation * innovation > quant:
+            self.P[_MW, _MW] += innovation * innovation
         self._update_scalar(_MW, mass_kg, max(quant, _MIN_WATER_VAR_KG2), "water mass")
 
     @property

@@ -33,6 +33,10 @@ from dataclasses import dataclass
 
 from .model import HeaveModel
 
+# periods after a valve closes before the flow count is final: one period of flow while the
+# valve closes (vbs_drivers.sequencer) and one for the count to reach the telemetry
+SETTLE_PERIODS = 2
+
 
 @dataclass(frozen=True)
 class HoldConfig:
@@ -42,15 +46,19 @@ class HoldConfig:
     start_fraction: float = 0.5         # [-] resolution: this x the drain quantum + 1 pulse
     min_room_fraction: float = 0.5      # [-] stop within at least this x band_m from here
     return_fraction: float = 0.5        # [-] |dB| of the return leg / the resolution
+    slow_down_steps: float = 2.0        # [-] slow a return whose |dB| exceeds it by this many steps
     servo_time_s: float = 1.0           # [s] a mass error is pumped in about this time
     dwell_s: float = 2.0                # [s] no new manoeuvre this soon after the last one
     exit_error_m: float = 1.0           # [m] back to transit beyond this depth error
+    max_speed_factor: float = 2.0       # [-] back to transit beyond this x stoppable speed
 
     def __post_init__(self):
         checks = (("band_m", 1e-3, 10.0), ("start_fraction", 0.0, 5.0),
                   ("min_room_fraction", 0.01, 1.0), ("return_fraction", 0.0, 5.0),
+                  ("slow_down_steps", 0.5, 20.0),
                   ("servo_time_s", 0.01, 60.0),
-                  ("dwell_s", 0.0, 600.0), ("exit_error_m", 0.05, 100.0))
+                  ("dwell_s", 0.0, 600.0), ("exit_error_m", 0.05, 100.0),
+                  ("max_speed_factor", 1.0, 20.0))
         for name, lo, hi in checks:
             v = getattr(self, name)
             if not lo <= v <= hi:
@@ -76,6 +84,7 @@ class HoldRegulator:
         self._dir = 0                        # +1 fill, -1 drain, 0 valves closed
         self._target: float | None = None    # water mass of the manoeuvre in progress [kg]
         self._reversed = False               # it already changed direction once
+        self._settle = 0                     # periods left before the count is final
         self._idle_s = math.inf              # time since the last manoeuvre ended [s]
         self.manoeuvres = 0                  # manoeuvres started (diagnostics)
 
@@ -98,6 +107,13 @@ class HoldRegulator:
         r = self.resolution_kg(depth_m, water_mass_kg, period_s)
         return math.sqrt(2.0 * m.gravity_mps2 * r * self.cfg.band_m / m.inertia_kg)
 
+    def max_buoyancy_kg(self, resolution_kg: float) -> float:
+        """Largest |dB| the hold plans [kg]: what stops the fastest vehicle it keeps
+        (``max_speed_factor`` x the stoppable speed) within min_room_fraction x band_m;
+        faster or farther, the transit controller takes over (controller.py)."""
+        c = self.cfg
+        return c.max_speed_factor**2 * resolution_kg / c.min_room_fraction
+
     def planned_buoyancy_kg(self, error_m: float, velocity_mps: float, net_buoyancy_kg: float,
                             resolution_kg: float) -> float | None:
         """Net buoyancy of the next manoeuvre, or None while none is needed (docstring, 1)."""
@@ -111,15 +127,19 @@ class HoldRegulator:
             a_req = max(w * w / (2.0 * room) - 0.5 * k * w * w / inertia, 0.0)
             if -s * a >= a_req:
                 return None                       # the present buoyancy stops it in time
-            return -s * inertia * a_req / g
+            b_stop = -s * min(inertia * a_req / g, self.max_buoyancy_kg(resolution_kg))
+            if abs(b_stop - net_buoyancy_kg) >= resolution_kg or abs(e) <= band:
+                return b_stop
+            # outside the band, creeping away too slowly for a resolution step: see below
         # moving towards the setpoint, or at rest
         b, toward = net_buoyancy_kg, (-1.0 if e > 0.0 else 1.0)
         r_ret = c.return_fraction * resolution_kg
-        if toward * b > r_ret + resolution_kg:
+        if toward * b > r_ret + c.slow_down_steps * resolution_kg:
             return toward * r_ret                 # returning too fast: slow it (damping)
         w_res = math.sqrt(2.0 * g * resolution_kg / inertia * band)  # speed one step stops
-        if abs(e) > band and toward * b <= 0.0 and abs(w) < w_res:
-            return toward * resolution_kg         # outside, at rest, not coming back
+        if abs(e) > band and toward * w < 0.5 * w_res and toward * b < r_ret:
+            # outside the band and not coming back (or creeping): one step towards it
+            return toward * (max(toward * b, 0.0) + resolution_kg)
         return None
 
     def update(self, dt_s: float, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
@@ -147,19 +167,28 @@ class HoldRegulator:
             return HoldCommand(0.0, water_mass_kg, 0.0)
         d = self._dir
         error = self._target - water_mass_kg
+        if d == 0:
+            # settling: the valve has closed; wait until the flow sensor has counted what
+            # passed meanwhile, then come back once if it overshot (a fill at depth passes
+            # most of a ~20 g quantum however little was asked)
+            self._settle -= 1
+            if self._settle > 0:
+                return HoldCommand(0.0, self._target, error)
+            back = 1 if error > 0.0 else -1
+            quantum = m.pulse_quantum_kg(back, depth_m, water_mass_kg, dt_s)
+            if (not self._reversed and limits[back] > 0.0
+                    and back * error > 0.5 * quantum + m.flow_pulse_mass_kg):
+                self._dir, self._reversed = back, True
+                rate = self._rate(back, back * error, depth_m, water_mass_kg, limits[back])
+                return HoldCommand(back * rate, self._target, error)
+            self._target, self._idle_s = None, 0.0
+            return HoldCommand(0.0, water_mass_kg, error)
         committed = m.passive_rate_kgps(d, depth_m, water_mass_kg) * dt_s
         remaining = d * error - committed          # still to move after what is committed
         rate = self._rate(d, remaining, depth_m, water_mass_kg, limits[d])
         if limits[d] <= 0.0 or remaining <= 0.5 * rate * dt_s:
-            back = -d
-            quantum = m.pulse_quantum_kg(back, depth_m, water_mass_kg, dt_s)
-            if (not self._reversed and limits[back] > 0.0
-                    and back * error > 0.5 * quantum + m.flow_pulse_mass_kg):
-                self._dir, self._reversed = back, True      # overshot: come back once
-                rate = self._rate(back, back * error, depth_m, water_mass_kg, limits[back])
-                return HoldCommand(back * rate, self._target, error)
-            self._target, self._dir, self._idle_s = None, 0, 0.0
-            return HoldCommand(0.0, water_mass_kg, error)
+            self._dir, self._settle = 0, SETTLE_PERIODS
+            return HoldCommand(0.0, self._target, error)
         return HoldCommand(d * rate, self._target, error)
 
     def _rate(self, direction: int, remaining_kg: float, depth_m: float, water_mass_kg: float,

@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from vbs_sim.pump import Pump
+from vbs_sim.sensors import PressureTransducer
 from vbs_sim.tank import BallastTank
 from vbs_sim.valves import HydraulicCircuit
 
@@ -40,6 +41,7 @@ class HeaveModel:
     floor_depth_m: float | None = None
     inertia_scale: float = 1.0      # model error of m + m_a (1 = true) [-]
     flow_pulse_mass_kg: float = 0.0  # water mass of one flow-sensor pulse (0 = ideal) [kg]
+    depth_count_m: float = 0.0      # depth of one pressure-ADC count (eq. 9-11; 0 = ideal) [m]
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -74,6 +76,8 @@ class HeaveModel:
             tank=BallastTank.from_params(profile.tank),
             floor_depth_m=profile.sea.floor_depth_m,
             flow_pulse_mass_kg=LITRE_M3 / profile.sensor.flow.pulses_per_litre * rho,
+            depth_count_m=PressureTransducer.from_profile(profile).depth_per_count_m(
+                rho, profile.sea.gravity_mps2),
         )
 
     def scaled(self, *, mass_scale: float = 1.0, drag_scale: float = 1.0) -> HeaveModel:
@@ -117,6 +121,12 @@ class HeaveModel:
         """dB at the empty and full tank limits, with the nominal neutral water mass."""
         n = self.neutral_water_mass_kg
         return self.water_min_kg - n, self.water_max_kg - n
+
+    def fill_limit_depth_m(self, margin_counts: float) -> float:
+        """Deepest depth at which the controller asks for a fill [m]: the driver forbids
+        filling at/below the rated depth as MEASURED (quantised: one ADC count is
+        depth_count_m), so ``margin_counts`` counts shallower a fill is sure to pass."""
+        return self.rated_depth_m - margin_counts * self.depth_count_m
 
     # -- hydraulics ---------------------------------------------------------------------
     def sea_pressure_pa(self, depth_m: float) -> float:

@@ -13,6 +13,7 @@ model may be wrong in mass and drag (scales), and the water may be fresh.
 """
 from __future__ import annotations
 
+import functools
 import math
 import types
 from dataclasses import dataclass
@@ -96,6 +97,17 @@ class DisturbedPlant(Plant):
         return dz, a, q, dm, power
 
 
+@functools.lru_cache(maxsize=64)
+def _bound_time_s(profile_name: str, density_kgpm3: float, start_m: float,
+                  target_m: float) -> float:
+    """Time-optimal move-and-stop time on the true plant (cached: the shooting costs more
+    than a closed-loop run and the bench asks for the same legs again and again)."""
+    from .bounds import min_time_between_depths
+
+    prof = load_profile(profile_name, {"sea.density_kgpm3": density_kgpm3})
+    return min_time_between_depths(HeaveModel.from_profile(prof), start_m, target_m).time_s
+
+
 def _profiles(scn: Scenario, profile_name: str):
     overrides = {}
     if scn.water == "fresh":
@@ -123,11 +135,8 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
         true = load_profile(profile_name, {**({"sea.density_kgpm3": true.sea.density_kgpm3}),
                                            "sea.floor_depth_m": floor_depth_m})
     if duration_s is None:
-        from .bounds import min_time_between_depths
-
-        bound = min_time_between_depths(HeaveModel.from_profile(true), scn.start_depth_m,
-                                        scn.target_depth_m)
-        duration_s = 1.6 * bound.time_s + scn.hold_s
+        duration_s = 1.6 * _bound_time_s(profile_name, true.sea.density_kgpm3,
+                                         scn.start_depth_m, scn.target_depth_m) + scn.hold_s
     model = HeaveModel.from_profile(nominal, mass_scale=scn.mass_scale,
                                     drag_scale=scn.drag_scale)
     cfg = load_controller_config()

@@ -80,7 +80,10 @@ def load_run(path: str | Path, *, namespace: str | None = None, name: str | None
     times = {}
     for topic, df in tables.items():
         if not df.empty:
-            stamped = "stamp_s" in df and bool((df["stamp_s"] > 0).all())
+            # header stamps when the publisher sets them (the first frame of a run in
+            # simulated time is stamped t = 0, so a zero stamp alone does not disqualify);
+            # else the recorder's receive time
+            stamped = "stamp_s" in df and bool((df["stamp_s"] > 0).mean() > 0.9)
             times[topic] = df["stamp_s"] if stamped else df["t_s"]
     t0 = float(min(t.min() for t in times.values())) if times else 0.0
     for topic, t in times.items():

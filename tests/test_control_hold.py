@@ -1,0 +1,130 @@
+"""vbs_control hold regulator and the estimator changes it relies on: quanta of the
+hydraulics against independent formulas, the planned turnaround against the heave equation,
+the hold closed loop on the physics core, the estimator with an offset flow count."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from vbs_control.estimator import DepthEstimator
+from vbs_control.hold import HoldConfig, HoldRegulator
+from vbs_control.model import HeaveModel
+from vbs_control.scenario import Scenario, run_scenario
+from vbs_sim.plant import ActuatorCommand, Plant
+from vbs_sim.profile import load_profile
+from vbs_sim.sensors import PressureTransducer
+
+PERIOD_S = 0.1
+
+
+@pytest.fixture(scope="module")
+def profile():
+    return load_profile("standalone_vbs")
+
+
+@pytest.fixture(scope="module")
+def model(profile):
+    return HeaveModel.from_profile(profile)
+
+
+def test_fill_quantum_at_60m_is_two_periods_of_orifice_flow(model, profile):
+    """At 60 m the open fill valve alone passes Q = C_d A sqrt(2 dp / rho) (sea 7.05 bar vs
+    cushion 1.55 bar): a one-period request keeps it open two periods (open + close). rel 2e-3:
+    the circuit's laminar smoothing (dp / sqrt(dp + 1 kPa)) differs from sqrt(dp) by 0.1 %."""
+    n = model.neutral_water_mass_kg
+    dp = model.sea_pressure_pa(60.0) - model.tank_pressure_pa(n)
+    area = math.pi * profile.valves.orifice_diameter_m**2 / 4.0
+    q = profile.valves.discharge_coefficient * area * math.sqrt(2.0 * dp / 1025.0) * 1025.0
+    assert model.passive_rate_kgps(+1, 60.0, n) == pytest.approx(q, rel=2e-3)
+    assert model.pulse_quantum_kg(+1, 60.0, n, PERIOD_S) == pytest.approx(2 * q * PERIOD_S,
+                                                                          rel=2e-3)
+    assert 0.015 < model.pulse_quantum_kg(+1, 60.0, n, PERIOD_S) < 0.025   # the ~20 g
+
+
+def test_drain_quantum_at_60m_is_one_period_of_the_9v_pump_flow(model, profile):
+    """No passive drain at depth (sea > cushion): one period of the pump at 9 V against
+    dp = p_sea - p_tank, Q = Q_rated 9/12 (1 - dp / 6.8 bar) (pump curve, f = 0)."""
+    n = model.neutral_water_mass_kg
+    dp = model.sea_pressure_pa(60.0) - model.tank_pressure_pa(n)
+    p = profile.pump
+    q = (p.rated_flow_lpm / 60000.0 * p.min_voltage_v / p.nominal_voltage_v
+         * (1.0 - dp / p.shutoff_pressure_pa) * 1025.0)
+    assert model.passive_rate_kgps(-1, 60.0, n) == 0.0
+    assert model.pulse_quantum_kg(-1, 60.0, n, PERIOD_S) == pytest.approx(q * PERIOD_S,
+                                                                          rel=1e-9)
+
+
+def _free_stop_error(model, e, w, b, dt=0.01, t_max=600.0):
+    """Integrate eq. 17 with constant dB from (e, w) until w changes sign: the stop point."""
+    s = math.copysign(1.0, w)
+    t = 0.0
+    while w * s > 0.0 and t < t_max:
+        a = model.acceleration_mps2(w, b)
+        e += w * dt + 0.5 * a * dt * dt
+        w += a * dt
+        t += dt
+    return e
+
+
+def test_planned_turnaround_stops_the_vehicle_at_the_band_edge(model):
+    """Moving away at 1 cm/s, 2 cm from the setpoint, neutral: the plan's buoyancy, held,
+    stops it at band_m (eq. 17 integrated). 10 % of the band: the drag's help is taken as
+    half its initial value over the stop."""
+    hold = HoldRegulator(model, HoldConfig(band_m=0.1))
+    res = hold.resolution_kg(20.0, model.neutral_water_mass_kg, PERIOD_S)
+    b = hold.planned_buoyancy_kg(0.02, 0.01, 0.0, res)
+    assert b is not None and b < 0.0
+    assert _free_stop_error(model, 0.02, 0.01, b) == pytest.approx(0.1, abs=0.01)
+
+
+def test_no_manoeuvre_while_returning_gently_inside_the_band(model):
+    hold = HoldRegulator(model, HoldConfig(band_m=0.1))
+    res = hold.resolution_kg(20.0, model.neutral_water_mass_kg, PERIOD_S)
+    # 5 cm deep, rising at 5 mm/s, 1 g light: coming back, nothing to do
+    assert hold.planned_buoyancy_kg(0.05, -0.005, -0.001, res) is None
+    # moving away but already decelerating enough (5 g light, 2 mm/s): nothing to do
+    assert hold.planned_buoyancy_kg(0.05, 0.002, -0.005, res) is None
+
+
+def test_outside_the_band_at_rest_pushes_back_by_one_resolution_step(model):
+    hold = HoldRegulator(model, HoldConfig(band_m=0.1))
+    res = hold.resolution_kg(20.0, model.neutral_water_mass_kg, PERIOD_S)
+    assert hold.planned_buoyancy_kg(0.3, 0.0, 0.0, res) == pytest.approx(-res)
+    assert hold.planned_buoyancy_kg(-0.3, 0.0, 0.0, res) == pytest.approx(res)
+
+
+def test_hold_at_30m_keeps_depth_with_closed_valves_most_of_the_time():
+    """From rest and neutral at the setpoint (30 m, sea water, 10-bit sensor, flow pulses of
+    2.3 g): the depth stays within 0.3 m (3 x band_m: one flow pulse of mass error drifts
+    ~0.1 m in 20 s before it is seen and corrected) and the valves are closed > 90 % of the
+    time (the hold moves the tank in short manoeuvres, it does not modulate a rate)."""
+    run = run_scenario(Scenario("hold 30", 30.0, 30.0, hold_s=0.0), "cascaded_pid",
+                       duration_s=150.0)
+    err = run.depth_m - 30.0
+    assert np.max(np.abs(err)) < 0.3
+    open_fraction = np.mean((run.fill_valve > 0.5) | (run.drain_valve > 0.5))
+    assert open_fraction < 0.1
+
+
+def _pressure_depth(plant, tr):
+    return tr.counts_to_depth_m(plant.sensor_adc_counts(), 1025.0, 9.81)
+
+
+def test_estimator_puts_a_flow_count_offset_into_the_bias(model, profile):
+    """The count reads 50 g too much (initial content error) at rest and neutral at 20 m:
+    the offset is common to every reading, so it must end in the bias and the net buoyancy
+    estimate stay near 0 (a 50 g error would be a 0.35 m/s terminal velocity). 3 g: about
+    one flow pulse."""
+    plant = Plant(profile, initial_depth_m=20.0, seed=6)
+    est = DepthEstimator(model=model, initial_depth_m=20.0,
+                         initial_water_mass_kg=model.neutral_water_mass_kg + 0.05)
+    tr = PressureTransducer.from_profile(profile)
+    lsb = tr.depth_per_count_m(1025.0, 9.81)
+    for _ in range(900):
+        s = plant.step(PERIOD_S, ActuatorCommand())
+        est.predict(PERIOD_S, 0.0)
+        est.update_depth(_pressure_depth(plant, tr), lsb**2 / 12 + 0.08**2)
+        est.update_water_mass(s.water_mass_kg + 0.05, 2.5e-3)
+    assert abs(est.state.net_buoyancy_kg) < 0.003
+    assert est.state.buoyancy_bias_kg == pytest.approx(-0.05, abs=0.003)
