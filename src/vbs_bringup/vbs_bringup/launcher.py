@@ -32,6 +32,18 @@ COLORS = {"recorder": 35, "plant": 36, "driver": 33, "depth_controller": 32, "mi
 SHUTDOWN_GRACE_S = 8.0   # [s] after SIGINT before SIGKILL
 
 
+def _die_with_parent():
+    """In the child before exec: get SIGTERM if the launcher dies (Linux prctl), so a
+    killed launcher never leaves nodes running."""
+    try:
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
 @dataclass
 class NodeSpec:
     """One process of the graph: the ROS package, its executable and its role."""
@@ -134,7 +146,8 @@ class Launcher:
         for spec in self.specs:
             cmd = spec.command(self.namespace, self.params_file)
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    env=self.env, start_new_session=True)
+                                    env=self.env, start_new_session=True,
+                                    preexec_fn=_die_with_parent)
             self.procs[spec.name] = proc
             t = threading.Thread(target=self._pump_output, args=(spec.name, proc), daemon=True)
             t.start()
@@ -157,32 +170,39 @@ class Launcher:
         with self._print_lock:
             print(f"[launch] {text}", flush=True)
 
+    def install_signal_handlers(self):
+        """Ctrl-C / SIGTERM stop the run; a second one during shutdown kills the nodes at
+        once. The handlers stay for the launcher's life, so no signal can kill it while
+        its nodes still run (they also die with it: see _die_with_parent)."""
+        self._stop_event = threading.Event()
+        self._hurry = False
+
+        def on_signal(signum, _frame):
+            if self._stop_event.is_set():
+                self._hurry = True
+            self.stop_reason = self.stop_reason or signal.Signals(signum).name
+            self._stop_event.set()
+
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, on_signal)
+
     def watch(self, until: str | None) -> int:
         """Block until `until` exits (its code is returned), a required node dies (1) or
         Ctrl-C / SIGTERM (130)."""
-        stop = threading.Event()
-
-        def on_signal(signum, _frame):
-            self.stop_reason = signal.Signals(signum).name
-            stop.set()
-
-        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            while not stop.wait(0.1):
-                for spec in self.specs:
-                    code = self.procs[spec.name].poll()
-                    if code is None:
-                        continue
-                    if spec.name == until:
-                        self.stop_reason = f"{until} finished (exit {code})"
-                        return code
-                    if spec.required:
-                        self.stop_reason = f"{spec.name} died (exit {code})"
-                        return 1
-            return 130
-        finally:
-            for s, handler in old.items():
-                signal.signal(s, handler)
+        while not self._stop_event.wait(0.1):
+            for spec in self.specs:
+                code = self.procs[spec.name].poll()
+                if code is None:
+                    continue
+                if spec.name == until:
+                    self.stop_reason = f"{until} finished (exit {code})"
+                    self._stop_event.set()
+                    return code
+                if spec.required:
+                    self.stop_reason = f"{spec.name} died (exit {code})"
+                    self._stop_event.set()
+                    return 1
+        return 130
 
     def shutdown(self):
         """SIGINT everything but the recorder, then the recorder, so it sees the end."""
@@ -203,9 +223,9 @@ class Launcher:
         deadline = time.monotonic() + SHUTDOWN_GRACE_S
         for name in names:
             proc = self.procs[name]
-            try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
+            while proc.poll() is None and not self._hurry and time.monotonic() < deadline:
+                time.sleep(0.05)
+            if proc.poll() is None:
                 self._say(f"{name} did not stop on SIGINT: killing it")
                 try:
                     os.killpg(proc.pid, signal.SIGKILL)
@@ -274,6 +294,7 @@ def main(argv=None) -> int:
           f"{', '.join(s.name for s in specs)}, ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')})",
           flush=True)
     wall_start = time.monotonic()
+    launcher.install_signal_handlers()
     launcher.start()
     code = launcher.watch(until="mission" if "mission" in names else None)
     launcher.shutdown()
