@@ -264,7 +264,11 @@ def test_telemetry_topic_carries_the_firmware_frames(hil_run):
     # the hall sensor), within 3 % + 5 pulses (the bridge lags a frame) plus one pulse per
     # burst of flow (a pulse train that starts from 0 Hz and stops within a pulse period
     # loses or gains up to one edge; the hold's short valve pulses make many such bursts)
-    volume = np.array([m.water_volume_m3 for m in hil_run.series[f"{NS}/{topics.PLANT_TANK}"]])
+    # only the water moved while the firmware was reporting (the plant runs on for a
+    # moment after the driver has stopped reading the board at shutdown)
+    t_first, t_last = _stamp_s(frames[0]), _stamp_s(frames[-1])
+    volume = np.array([m.water_volume_m3 for m in hil_run.series[f"{NS}/{topics.PLANT_TANK}"]
+                       if t_first <= _stamp_s(m) <= t_last])
     moved = np.abs(np.diff(volume))
     moved_pulses = moved.sum() / M3_PER_LITRE * PROFILE.sensor.flow.pulses_per_litre
     flowing = moved > 1e-9

@@ -71,5 +71,5 @@ def test_action_gives_feedback_and_result_from_second_process(ros, peer):
     assert goal_handle is not None
     assert goal_handle.status == 4  # action_msgs/GoalStatus.STATUS_SUCCEEDED
     assert goal_handle.result.success and goal_handle.result.final_depth_m == 30.0
-    assert ros.wait_for(lambda: len(feedback) >= 3, 5), feedback
+    assert ros.wait_for(lambda: len(feedback) == 3, 5), feedback
     assert [round(f.current_depth_m, 6) for f in feedback] == [10.0, 20.0, 30.0]

@@ -90,29 +90,45 @@ def test_sim_time_clock_and_telemetry_agree(ros, start_python):
 @pytest.mark.ros
 def test_lockstep_plant_waits_for_the_answer_to_each_frame(ros, start_python):
     """Each telemetry frame stamped t is answered by pump+valve commands stamped t; the
-    plant must not step before. Here the test answers only every other frame promptly."""
+    plant steps on as soon as the answer arrives, and not before it or the lockstep
+    timeout. Phase 1: the test answers every frame; phase 2: it answers none."""
     ns = "/t2"
+    timeout_s = 2.0
+    answering = [True]
     telemetry = []
     pump_pub = ros.node.create_publisher(PumpCommand, f"{ns}/{topics.PUMP_COMMAND}", 10)
     valve_pub = ros.node.create_publisher(ValveCommand, f"{ns}/{topics.VALVE_COMMAND}", 10)
 
     def answer(msg):
-        telemetry.append((time.monotonic(), msg))
-        if msg.seq % 2 == 0:
+        telemetry.append(time.monotonic())
+        if answering[0]:
             pump_pub.publish(PumpCommand(header=msg.header))
             valve_pub.publish(ValveCommand(header=msg.header))
 
     ros.node.create_subscription(UnoTelemetry, f"{ns}/{topics.UNO_TELEMETRY}", answer, 10)
     node = start_python("-m", PLANT, "--ros-args", "-r", f"__ns:={ns}",
                         "-p", "publish_clock:=true", "-p", "lockstep:=true",
-                        "-p", "lockstep_timeout_s:=0.5")
-    assert ros.wait_for(lambda: len(telemetry) >= 8, 40), node.output()
-    # unanswered (odd) frames are followed by the 0.5 s timeout, answered ones are not
-    gaps = [(b[0] - a[0], a[1].seq) for a, b in zip(telemetry, telemetry[1:], strict=False)]
-    slow = [g for g, seq in gaps if seq % 2 == 1]
-    fast = [g for g, seq in gaps if seq % 2 == 0]
-    assert min(slow) >= 0.45, gaps
-    assert max(fast) < 0.45, gaps
+                        "-p", f"lockstep_timeout_s:={timeout_s}")
+    assert ros.wait_for(lambda: len(telemetry) >= 5, 60), node.output()
+    # answers published before our writers have matched the plant's readers are lost
+    assert ros.wait_for(lambda: pump_pub.get_subscription_count() > 0
+                        and valve_pub.get_subscription_count() > 0, 30)
+    time.sleep(timeout_s)
+    window_s = 4.0
+    n0 = len(telemetry)
+    time.sleep(window_s)
+    answered_frames = len(telemetry) - n0
+    answering[0] = False
+    time.sleep(timeout_s)               # the frame in flight may still be answered
+    n1 = len(telemetry)
+    time.sleep(window_s)
+    unanswered_frames = len(telemetry) - n1
+    # unanswered: one frame per timeout at most (+1 for the window edges), whatever the load
+    assert unanswered_frames <= window_s / timeout_s + 1, unanswered_frames
+    # answered: the plant steps on the answer, not the timeout: at least 3x the frames a
+    # timeout-paced plant would give (~4 frames/s seen with this test's python executor,
+    # far more between the real nodes)
+    assert answered_frames >= 3 * window_s / timeout_s, answered_frames
 
 
 def test_plant_node_module_has_no_physics_of_its_own():

@@ -53,6 +53,9 @@ class InterfacePeer(Node):
             feedback.depth_error_m = feedback.current_depth_m - target
             feedback.phase = "travel"
             goal_handle.publish_feedback(feedback)
+            time.sleep(0.1)
+        # rclpy's ActionClient drops feedback that arrives after the result: let it land
+        time.sleep(0.5)
         goal_handle.succeed()
         result = GoToDepth.Result()
         result.success = True
