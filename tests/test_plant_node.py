@@ -1,6 +1,6 @@
 """The plant node and the Uno stage it emulates for the sim backend (issue 4)."""
+import re
 import sys
-import time
 
 import pytest
 from rosgraph_msgs.msg import Clock
@@ -9,7 +9,7 @@ from vbs_sim.profile import load_profile
 from vbs_sim.uno_emulation import UnoConfig, UnoEmulation, pwm_for_voltage, voltage_for_pwm
 
 from vbs_drivers import protocol
-from vbs_interfaces.msg import PumpCommand, UnoTelemetry, ValveCommand
+from vbs_interfaces.msg import UnoTelemetry
 from vbs_sim import topics
 
 PLANT = "vbs_sim.nodes.plant_node"
@@ -88,47 +88,24 @@ def test_sim_time_clock_and_telemetry_agree(ros, start_python):
 
 
 @pytest.mark.ros
-def test_lockstep_plant_waits_for_the_answer_to_each_frame(ros, start_python):
+def test_lockstep_plant_waits_for_the_answer_to_each_frame(start_python):
     """Each telemetry frame stamped t is answered by pump+valve commands stamped t; the
     plant steps on as soon as the answer arrives, and not before it or the lockstep
-    timeout. Phase 1: the test answers every frame; phase 2: it answers none."""
-    ns = "/t2"
-    timeout_s = 2.0
-    answering = [True]
-    telemetry = []
-    pump_pub = ros.node.create_publisher(PumpCommand, f"{ns}/{topics.PUMP_COMMAND}", 10)
-    valve_pub = ros.node.create_publisher(ValveCommand, f"{ns}/{topics.VALVE_COMMAND}", 10)
-
-    def answer(msg):
-        telemetry.append(time.monotonic())
-        if answering[0]:
-            pump_pub.publish(PumpCommand(header=msg.header))
-            valve_pub.publish(ValveCommand(header=msg.header))
-
-    ros.node.create_subscription(UnoTelemetry, f"{ns}/{topics.UNO_TELEMETRY}", answer, 10)
-    node = start_python("-m", PLANT, "--ros-args", "-r", f"__ns:={ns}",
-                        "-p", "publish_clock:=true", "-p", "lockstep:=true",
-                        "-p", f"lockstep_timeout_s:={timeout_s}")
-    assert ros.wait_for(lambda: len(telemetry) >= 5, 60), node.output()
-    # answers published before our writers have matched the plant's readers are lost
-    assert ros.wait_for(lambda: pump_pub.get_subscription_count() > 0
-                        and valve_pub.get_subscription_count() > 0, 30)
-    time.sleep(timeout_s)
-    window_s = 4.0
-    n0 = len(telemetry)
-    time.sleep(window_s)
-    answered_frames = len(telemetry) - n0
-    answering[0] = False
-    time.sleep(timeout_s)               # the frame in flight may still be answered
-    n1 = len(telemetry)
-    time.sleep(window_s)
-    unanswered_frames = len(telemetry) - n1
+    timeout. A stand-in driver answers every frame for 4 s, then none for 4 s."""
+    ns, timeout_s, window_s = "/t2", 2.0, 4.0
+    plant = start_python("-m", PLANT, "--ros-args", "-r", f"__ns:={ns}",
+                         "-p", "publish_clock:=true", "-p", "lockstep:=true",
+                         "-p", f"lockstep_timeout_s:={timeout_s}", name="plant")
+    peer = start_python("tests/peers/lockstep_peer.py", ns, str(window_s), str(window_s),
+                        str(timeout_s), name="lockstep_peer")
+    assert peer.proc.wait(timeout=90) == 0, peer.output() + plant.output()
+    answered, unanswered = map(int, re.search(r"answered (\d+) unanswered (\d+)",
+                                              peer.output()).groups())
     # unanswered: one frame per timeout at most (+1 for the window edges), whatever the load
-    assert unanswered_frames <= window_s / timeout_s + 1, unanswered_frames
+    assert unanswered <= window_s / timeout_s + 1, (answered, unanswered)
     # answered: the plant steps on the answer, not the timeout: at least 3x the frames a
-    # timeout-paced plant would give (~4 frames/s seen with this test's python executor,
-    # far more between the real nodes)
-    assert answered_frames >= 3 * window_s / timeout_s, answered_frames
+    # timeout-paced plant would give (hundreds are typical)
+    assert answered >= 3 * window_s / timeout_s, (answered, unanswered)
 
 
 def test_plant_node_module_has_no_physics_of_its_own():
