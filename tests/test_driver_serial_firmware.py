@@ -228,4 +228,7 @@ def test_driver_node_serial_backend_publishes_the_firmware_telemetry(emu, ros, s
         return s.fill_open and s.pwm_ocr > 0
 
     assert ros.wait_for(fill_reaches_pins, 15, period_s=0.1), node.output()
-    assert any(m.direction == 1 and 9.0 <= m.voltage_v <= 14.0 for m in pumps)
+    # the driver writes the serial command before it publishes the topic: the pins can be
+    # seen first, so wait for the message too
+    assert ros.wait_for(lambda: any(m.direction == 1 and 9.0 <= m.voltage_v <= 14.0
+                                    for m in list(pumps)), 5), node.output()
