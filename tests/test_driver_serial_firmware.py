@@ -116,9 +116,12 @@ def test_backend_streams_real_firmware_and_drives_its_pins(emu):
         pwm = pump_pwm_for_mv(12000)
         state = emu.wait_for_state(lambda s: s.fill_open and s.pwm_ocr == pwm, 3.0)
         assert not state.drain_open and state.pump_dir_high
-        # the duty is measured from the pin's edges: wait for a full PWM period of them
-        state = emu.wait_for_state(lambda s: 0.0 < s.pump_duty < 1.0, 3.0)
-        assert state.pump_voltage_v() == pytest.approx(12.0, abs=14.8 / 256 + 0.01)
+        # the duty is measured from the pin's edges: the first report after the start can
+        # cover a partial PWM window, so wait for a report of whole periods (3 s)
+        tol_v = 14.8 / 256 + 0.01
+        state = emu.wait_for_state(lambda s: 0.0 < s.pump_duty < 1.0
+                                   and abs(s.pump_voltage_v() - 12.0) <= tol_v, 3.0)
+        assert state.pump_voltage_v() == pytest.approx(12.0, abs=tol_v)
         h = backend.health()
         assert h.unmatched_replies == 1 and h.timeouts == 1 and h.naks == 0 and h.connected
         wait_for(lambda: frames[-1].pump_direction == 1 and frames[-1].fill_valve_open,
