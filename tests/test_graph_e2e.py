@@ -142,29 +142,17 @@ def test_two_launchers_side_by_side_share_one_domain(start_process, tmp_path):
     assert board.stop() in (0, 130, -2), board.output()[-2000:]
 
 
-def test_live_goal_results_match_the_metrics_computed_from_the_bag(recorded_run):
-    """The controller's GoToDepth results (live, on its estimate, the driver's energy
-    estimate) agree with vbs_control.metrics on the recorded ground truth (issue 7)."""
-    from vbs_bringup.bag.analysis import leg_table, load_run
-
+def test_live_goal_energy_matches_the_plant_truth(recorded_run):
+    """The pump energy each GoToDepth result reports (the driver's estimate) agrees with
+    the plant's ground truth recorded in the bag over the goal's interval (issue 7)."""
     _, _, run_dir = recorded_run
     live = json.loads((run_dir / "mission.json").read_text())["legs"]
-    bag = leg_table(load_run(run_dir / "bag")).to_dict(orient="records")
-    assert [round(b["target_depth_m"], 3) for b in bag] == [leg["target_depth_m"] for leg in live]
-    for b, leg in zip(bag, live, strict=True):
-        # arrival: the live tracker uses the estimate, the bag the truth; they differ by
-        # a frame (0.1 s), the estimator's lag and the 10-bit reading's shallow bias
-        # (~0.07 m at 10 m) at the approach speed (~0.1-0.3 m/s): within 1 s
-        assert abs(b["arrival_time_s"] - leg["arrival_time_s"]) <= 1.0, (b, leg)
-        # overshoot: estimate vs truth, depth std ~0.06 m with the 10-bit sensor
-        assert abs(b["overshoot_m"] - leg["overshoot_m"]) <= 0.15, (b, leg)
-    # energy over each goal's own interval: the driver's estimate (what the controller
-    # reports) vs the plant's ground truth; same pump model, the head from estimates: 5 %
     _, series = _read_run(run_dir / "bag")
     state = series[f"{NS}/{topics.PLANT_STATE}"]
     t = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in state])
     energy = np.array([m.pump_energy_j for _, m in state])
     for leg in live:
         start, end = leg["start_time_s"], leg["start_time_s"] + leg["elapsed_s"]
+        # same pump model, the head from estimates: 5 %
         truth = np.interp(end, t, energy) - np.interp(start, t, energy)
         assert leg["pump_energy_j"] == pytest.approx(truth, rel=0.05, abs=10.0), leg

@@ -60,6 +60,10 @@ class MissionNode(Node):
         self.get_logger().info(
             f"leg {self._leg_index + 1}/{len(self.mission.legs)}: go to {leg.depth_m:.1f} m, "
             f"hold {leg.hold_s:.0f} s")
+        # take the pending /clock messages first: in simulated time the clock only moves
+        # when its subscription is served, and nothing spun it while we waited
+        for _ in range(200):
+            rclpy.spin_once(self, timeout_sec=0.0)
         started = self.get_clock().now()
         send = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
         rclpy.spin_until_future_complete(self, send)
