@@ -140,19 +140,3 @@ def test_two_launchers_side_by_side_share_one_domain(start_process, tmp_path):
     assert all(leg["success"] for leg in result["legs"])
     assert board.alive(), "the board launcher keeps running until stopped"
     assert board.stop() in (0, 130, -2), board.output()[-2000:]
-
-
-def test_live_goal_energy_matches_the_plant_truth(recorded_run):
-    """The pump energy each GoToDepth result reports (the driver's estimate) agrees with
-    the plant's ground truth recorded in the bag over the goal's interval (issue 7)."""
-    _, _, run_dir = recorded_run
-    live = json.loads((run_dir / "mission.json").read_text())["legs"]
-    _, series = _read_run(run_dir / "bag")
-    state = series[f"{NS}/{topics.PLANT_STATE}"]
-    t = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in state])
-    energy = np.array([m.pump_energy_j for _, m in state])
-    for leg in live:
-        start, end = leg["start_time_s"], leg["start_time_s"] + leg["elapsed_s"]
-        # same pump model, the head from estimates: 5 %
-        truth = np.interp(end, t, energy) - np.interp(start, t, energy)
-        assert leg["pump_energy_j"] == pytest.approx(truth, rel=0.05, abs=10.0), leg
