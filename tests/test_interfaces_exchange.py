@@ -9,7 +9,7 @@ from peers.interface_peer import MESSAGE_TYPES  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 
 from vbs_interfaces.action import GoToDepth  # noqa: E402
-from vbs_interfaces.srv import Calibrate, SetMode  # noqa: E402
+from vbs_interfaces.srv import Calibrate, InjectFault, SetMode  # noqa: E402
 
 
 def _filled(msg_type):
@@ -54,12 +54,16 @@ def test_message_round_trips_through_second_process(ros, peer, msg_type):
 def test_services_answer_from_second_process(ros, peer):
     set_mode = ros.node.create_client(SetMode, "set_mode")
     calibrate = ros.node.create_client(Calibrate, "calibrate")
-    assert set_mode.wait_for_service(20) and calibrate.wait_for_service(20)
+    inject = ros.node.create_client(InjectFault, "inject_fault")
+    assert all(c.wait_for_service(20) for c in (set_mode, calibrate, inject))
     reply = set_mode.call(SetMode.Request(mode=SetMode.Request.MODE_EMERGENCY_SURFACE), 10)
     assert reply.success and reply.message == "mode 2"
     reply = calibrate.call(Calibrate.Request(kind=Calibrate.Request.KIND_FLOW_PULSES,
                                              known_volume_l=1.25), 10)
     assert reply.success and list(reply.values) == [1.0, 2.5]
+    reply = inject.call(InjectFault.Request(kind=InjectFault.Request.KIND_LEAK, value=0.002,
+                                            duration_s=30.0), 10)
+    assert reply.success and reply.message == "kind 9 value 0.002 for 30.0 s"
 
 
 def test_action_gives_feedback_and_result_from_second_process(ros, peer):
@@ -71,5 +75,6 @@ def test_action_gives_feedback_and_result_from_second_process(ros, peer):
     assert goal_handle is not None
     assert goal_handle.status == 4  # action_msgs/GoalStatus.STATUS_SUCCEEDED
     assert goal_handle.result.success and goal_handle.result.final_depth_m == 30.0
+    assert goal_handle.result.start_stamp.sec == 7 and goal_handle.result.energy_eq19_j == 12.5
     assert ros.wait_for(lambda: len(feedback) == 3, 5), feedback
     assert [round(f.current_depth_m, 6) for f in feedback] == [10.0, 20.0, 30.0]

@@ -36,10 +36,12 @@ set(msg_files
   "msg/UnoTelemetry.msg"
   "msg/ControllerStatus.msg"
   "msg/ActuatorState.msg"
+  "msg/GoalEvent.msg"
 )
 set(srv_files
   "srv/SetMode.srv"
   "srv/Calibrate.srv"
+  "srv/InjectFault.srv"
 )
 set(action_files
   "action/GoToDepth.action"

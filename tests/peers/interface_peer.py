@@ -1,5 +1,6 @@
 """A second process for tests/test_interfaces_exchange.py: echoes every vbs_interfaces
-message type from ``echo_in/<Type>`` to ``echo_out/<Type>``, serves SetMode and Calibrate,
+message type from ``echo_in/<Type>`` to ``echo_out/<Type>``, serves SetMode, Calibrate and
+InjectFault,
 and runs a GoToDepth action server that sends feedback and a result computed from the goal."""
 import sys
 import time
@@ -11,11 +12,12 @@ from rclpy.node import Node
 
 import vbs_interfaces.msg as vmsg
 from vbs_interfaces.action import GoToDepth
-from vbs_interfaces.srv import Calibrate, SetMode
+from vbs_interfaces.srv import Calibrate, InjectFault, SetMode
 
 MESSAGE_TYPES = [
     vmsg.BallastCommand, vmsg.PumpCommand, vmsg.ValveCommand, vmsg.TankState,
     vmsg.VehicleState, vmsg.UnoTelemetry, vmsg.ControllerStatus, vmsg.ActuatorState,
+    vmsg.GoalEvent,
 ]
 
 
@@ -30,6 +32,7 @@ class InterfacePeer(Node):
             self.create_subscription(msg_type, f"echo_in/{name}", pub.publish, 10)
         self.create_service(SetMode, "set_mode", self._on_set_mode)
         self.create_service(Calibrate, "calibrate", self._on_calibrate)
+        self.create_service(InjectFault, "inject_fault", self._on_inject_fault)
         self._action = ActionServer(self, GoToDepth, "go_to_depth", self._on_goal)
         self.get_logger().info("interface peer ready")
 
@@ -42,6 +45,11 @@ class InterfacePeer(Node):
         response.success = True
         response.values = [float(request.kind), request.known_volume_l * 2.0]
         response.calibration_file = "/tmp/calibration.yaml"
+        return response
+
+    def _on_inject_fault(self, request, response):
+        response.success = request.kind == InjectFault.Request.KIND_LEAK
+        response.message = f"kind {request.kind} value {request.value} for {request.duration_s} s"
         return response
 
     def _on_goal(self, goal_handle):
@@ -60,6 +68,8 @@ class InterfacePeer(Node):
         result = GoToDepth.Result()
         result.success = True
         result.final_depth_m = target
+        result.start_stamp.sec = 7
+        result.energy_eq19_j = 12.5
         result.message = "echo"
         return result
 

@@ -6,6 +6,15 @@ float64 pump_power_w           # [W] estimated electrical power of the pump (pro
 float64 pump_energy_j          # [J] estimated pump electrical energy since the driver started
 bool fill_valve_open
 bool drain_valve_open
-bool failsafe_active           # driver failsafe (stale ballast commands) in force
+bool failsafe_active           # a driver failsafe is in force (its reason below)
+string failsafe_reason         # "" or why: stale_commands, depth_stale, depth_frozen, depth_jump,
+                               # depth_out_of_range, pump_no_flow, ... (vbs_drivers README)
 string limited_by              # "" or the limit/interlock that changed the last command
 uint32 rejected_commands       # ballast commands refused (out of range, NaN) since start
+uint8 uno_autonomy_state       # UnoTelemetry.AUTONOMY_* reported by the Uno (firmware or sim twin)
+uint8 uno_guard_level          # UnoTelemetry.GUARD_*
+bool pulse_active              # a timed pulse is running
+uint32 last_step_id            # BallastCommand.step_id of the last MODE_MASS_STEP carried out
+float64 last_step_mass_kg      # [kg] water mass that step moved (model estimate), + fills
+string command_source          # the node whose ballast commands the driver obeys ("" = none yet)
+float64 no_return_margin_m     # [m] depth margin above the no-return depth for the present ballast (inf when light)

@@ -2,3 +2,5 @@
 std_msgs/Header header
 bool fill_valve_open           # sea inlet path into the tank
 bool drain_valve_open          # tank outlet path to the sea
+uint32 pulse_ms                # [ms] 0: hold this state. > 0: a timed valve pulse of the one valve set open
+                               # (pump off), closed by the Uno after pulse_ms. Sent with an idle PumpCommand.
