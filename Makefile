@@ -25,7 +25,7 @@ report: venv
 
 firmware:
 	scripts/setup_avr.sh
-	$(MAKE) -C src/vbs_drivers/firmware
+	$(MAKE) -C src/vbs_uno/firmware
 
 analyze: venv
 	@test -n "$(BAG)" || { echo "usage: make analyze BAG=runs/<run name>"; exit 2; }

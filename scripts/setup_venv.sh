@@ -48,9 +48,9 @@ fi
 
 py_hash=$(hash_of $(ls src/*/setup.py src/*/setup.cfg src/*/package.xml 2>/dev/null | grep -v vbs_interfaces | sort))
 if ! step_done python_packages "$py_hash"; then
-  echo "[setup] installing src/vbs_sim src/vbs_drivers src/vbs_control src/vbs_bringup (editable)"
+  echo "[setup] installing src/vbs_uno src/vbs_sim src/vbs_drivers src/vbs_control src/vbs_bringup (editable)"
   args=()
-  for p in src/vbs_sim src/vbs_drivers src/vbs_control src/vbs_bringup; do
+  for p in src/vbs_uno src/vbs_sim src/vbs_drivers src/vbs_control src/vbs_bringup; do
     [ -f "$p/setup.py" ] && args+=(-e "$p")
   done
   "$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps --no-build-isolation \

@@ -1,5 +1,5 @@
-"""Serial backend against a pty pair with a fake Uno speaking protocol.py on the other end:
-banner wait, telemetry parsing, one command in flight, safe command order, malformed-line
+"""Serial backend against a pty pair with a fake Uno speaking the vbs_uno protocol on the other
+end: banner wait, telemetry parsing, one command in flight, safe command order, malformed-line
 and NAK counting, reconnect with exponential backoff after the port disappears."""
 from __future__ import annotations
 
@@ -13,8 +13,21 @@ from pathlib import Path
 import pytest
 from vbs_drivers.backends.serial_backend import SerialBackend, SerialConfig
 from vbs_sim.plant import ActuatorCommand
+from vbs_uno.frames import (
+    Ack,
+    Banner,
+    Command,
+    Heartbeat,
+    Nak,
+    ProtocolError,
+    SetPump,
+    SetTelemetryPeriod,
+    SetValves,
+    SetWatchdog,
+    Telemetry,
+)
 
-from vbs_drivers import protocol as P
+from vbs_uno import board, codec, protocol
 
 FILL = ActuatorCommand(pump_voltage_v=12.0, pump_direction=1, fill_valve_open=True,
                        drain_valve_open=False)
@@ -31,7 +44,7 @@ class FakeUno:
         if link.is_symlink() or link.exists():
             link.unlink()
         link.symlink_to(os.ttyname(self.slave))
-        self.commands: list[P.Command] = []
+        self.commands: list[Command] = []
         self.lines_before_banner = 0
         self.nak_types: set[type] = set()
         self.in_flight_violations = 0
@@ -49,34 +62,34 @@ class FakeUno:
 
     def boot(self) -> None:
         self.write(b"\x00\xffgarbage from the bootloader\n")
-        self.write(P.encode(P.Banner(P.FIRMWARE_VERSION, P.PROTOCOL_VERSION, 1, 14800, 16)))
+        self.write(codec.encode(Banner(protocol.FIRMWARE_VERSION, protocol.PROTOCOL_VERSION, 1, 14800, 16)))
         self.booted = True
 
     def telemetry(self) -> None:
         self.seq += 1
         self.pulses += 3
-        self.write(P.encode(P.Telemetry(self.seq, self.seq * 20, 16 * 300, 16, self.pulses,
+        self.write(codec.encode(Telemetry(self.seq, self.seq * 20, 16 * 300, 16, self.pulses,
                                         0, 0, False, False, False, 0)))
 
-    def _answer(self, cmd: P.Command) -> None:
+    def _answer(self, cmd: Command) -> None:
         if type(cmd) in self.nak_types:
-            self.write(P.encode(P.Nak(cmd.seq, P.Reason.OUT_OF_RANGE)))
+            self.write(codec.encode(Nak(cmd.seq, protocol.Reason.OUT_OF_RANGE)))
             return
         values: tuple[int, ...] = ()
-        if isinstance(cmd, P.SetPump):
-            values = (P.pump_pwm_for_mv(cmd.voltage_mv),)
-        elif isinstance(cmd, P.Heartbeat):
+        if isinstance(cmd, SetPump):
+            values = (board.pump_pwm_for_mv(cmd.voltage_mv),)
+        elif isinstance(cmd, Heartbeat):
             values = (2000, 100)
-        type_char = {P.SetPump: "P", P.SetValves: "V", P.SetTelemetryPeriod: "R",
-                     P.SetWatchdog: "W", P.Heartbeat: "H"}[type(cmd)]
+        type_char = {SetPump: "P", SetValves: "V", SetTelemetryPeriod: "R",
+                     SetWatchdog: "W", Heartbeat: "H"}[type(cmd)]
         time.sleep(0.005)   # the board takes a moment: a second command now would be a bug
         ready, _, _ = select.select([self.master], [], [], 0)
         if ready:
             self.in_flight_violations += 1
-        self.write(P.encode(P.Ack(cmd.seq, type_char, values)))
+        self.write(codec.encode(Ack(cmd.seq, type_char, values)))
 
     def _run(self) -> None:
-        assembler = P.LineAssembler(P.COMMAND_LINE_MAX)
+        assembler = codec.LineAssembler(protocol.COMMAND_LINE_MAX)
         last_t = time.monotonic()
         while not self._stop.is_set():
             try:
@@ -89,8 +102,8 @@ class FakeUno:
                         if not self.booted:
                             self.lines_before_banner += 1
                             continue
-                        cmd = P.parse_command(line)
-                        if isinstance(cmd, P.ProtocolError):
+                        cmd = codec.parse_command(line)
+                        if isinstance(cmd, ProtocolError):
                             continue
                         self.commands.append(cmd)
                         self._answer(cmd)
@@ -157,12 +170,12 @@ def test_waits_for_banner_then_configures_and_streams_telemetry(rig):
     uno.boot()
     wait_for(lambda: len(frames) >= 5, what="telemetry frames")
     kinds = [type(c) for c in uno.commands[:2]]
-    assert kinds == [P.SetWatchdog, P.SetTelemetryPeriod]
+    assert kinds == [SetWatchdog, SetTelemetryPeriod]
     f = frames[-1]
     assert f.pressure_adc == pytest.approx(300.0) and f.pressure_adc_samples == 16
     assert f.flow_pulses == 3 * f.seq
     h = backend.health()
-    assert h.connected and h.state == "streaming" and h.firmware_version == P.FIRMWARE_VERSION
+    assert h.connected and h.state == "streaming" and h.firmware_version == protocol.FIRMWARE_VERSION
     assert h.malformed_lines >= 1                # the bootloader garbage line
 
 
@@ -173,21 +186,21 @@ def test_commands_one_in_flight_valves_before_pump_and_pump_off_first(rig):
     uno.boot()
     wait_for(lambda: len(frames) >= 2)
     backend.send(FILL)
-    wait_for(lambda: any(isinstance(c, P.SetPump) and c.direction == 1 for c in uno.commands))
-    actuation = [c for c in uno.commands if isinstance(c, P.SetPump | P.SetValves)]
+    wait_for(lambda: any(isinstance(c, SetPump) and c.direction == 1 for c in uno.commands))
+    actuation = [c for c in uno.commands if isinstance(c, SetPump | SetValves)]
     # firmware state unknown after connecting: pump off first, then the valve, then the pump
-    first_valves = next(i for i, c in enumerate(actuation) if isinstance(c, P.SetValves))
+    first_valves = next(i for i, c in enumerate(actuation) if isinstance(c, SetValves))
     assert actuation[first_valves].fill_open and not actuation[first_valves].drain_open
     assert all(c.direction == 0 for c in actuation[:first_valves])
-    assert actuation[-1] == P.SetPump(actuation[-1].seq, 1, 12000)
+    assert actuation[-1] == SetPump(actuation[-1].seq, 1, 12000)
     n = len(uno.commands)
     backend.send(OFF)
-    wait_for(lambda: any(isinstance(c, P.SetValves) and not c.fill_open
+    wait_for(lambda: any(isinstance(c, SetValves) and not c.fill_open
                          for c in uno.commands[n:]))
-    tail = [c for c in uno.commands[n:] if isinstance(c, P.SetPump | P.SetValves)]
-    assert isinstance(tail[0], P.SetPump) and tail[0].direction == 0   # pump off first
+    tail = [c for c in uno.commands[n:] if isinstance(c, SetPump | SetValves)]
+    assert isinstance(tail[0], SetPump) and tail[0].direction == 0   # pump off first
     assert uno.in_flight_violations == 0
-    assert all(len(P.encode(c)) <= P.UNO_RX_BUFFER_BYTES for c in uno.commands)
+    assert all(len(codec.encode(c)) <= board.UNO_RX_BUFFER_BYTES for c in uno.commands)
 
 
 def test_malformed_lines_and_naks_are_counted(rig):
@@ -197,11 +210,11 @@ def test_malformed_lines_and_naks_are_counted(rig):
     uno.boot()
     wait_for(lambda: len(frames) >= 2)
     before = backend.health().malformed_lines
-    good = P.encode(P.Telemetry(999, 1, 16, 16, 0, 0, 0, False, False, False, 0))
+    good = codec.encode(Telemetry(999, 1, 16, 16, 0, 0, 0, False, False, False, 0))
     uno.write(good[:-4] + b"00\n")             # bad CRC
     uno.write(b"$VBS1,T,1,2*\n")                # bad framing
     wait_for(lambda: backend.health().malformed_lines >= before + 2, what="malformed count")
-    uno.nak_types.add(P.SetPump)
+    uno.nak_types.add(SetPump)
     backend.send(FILL)
     wait_for(lambda: backend.health().naks >= 1, what="NAK count")
     assert "OUT_OF_RANGE" in backend.health().last_error
@@ -214,7 +227,7 @@ def test_reconnects_with_backoff_after_the_port_disappears(rig):
     state["uno"].boot()
     wait_for(lambda: len(frames) >= 2)
     backend.send(FILL)
-    wait_for(lambda: any(isinstance(c, P.SetPump) and c.direction == 1
+    wait_for(lambda: any(isinstance(c, SetPump) and c.direction == 1
                          for c in state["uno"].commands))
     state["uno"].unplug()                                    # USB cable pulled
     wait_for(lambda: not backend.health().connected, what="disconnect")
@@ -231,7 +244,7 @@ def test_reconnects_with_backoff_after_the_port_disappears(rig):
     uno2.boot()
     n = len(frames)
     wait_for(lambda: len(frames) > n + 2, what="frames after reconnect")
-    wait_for(lambda: any(isinstance(c, P.SetPump) and c.direction == 1 for c in uno2.commands),
+    wait_for(lambda: any(isinstance(c, SetPump) and c.direction == 1 for c in uno2.commands),
              what="wanted state re-sent")
     h = backend.health()
     assert h.reconnects == 1 and h.connected

@@ -1,4 +1,4 @@
-"""The serial backend against the real compiled firmware in simavr (vbs_drivers.emulator):
+"""The serial backend against the real compiled firmware in simavr (vbs_uno.simavr):
 banner wait, telemetry -> engineering units, commands -> pins, a corrupted line NAKed and
 retried, and an unplug during which the firmware's own watchdog failsafe holds, then the
 reconnect (no banner: the board kept running) that restores the commanded state."""
@@ -13,10 +13,11 @@ from vbs_drivers.backends.serial_backend import SerialBackend, SerialConfig
 from vbs_drivers.calibration import KIND_PRESSURE_ZERO, Calibration
 from vbs_drivers.driver_core import DriverCore
 from vbs_drivers.driver_params import default_driver_params, validate_driver_params
-from vbs_drivers.emulator import UnoEmulator
-from vbs_drivers.protocol import frame_line, pump_pwm_for_mv
 from vbs_sim.plant import ActuatorCommand
 from vbs_sim.profile import load_profile
+from vbs_uno.board import pump_pwm_for_mv
+from vbs_uno.codec import frame_line
+from vbs_uno.simavr import SimavrBoard
 
 pytestmark = pytest.mark.firmware
 avr_build = firmware_fixtures.avr_build
@@ -67,7 +68,7 @@ def wait_for(predicate, timeout_s=5.0, what=""):
 
 @pytest.fixture
 def emu(avr_build, tmp_path):
-    e = UnoEmulator(build_first=False, log_path=tmp_path / "harness.log")
+    e = SimavrBoard(build_first=False, log_path=tmp_path / "harness.log")
     e.start()
     yield e
     e.stop()

@@ -1,4 +1,4 @@
-"""The compiled Uno firmware in simavr (via vbs_drivers.emulator): banner, ADC counts, pump
+"""The compiled Uno firmware in simavr (via vbs_uno.simavr): banner, ADC counts, pump
 PWM, flow pulses, refusals with their reasons, and the failsafe watchdog.
 
 The emulator runs at wall time (speed 1), so the firmware's millis() is honest; each test
@@ -9,18 +9,27 @@ import time
 
 import firmware_fixtures
 import pytest
-from vbs_drivers.protocol import Ack, Banner, Nak, Reason
+from vbs_drivers.link import UnoLink
+from vbs_uno.frames import (
+    Ack,
+    Banner,
+    Nak,
+    ProtocolError,
+    SetPump,
+    Telemetry,
+)
+from vbs_uno.protocol import Reason
 
-from vbs_drivers import protocol as p
+from vbs_uno import board, codec, protocol
 
 pytestmark = pytest.mark.firmware
 avr_build = firmware_fixtures.avr_build
 uno = firmware_fixtures.uno
 
-PWM_STEP = 1.0 / (p.PWM_TOP + 1)   # one Timer0 compare step of duty
+PWM_STEP = 1.0 / (board.PWM_TOP + 1)   # one Timer0 compare step of duty
 
 
-def _telemetry_after(link: p.UnoLink, timeout_s: float = 1.0) -> p.Telemetry:
+def _telemetry_after(link: UnoLink, timeout_s: float = 1.0) -> Telemetry:
     """The first telemetry frame sampled after this call: a heartbeat is the fence (the
     firmware handles serial input before it samples the next frame)."""
     link.heartbeat()
@@ -29,12 +38,12 @@ def _telemetry_after(link: p.UnoLink, timeout_s: float = 1.0) -> p.Telemetry:
 
 def test_ready_banner_reports_versions_and_supply(uno):
     emu, link = uno
-    assert link.banner == Banner(p.FIRMWARE_VERSION, p.PROTOCOL_VERSION, link.banner.reset_flags,
-                                 p.PUMP_SUPPLY_MV, p.OVERSAMPLE)
+    assert link.banner == Banner(protocol.FIRMWARE_VERSION, protocol.PROTOCOL_VERSION, link.banner.reset_flags,
+                                 board.PUMP_SUPPLY_MV, board.OVERSAMPLE)
     assert not link.banner.watchdog_reset
     # the banner comes again after a reset (as on port open of a real Uno), before telemetry
     emu.reset()
-    assert link.wait_for_banner(2.0).firmware_version == p.FIRMWARE_VERSION
+    assert link.wait_for_banner(2.0).firmware_version == protocol.FIRMWARE_VERSION
 
 
 @pytest.mark.parametrize("volts", [0.5, 1.0, 2.5, 4.5])
@@ -42,28 +51,28 @@ def test_adc_counts_match_eq9_for_sensor_voltage(uno, volts):
     emu, link = uno
     emu.set_adc0_voltage(volts)
     frame = _telemetry_after(link)
-    expected = p.adc_counts_for_voltage(volts)     # eq. 9 inverted: V * 1023 / 5
+    expected = board.adc_counts_for_voltage(volts)     # eq. 9 inverted: V * 1023 / 5
     # 1 count: the AVR converter truncates (simavr: floor(mV * 1023 / 5000)), and a real one
     # uses 1024 steps; the oversampled mean of a noise-free input is that one integer.
-    assert frame.pressure_adc_samples == p.OVERSAMPLE
+    assert frame.pressure_adc_samples == board.OVERSAMPLE
     assert abs(frame.pressure_adc - expected) <= 1.0
-    ack = link.sample(p.SAMPLE_COUNT_MAX)             # calibration path: raw samples
+    ack = link.sample(protocol.SAMPLE_COUNT_MAX)             # calibration path: raw samples
     count, total, lo, hi = ack.values
-    assert count == p.SAMPLE_COUNT_MAX and lo == hi and abs(total / count - expected) <= 1.0
+    assert count == protocol.SAMPLE_COUNT_MAX and lo == hi and abs(total / count - expected) <= 1.0
 
 
-@pytest.mark.parametrize("voltage_mv", [p.PUMP_MV_MIN, 12000, p.PUMP_MV_MAX])
+@pytest.mark.parametrize("voltage_mv", [board.PUMP_MV_MIN, 12000, board.PUMP_MV_MAX])
 def test_pump_pin_duty_matches_commanded_voltage(uno, voltage_mv):
     emu, link = uno
     ack = link.set_pump(+1, voltage_mv)
-    assert ack.values == (p.pump_pwm_for_mv(voltage_mv),)
+    assert ack.values == (board.pump_pwm_for_mv(voltage_mv),)
     state = emu.wait_for_state(lambda s: s.pwm_ocr == ack.values[0] and s.pump_duty > 0)
     time.sleep(0.02)                                   # a few full PWM periods on the pin
     state = emu.pin_state()
     # duty = V / V_supply, quantised to the nearest 1/256 step: within half a step; the
     # edge-timed measurement adds < 1e-3 (timer callback granularity in simavr).
-    assert state.pump_duty == pytest.approx(voltage_mv / p.PUMP_SUPPLY_MV, abs=PWM_STEP / 2 + 1e-3)
-    assert state.pump_duty == pytest.approx(p.pump_duty_for_pwm(ack.values[0]), abs=1e-3)
+    assert state.pump_duty == pytest.approx(voltage_mv / board.PUMP_SUPPLY_MV, abs=PWM_STEP / 2 + 1e-3)
+    assert state.pump_duty == pytest.approx(board.pump_duty_for_pwm(ack.values[0]), abs=1e-3)
     assert state.pump_dir_high                         # +1 = fill routing
     telemetry = _telemetry_after(link)
     assert (telemetry.pump_pwm, telemetry.pump_direction) == (ack.values[0], +1)
@@ -77,7 +86,7 @@ def test_pump_pin_duty_matches_commanded_voltage(uno, voltage_mv):
 @pytest.mark.parametrize("rate_hz", [7.5, 37.5, 120.0])
 def test_flow_pulses_counted_at_generated_rate(uno, rate_hz):
     emu, link = uno
-    link.set_telemetry_period(p.TELEMETRY_PERIOD_MS_MIN)
+    link.set_telemetry_period(protocol.TELEMETRY_PERIOD_MS_MIN)
     emu.set_flow_rate_hz(rate_hz)
     first = _telemetry_after(link)
     last = link.wait_for_telemetry(2.0, lambda t: t.uno_time_ms >= first.uno_time_ms + 1000)
@@ -90,45 +99,45 @@ def test_flow_pulses_counted_at_generated_rate(uno, rate_hz):
 
 
 def _refusal_cases() -> list[tuple[str, bytes]]:
-    """Lines the firmware must refuse. The expected NAK comes from protocol.parse_command,
+    """Lines the firmware must refuse. The expected NAK comes from codec.parse_command,
     the host definition of the same rules."""
-    good = p.encode_pump(11, +1, 12000)
+    good = codec.encode(SetPump(11, +1, 12000))
     body = good[1:-4]
-    wrong_crc = f"{(p.crc8(body) ^ 0x5A):02X}".encode()
-    long_h = p.frame_line("H", ["0" * 30 + "7"])              # 41 chars: over the limit
+    wrong_crc = f"{(protocol.crc8(body) ^ 0x5A):02X}".encode()
+    long_h = codec.frame_line("H", ["0" * 30 + "7"])              # 41 chars: over the limit
     return [
         ("bad checksum", b"$" + body + b"*" + wrong_crc + b"\n"),
-        ("unknown type", p.frame_line("X", [12])),
-        ("report type sent to the Uno", p.frame_line("T", [1, 2, 3, 16, 0, 0, 0, 0, 0, 0, 0])),
-        ("two-letter type", p.frame_line("PP", [13, 1, 12000])),
-        ("pump missing voltage", p.frame_line("P", [14, 1])),
-        ("heartbeat with extra field", p.frame_line("H", [15, 1])),
-        ("valves one field", p.frame_line("V", [16, 1])),
-        ("pump below 9 V", p.frame_line("P", [17, 1, p.PUMP_MV_MIN - 1])),
-        ("pump above 14 V", p.frame_line("P", [18, -1, p.PUMP_MV_MAX + 1])),
-        ("pump direction 2", p.frame_line("P", [19, 2, 12000])),
-        ("pump off with voltage", p.frame_line("P", [20, 0, 9000])),
-        ("valve level 2", p.frame_line("V", [21, 2, 0])),
-        ("telemetry period below min", p.frame_line("R", [22, p.TELEMETRY_PERIOD_MS_MIN - 1])),
-        ("telemetry period above max", p.frame_line("R", [23, p.TELEMETRY_PERIOD_MS_MAX + 1])),
-        ("watchdog below min", p.frame_line("W", [24, p.WATCHDOG_MS_MIN - 1])),
-        ("watchdog above max", p.frame_line("W", [25, p.WATCHDOG_MS_MAX + 1])),
-        ("zero samples", p.frame_line("S", [26, 0])),
-        ("too many samples", p.frame_line("S", [27, p.SAMPLE_COUNT_MAX + 1])),
-        ("seq above max", p.frame_line("H", [p.SEQ_MAX + 1])),
-        ("huge number", p.frame_line("W", [28, 99999999999])),
+        ("unknown type", codec.frame_line("X", [12])),
+        ("report type sent to the Uno", codec.frame_line("T", [1, 2, 3, 16, 0, 0, 0, 0, 0, 0, 0])),
+        ("two-letter type", codec.frame_line("PP", [13, 1, 12000])),
+        ("pump missing voltage", codec.frame_line("P", [14, 1])),
+        ("heartbeat with extra field", codec.frame_line("H", [15, 1])),
+        ("valves one field", codec.frame_line("V", [16, 1])),
+        ("pump below 9 V", codec.frame_line("P", [17, 1, board.PUMP_MV_MIN - 1])),
+        ("pump above 14 V", codec.frame_line("P", [18, -1, board.PUMP_MV_MAX + 1])),
+        ("pump direction 2", codec.frame_line("P", [19, 2, 12000])),
+        ("pump off with voltage", codec.frame_line("P", [20, 0, 9000])),
+        ("valve level 2", codec.frame_line("V", [21, 2, 0])),
+        ("telemetry period below min", codec.frame_line("R", [22, protocol.TELEMETRY_PERIOD_MS_MIN - 1])),
+        ("telemetry period above max", codec.frame_line("R", [23, protocol.TELEMETRY_PERIOD_MS_MAX + 1])),
+        ("watchdog below min", codec.frame_line("W", [24, protocol.WATCHDOG_MS_MIN - 1])),
+        ("watchdog above max", codec.frame_line("W", [25, protocol.WATCHDOG_MS_MAX + 1])),
+        ("zero samples", codec.frame_line("S", [26, 0])),
+        ("too many samples", codec.frame_line("S", [27, protocol.SAMPLE_COUNT_MAX + 1])),
+        ("seq above max", codec.frame_line("H", [protocol.SEQ_MAX + 1])),
+        ("huge number", codec.frame_line("W", [28, 99999999999])),
         ("41 chars", long_h),
         ("60 chars (overflows the line buffer)", b"$VBS1,H," + b"9" * 48 + b"*00\n"),
-        ("protocol version 2", p.frame_line("H", [29], version=2)),
-        ("no dollar", p.frame_line("H", [30])[1:]),
-        ("no star", p.frame_line("H", [31]).replace(b"*", b"")),
-        ("checksum not hex", p.frame_line("H", [32])[:-3] + b"G0\n"),
-        ("control byte", p.frame_line("H", [33]).replace(b"H", b"\x01")),
-        ("talker not VBS", p.frame_line("H", [34]).replace(b"VBS", b"VBX")),
-        ("voltage not a number", p.frame_line("P", [35, 1, "12a00"])),
-        ("seq not a number", p.frame_line("H", ["x"])),
-        ("lone minus", p.frame_line("P", [36, "-", 12000])),
-        ("empty field", p.frame_line("V", [37, "", 1])),
+        ("protocol version 2", codec.frame_line("H", [29], version=2)),
+        ("no dollar", codec.frame_line("H", [30])[1:]),
+        ("no star", codec.frame_line("H", [31]).replace(b"*", b"")),
+        ("checksum not hex", codec.frame_line("H", [32])[:-3] + b"G0\n"),
+        ("control byte", codec.frame_line("H", [33]).replace(b"H", b"\x01")),
+        ("talker not VBS", codec.frame_line("H", [34]).replace(b"VBS", b"VBX")),
+        ("voltage not a number", codec.frame_line("P", [35, 1, "12a00"])),
+        ("seq not a number", codec.frame_line("H", ["x"])),
+        ("lone minus", codec.frame_line("P", [36, "-", 12000])),
+        ("empty field", codec.frame_line("V", [37, "", 1])),
     ]
 
 
@@ -137,8 +146,8 @@ def test_every_malformed_or_out_of_range_command_is_refused_with_its_reason(uno)
     cases = _refusal_cases()
     reasons_seen = set()
     for name, line in cases:
-        expected = p.parse_command(line)
-        assert isinstance(expected, p.ProtocolError), f"case {name!r} is valid on the host"
+        expected = codec.parse_command(line)
+        assert isinstance(expected, ProtocolError), f"case {name!r} is valid on the host"
         reply = link.send_raw(line)
         assert reply == Nak(expected.seq, expected.reason), f"{name}: {line!r} -> {reply}"
         reasons_seen.add(expected.reason)
@@ -165,13 +174,13 @@ def test_config_commands_take_effect(uno):
     link.set_telemetry_period(0)            # streaming off
     link.poll()
     time.sleep(0.3)
-    assert not [f for f in link.poll() if isinstance(f, p.Telemetry)]
+    assert not [f for f in link.poll() if isinstance(f, Telemetry)]
 
 
 def test_watchdog_failsafe_fires_when_host_silent_and_clears_on_valid_command(uno):
     emu, link = uno
     timeout_ms = 500
-    period_ms = p.TELEMETRY_PERIOD_MS_MIN
+    period_ms = protocol.TELEMETRY_PERIOD_MS_MIN
     link.set_telemetry_period(period_ms)
     link.set_valves(True, False)
     link.set_watchdog(timeout_ms)
@@ -199,10 +208,10 @@ def test_watchdog_failsafe_fires_when_host_silent_and_clears_on_valid_command(un
 
 def test_refused_command_does_not_feed_the_watchdog(uno):
     emu, link = uno
-    link.set_telemetry_period(p.TELEMETRY_PERIOD_MS_MIN)
-    link.set_watchdog(p.WATCHDOG_MS_MIN)
+    link.set_telemetry_period(protocol.TELEMETRY_PERIOD_MS_MIN)
+    link.set_watchdog(protocol.WATCHDOG_MS_MIN)
     deadline = time.monotonic() + 1.0
     while time.monotonic() < deadline:        # a host sending only garbage is a silent host
-        link.send_raw(p.frame_line("P", [1, 1, 99]))
+        link.send_raw(codec.frame_line("P", [1, 1, 99]))
         time.sleep(0.02)
     assert link.wait_for_telemetry(1.0).failsafe_active

@@ -1,8 +1,8 @@
 """Hardware in the loop without hardware (issue 5): the whole graph with the compiled Uno
 firmware in simavr between the driver (serial backend, over the harness pty) and the plant
 (vbs_drivers.nodes.hil_plant_node), a short mission in real time through the launcher, then
-the recorded MCAP read back with rosbags. Plus the bridge's pin mapping, and the harness
-property the bridge relies on (flow-rate updates every frame lose no pulses)."""
+the recorded MCAP read back with rosbags. Plus the HIL Uno stage's pin mapping, and the harness
+property it relies on (flow-rate updates every frame lose no pulses)."""
 from __future__ import annotations
 
 import bisect
@@ -19,9 +19,9 @@ from rosbags.highlevel import AnyReader
 from vbs_bringup.launcher import HIL_PTY_LINK
 from vbs_bringup.mission import load_mission
 from vbs_drivers.driver_params import default_driver_params
-from vbs_drivers.emulator import PinState
-from vbs_drivers.hil_bridge import (
+from vbs_drivers.hil_uno import (
     BridgeConfig,
+    HilUno,
     RealTimeMonitor,
     actuator_command_from_pins,
     adc_input_v,
@@ -29,16 +29,18 @@ from vbs_drivers.hil_bridge import (
 )
 from vbs_sim.profile import load_profile
 from vbs_sim.sensors import M3_PER_LITRE, PA_PER_MPA, depth_per_count_m
+from vbs_sim.uno_stage import UnoStage
+from vbs_uno.simavr import PinState
 
-from vbs_drivers import emulator, protocol
 from vbs_sim import topics
+from vbs_uno import board, protocol, simavr
 
 ROOT = Path(__file__).resolve().parents[1]
 NS = topics.DEFAULT_NAMESPACE
 MISSION = "hil_short"
 RUN_TIMEOUT_S = 180.0      # [s, wall] the mission takes ~35 s in real time; generous for load
 PROFILE = load_profile("standalone_vbs")
-SUPPLY_V = protocol.PUMP_SUPPLY_MV / 1000.0
+SUPPLY_V = board.PUMP_SUPPLY_MV / 1000.0
 
 
 def _pins(**kw) -> PinState:
@@ -48,9 +50,15 @@ def _pins(**kw) -> PinState:
     return PinState(**{**base, **kw})
 
 
-# --- the bridge's mapping (no emulator) ------------------------------------------------------
+# --- the HIL Uno stage's mapping (no emulator) ----------------------------------------------
+def test_hil_uno_is_an_uno_stage_that_leaves_telemetry_to_the_firmware():
+    assert issubclass(HilUno, UnoStage) and not HilUno.__abstractmethods__
+    # the driver reads the firmware's frames (and its refusal count) over the serial port
+    assert HilUno.publishes_telemetry is False and HilUno.rejected_commands == -1
+
+
 def test_pump_pins_map_to_voltage_and_direction():
-    duty = (protocol.pump_pwm_for_mv(12000) + 1) / (protocol.PWM_TOP + 1)   # fast PWM duty
+    duty = (board.pump_pwm_for_mv(12000) + 1) / (board.PWM_TOP + 1)   # fast PWM duty
     fill = actuator_command_from_pins(_pins(pump_duty=duty, pump_dir_high=True, fill_open=True),
                                       SUPPLY_V)
     assert fill.pump_direction == 1 and fill.fill_valve_open and not fill.drain_valve_open
@@ -79,7 +87,7 @@ def test_flow_pulse_rate_from_volume_moved_and_stall():
 def test_adc_input_clipped_to_the_converter_range():
     cfg = BridgeConfig.from_profile(PROFILE)
     assert adc_input_v(-0.2, cfg) == 0.0
-    assert adc_input_v(7.0, cfg) == protocol.ADC_REFERENCE_MV / 1000.0
+    assert adc_input_v(7.0, cfg) == board.ADC_REFERENCE_MV / 1000.0
     assert adc_input_v(1.234, cfg) == 1.234
 
 
@@ -104,7 +112,7 @@ def avr_toolchain() -> tuple[Path, Path]:
     if result.returncode != 0:
         pytest.skip("AVR toolchain could not be installed by scripts/setup_avr.sh:\n"
                     f"{(result.stdout + result.stderr)[-1500:]}")
-    return emulator.build()
+    return simavr.build()
 
 
 @pytest.mark.firmware
@@ -112,7 +120,7 @@ def test_flow_rate_updated_every_frame_loses_no_pulses(avr_toolchain):
     """The bridge sets the D2 pulse rate every plant frame (100 ms); the harness must keep the
     square wave's phase, or rates whose half period is near the frame lose most pulses."""
     rates_hz = [33.75, 30.0, 5.0, 3.0, 12.5, 0.0, 20.0, 7.0, 4.0, 2.0]
-    with emulator.UnoEmulator(build_first=False) as emu:
+    with simavr.SimavrBoard(build_first=False) as emu:
         emu.run()
         start = emu.pin_state()
         expected, t_prev, r_prev = 0.0, None, 0.0
@@ -238,7 +246,7 @@ def test_telemetry_topic_carries_the_firmware_frames(hil_run):
     assert np.all(np.diff(seq) == 1), "every firmware frame reached the topic once, in order"
     # millis() of the firmware, one frame per period (1 ms: millis granularity + loop jitter)
     assert np.all(np.abs(np.diff(uno_ms) - period_ms) <= 1), np.unique(np.diff(uno_ms))
-    assert all(f.pressure_adc_samples == protocol.OVERSAMPLE for f in frames)
+    assert all(f.pressure_adc_samples == board.OVERSAMPLE for f in frames)
 
     # the ADC counts are what the plant put on A0: eq. 10 inverted (V = V_off + P_gauge/k)
     # and eq. 9 inverted (counts = V / V_ref x 1023), from the plant's true pressure
@@ -290,8 +298,8 @@ def test_pump_commands_within_limits_at_driver_and_firmware(hil_run):
         assert c.direction in (-1, 0, 1)
         if c.direction != 0:
             assert pump.min_voltage_v <= c.voltage_v <= pump.max_voltage_v, c
-    pwm_low = protocol.pump_pwm_for_mv(round(pump.min_voltage_v * 1000))
-    pwm_high = protocol.pump_pwm_for_mv(round(pump.max_voltage_v * 1000))
+    pwm_low = board.pump_pwm_for_mv(round(pump.min_voltage_v * 1000))
+    pwm_high = board.pump_pwm_for_mv(round(pump.max_voltage_v * 1000))
     frames = hil_run.series[f"{NS}/{topics.UNO_TELEMETRY}"]
     running = [f for f in frames if f.pump_direction != 0]
     assert running, "the firmware ran the pump"

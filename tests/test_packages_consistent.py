@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PYTHON_PACKAGES = ["vbs_sim", "vbs_drivers", "vbs_control", "vbs_bringup"]
+PYTHON_PACKAGES = ["vbs_uno", "vbs_sim", "vbs_drivers", "vbs_control", "vbs_bringup"]
 VENV = Path(sys.prefix)
 
 
@@ -58,7 +58,7 @@ def test_declared_dependencies_cover_imported_ros_packages(name):
     declared = {e.text for e in _package_xml(name) if e.tag.endswith("depend")}
     ros_packages = {"rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_msgs",
                     "std_srvs", "rosgraph_msgs", "action_msgs", "builtin_interfaces",
-                    "vbs_interfaces", "vbs_sim", "vbs_drivers", "vbs_control"}
+                    "vbs_interfaces", "vbs_uno", "vbs_sim", "vbs_drivers", "vbs_control"}
     imported = set()
     for source in (ROOT / "src" / name / name).rglob("*.py"):
         for node in ast.walk(ast.parse(source.read_text())):
@@ -68,6 +68,30 @@ def test_declared_dependencies_cover_imported_ros_packages(name):
                 imported.add(node.module.split(".")[0])
     missing = (imported & ros_packages) - declared - {name}
     assert not missing, f"{name}/package.xml lacks <depend> on {sorted(missing)}"
+
+
+def _imported_top_modules(source: Path) -> dict[str, int]:
+    """Top-level module of every absolute import (function-level ones included) -> line."""
+    found: dict[str, int] = {}
+    for node in ast.walk(ast.parse(source.read_text())):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                found.setdefault(alias.name.split(".")[0], node.lineno)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.setdefault(node.module.split(".")[0], node.lineno)
+    return found
+
+
+def test_vbs_uno_needs_only_the_standard_library():
+    """The firmware's contract sits below every other package: the firmware Makefile runs its
+    C-header generator with a bare python3, and vbs_sim and vbs_drivers both build on it.
+    pyserial is allowed only where a serial port is opened (SimavrBoard.open_serial)."""
+    allowed = set(sys.stdlib_module_names) | {"vbs_uno"}
+    for source in (ROOT / "src" / "vbs_uno" / "vbs_uno").rglob("*.py"):
+        imported = _imported_top_modules(source)
+        optional = {"serial"} if source.name == "simavr.py" else set()
+        extra = {m: line for m, line in imported.items() if m not in allowed | optional}
+        assert not extra, f"{source.name} imports {extra} (module: line)"
 
 
 def test_interface_package_lists_every_definition():

@@ -1,11 +1,13 @@
-"""Host side of the Uno line protocol (vbs_drivers.protocol): encoding, parsing, the line
-assembler, the PWM conversion and the one-command-in-flight link. No hardware, no emulator."""
+"""Host side of the Uno line protocol (vbs_uno.protocol, .frames, .codec, .board and
+vbs_drivers.link): encoding, parsing, the line assembler, the PWM conversion and the
+one-command-in-flight link. No hardware, no emulator."""
 from __future__ import annotations
 
 import threading
 
 import pytest
-from vbs_drivers.protocol import (
+from vbs_drivers.link import CommandRejected, CommandTimeout, UnoLink
+from vbs_uno.frames import (
     Ack,
     Banner,
     Heartbeat,
@@ -20,81 +22,81 @@ from vbs_drivers.protocol import (
     Telemetry,
 )
 
-from vbs_drivers import protocol as p
+from vbs_uno import board, codec, protocol
 
 ALL_FRAMES = [
-    SetPump(1, +1, 12000), SetPump(2, -1, p.PUMP_MV_MIN), SetPump(3, 0, 0),
+    SetPump(1, +1, 12000), SetPump(2, -1, board.PUMP_MV_MIN), SetPump(3, 0, 0),
     SetValves(4, True, False), SetTelemetryPeriod(5, 0), SetTelemetryPeriod(6, 20),
-    SetWatchdog(7, p.WATCHDOG_MS_MAX), Heartbeat(p.SEQ_MAX), SampleRequest(9, 64),
-    Banner("0.1.0", 1, p.MCUSR_WDRF, 14800, 16),
-    Telemetry(p.U32_MAX, p.U32_MAX, 16 * 1023, 16, p.U32_MAX, 255, -1, True, True, True, 3),
+    SetWatchdog(7, protocol.WATCHDOG_MS_MAX), Heartbeat(protocol.SEQ_MAX), SampleRequest(9, 64),
+    Banner("0.1.0", 1, board.MCUSR_WDRF, 14800, 16),
+    Telemetry(protocol.U32_MAX, protocol.U32_MAX, 16 * 1023, 16, protocol.U32_MAX, 255, -1, True, True, True, 3),
     Ack(10, "P", (207,)), Ack(11, "V"), Ack(12, "H", (2000, 100)), Ack(13, "S", (4, 40, 9, 11)),
-    Nak(p.SEQ_UNKNOWN, Reason.BAD_CHECKSUM), Nak(14, Reason.OUT_OF_RANGE),
+    Nak(protocol.SEQ_UNKNOWN, Reason.BAD_CHECKSUM), Nak(14, Reason.OUT_OF_RANGE),
 ]
 
 
 def test_crc8_is_the_smbus_crc():
     # published check value of CRC-8/SMBUS (poly 0x07, init 0) over "123456789"
-    assert p.crc8(b"123456789") == 0xF4
+    assert protocol.crc8(b"123456789") == 0xF4
 
 
 @pytest.mark.parametrize("frame", ALL_FRAMES, ids=lambda f: type(f).__name__)
 def test_every_frame_type_roundtrips_through_encode_and_parse(frame):
-    line = p.encode(frame)
+    line = codec.encode(frame)
     assert line.endswith(b"\n") and line.startswith(b"$VBS1,")
-    assert p.parse_line(line) == frame
-    assert p.parse_line(line.replace(b"\n", b"\r\n")) == frame
+    assert codec.parse_line(line) == frame
+    assert codec.parse_line(line.replace(b"\n", b"\r\n")) == frame
 
 
 def test_commands_fit_the_uno_receive_buffer():
-    longest = p.encode(SetPump(p.SEQ_MAX, -1, p.PUMP_MV_MAX))
-    assert len(longest) <= p.COMMAND_LINE_MAX + 1 < p.UNO_RX_BUFFER_BYTES
+    longest = codec.encode(SetPump(protocol.SEQ_MAX, -1, board.PUMP_MV_MAX))
+    assert len(longest) <= protocol.COMMAND_LINE_MAX + 1 < board.UNO_RX_BUFFER_BYTES
 
 
 @pytest.mark.parametrize("frame, field", [
     (SetPump(1, 1, 8999), "voltage_mv"), (SetPump(1, 2, 12000), "direction"),
     (SetPump(1, 0, 12000), "direction 0"), (SetWatchdog(1, 100), "timeout_ms"),
     (SetTelemetryPeriod(1, 10001), "period_ms"), (SampleRequest(1, 0), "count"),
-    (Heartbeat(p.SEQ_MAX + 1), "seq"),
+    (Heartbeat(protocol.SEQ_MAX + 1), "seq"),
 ])
 def test_encode_refuses_out_of_range_and_names_the_field(frame, field):
     with pytest.raises(ValueError, match=field):
-        p.encode(frame)
+        codec.encode(frame)
 
 
 def test_parse_command_refuses_reports_and_parse_line_accepts_them():
-    line = p.encode(Nak(14, Reason.OUT_OF_RANGE))
-    assert isinstance(p.parse_line(line), Nak)
-    err = p.parse_command(line)
+    line = codec.encode(Nak(14, Reason.OUT_OF_RANGE))
+    assert isinstance(codec.parse_line(line), Nak)
+    err = codec.parse_command(line)
     assert isinstance(err, ProtocolError) and err.reason is Reason.UNKNOWN_TYPE
 
 
 def test_nak_of_a_bad_command_carries_its_seq_only_when_trusted():
-    out_of_range = p.parse_command(p.frame_line("W", [42, 5]))
+    out_of_range = codec.parse_command(codec.frame_line("W", [42, 5]))
     assert (out_of_range.reason, out_of_range.seq) == (Reason.OUT_OF_RANGE, 42)
-    good = p.encode(SetWatchdog(42, 1000))
+    good = codec.encode(SetWatchdog(42, 1000))
     corrupted = good.replace(b"42", b"43")
-    bad_crc = p.parse_command(corrupted)
-    assert (bad_crc.reason, bad_crc.seq) == (Reason.BAD_CHECKSUM, p.SEQ_UNKNOWN)
+    bad_crc = codec.parse_command(corrupted)
+    assert (bad_crc.reason, bad_crc.seq) == (Reason.BAD_CHECKSUM, protocol.SEQ_UNKNOWN)
 
 
 def test_telemetry_mean_and_sum_bound():
-    t = p.parse_line(p.encode(ALL_FRAMES[10]))
+    t = codec.parse_line(codec.encode(ALL_FRAMES[10]))
     assert t.pressure_adc == pytest.approx(1023.0)
-    too_big = p.frame_line("T", [0, 0, 16 * 1023 + 1, 16, 0, 0, 0, 0, 0, 0, 0])
-    assert p.parse_line(too_big).reason is Reason.OUT_OF_RANGE
+    too_big = codec.frame_line("T", [0, 0, 16 * 1023 + 1, 16, 0, 0, 0, 0, 0, 0, 0])
+    assert codec.parse_line(too_big).reason is Reason.OUT_OF_RANGE
 
 
-@pytest.mark.parametrize("voltage_mv", range(p.PUMP_MV_MIN, p.PUMP_MV_MAX + 1, 250))
+@pytest.mark.parametrize("voltage_mv", range(board.PUMP_MV_MIN, board.PUMP_MV_MAX + 1, 250))
 def test_pwm_for_voltage_is_nearest_duty_step(voltage_mv):
-    pwm = p.pump_pwm_for_mv(voltage_mv)
-    volts = p.pump_voltage_for_pwm(pwm)
-    step_v = p.PUMP_SUPPLY_MV / 1000.0 / (p.PWM_TOP + 1)
+    pwm = board.pump_pwm_for_mv(voltage_mv)
+    volts = board.pump_voltage_for_pwm(pwm)
+    step_v = board.PUMP_SUPPLY_MV / 1000.0 / (board.PWM_TOP + 1)
     assert abs(volts - voltage_mv / 1000.0) <= step_v / 2 + 1e-9   # rounding to one step
 
 
 def test_line_assembler_splits_across_chunks_and_drops_overlong_lines():
-    asm = p.LineAssembler(max_len=10)
+    asm = codec.LineAssembler(max_len=10)
     assert asm.feed(b"abc") == []
     assert asm.feed(b"de\nfg") == [b"abcde"]
     assert asm.feed(b"h\n" + b"x" * 25) == [b"fgh"]
@@ -115,11 +117,11 @@ class FakeUno:
 
     def write(self, data: bytes) -> int:
         with self._lock:
-            cmd = p.parse_command(data)
+            cmd = codec.parse_command(data)
             self.in_flight += 1
             self.max_in_flight = max(self.max_in_flight, self.in_flight)
             answer = self.reply(cmd)
-            self._pending.append((self.delay_reads, p.encode(answer) if answer else b""))
+            self._pending.append((self.delay_reads, codec.encode(answer) if answer else b""))
         return len(data)
 
     def read(self, size: int = 1) -> bytes:
@@ -137,7 +139,7 @@ class FakeUno:
 
 def test_link_keeps_one_command_in_flight_across_threads():
     port = FakeUno()
-    link = p.UnoLink(port)
+    link = UnoLink(port)
     threads = [threading.Thread(target=lambda: [link.heartbeat() for _ in range(20)])
                for _ in range(4)]
     for t in threads:
@@ -148,25 +150,25 @@ def test_link_keeps_one_command_in_flight_across_threads():
 
 
 def test_link_raises_on_nak_and_times_out_without_reply():
-    link = p.UnoLink(FakeUno(reply=lambda cmd: Nak(cmd.seq, Reason.OUT_OF_RANGE)))
-    with pytest.raises(p.CommandRejected) as info:
+    link = UnoLink(FakeUno(reply=lambda cmd: Nak(cmd.seq, Reason.OUT_OF_RANGE)))
+    with pytest.raises(CommandRejected) as info:
         link.set_pump(+1, 12000)
     assert info.value.nak.reason is Reason.OUT_OF_RANGE
-    silent = p.UnoLink(FakeUno(reply=lambda cmd: None))
-    with pytest.raises(p.CommandTimeout):
+    silent = UnoLink(FakeUno(reply=lambda cmd: None))
+    with pytest.raises(CommandTimeout):
         silent.heartbeat(timeout_s=0.05)
     assert silent.stats.timeouts == 1
 
 
 def test_link_ignores_a_stale_ack_of_an_abandoned_command():
-    link = p.UnoLink(FakeUno(reply=lambda cmd: Ack((cmd.seq - 1) % (p.SEQ_MAX + 1), "H",
+    link = UnoLink(FakeUno(reply=lambda cmd: Ack((cmd.seq - 1) % (protocol.SEQ_MAX + 1), "H",
                                                    (2000, 100))))
-    with pytest.raises(p.CommandTimeout):
+    with pytest.raises(CommandTimeout):
         link.heartbeat(timeout_s=0.05)
     assert link.stats.stale_acks == 1
 
 
 def test_link_refuses_a_raw_line_larger_than_the_rx_buffer():
-    link = p.UnoLink(FakeUno())
+    link = UnoLink(FakeUno())
     with pytest.raises(ValueError, match="RX buffer"):
-        link.send_raw(b"$" + b"x" * p.UNO_RX_BUFFER_BYTES + b"\n")
+        link.send_raw(b"$" + b"x" * board.UNO_RX_BUFFER_BYTES + b"\n")

@@ -1,27 +1,40 @@
-"""The firmware's constants come from protocol.py: the committed protocol_gen.h must be what
-protocol.c_header() generates now, and the firmware must use its constants, not literals."""
+"""The firmware's constants come from vbs_uno (board, protocol): the committed protocol_gen.h
+must be what vbs_uno.c_header generates now (also when run as a file by the system python3,
+as the firmware Makefile does), and the firmware must use its constants, not literals."""
 from __future__ import annotations
 
 import re
+import shutil
+import subprocess
 
-from vbs_drivers.emulator import FIRMWARE_DIR, HARNESS_DIR
+from vbs_uno.simavr import FIRMWARE_DIR, HARNESS_DIR
 
-from vbs_drivers import protocol as p
+from vbs_uno import c_header, protocol
 
 
-def test_committed_header_matches_protocol_py():
+def test_committed_header_matches_the_generator():
     committed = (FIRMWARE_DIR / "protocol_gen.h").read_text()
-    assert committed == p.c_header(), (
+    assert committed == c_header.generate(), (
         "firmware/protocol_gen.h is stale: run "
-        "python3 src/vbs_drivers/vbs_drivers/protocol.py --c-header > "
-        "src/vbs_drivers/firmware/protocol_gen.h")
+        "python3 src/vbs_uno/vbs_uno/c_header.py > src/vbs_uno/firmware/protocol_gen.h")
+
+
+def test_generator_runs_as_a_file_without_the_venv(tmp_path):
+    """The Makefile's call: `python3 ../vbs_uno/c_header.py`, no venv, nothing installed."""
+    python3 = shutil.which("python3", path="/usr/local/bin:/usr/bin:/bin")
+    assert python3, "a system python3"
+    out = subprocess.run([python3, str(FIRMWARE_DIR.parent / "vbs_uno" / "c_header.py")],
+                         cwd=tmp_path, env={"PATH": "/usr/bin:/bin"}, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == c_header.generate()
 
 
 def test_header_defines_every_reason_and_frame_type_with_protocol_values():
-    header = p.c_header()
-    for reason in p.Reason:
+    header = c_header.generate()
+    for reason in protocol.Reason:
         assert re.search(rf"#define VBS_REASON_{reason.name} {int(reason)}\b", header)
-    for kind in p.FrameType:
+    for kind in protocol.FrameType:
         assert f"#define VBS_TYPE_{kind.name} '{kind.value}'" in header
 
 

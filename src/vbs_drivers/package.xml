@@ -3,7 +3,7 @@
 <package format="3">
   <name>vbs_drivers</name>
   <version>0.1.0</version>
-  <description>Driver of the VBS: limits and interlocks, sensor conversion, sim and serial (Arduino Uno) backends, firmware and its emulator harness.</description>
+  <description>Driver of the VBS: limits and interlocks, sensor conversion, sim and serial (Arduino Uno) backends, the host side of the Uno link, and the hardware-in-the-loop Uno stage (the vbs_uno firmware in simavr).</description>
   <maintainer email="vbs@example.org">VBS developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -14,6 +14,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>vbs_interfaces</exec_depend>
+  <exec_depend>vbs_uno</exec_depend>
   <exec_depend>vbs_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

@@ -15,7 +15,7 @@ setup(
     zip_safe=True,
     maintainer='VBS developers',
     maintainer_email='vbs@example.org',
-    description='Driver of the VBS: limits and interlocks, sensor conversion, sim and serial (Arduino Uno) backends, firmware and its emulator harness.',
+    description='Driver of the VBS: limits and interlocks, sensor conversion, sim and serial (Arduino Uno) backends, the host side of the Uno link, and the hardware-in-the-loop Uno stage (the vbs_uno firmware in simavr).',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

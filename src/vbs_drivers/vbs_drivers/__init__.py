@@ -1,1 +1,1 @@
-"""Driver of the VBS: limits and interlocks, sensor conversion, sim and serial (Arduino Uno) backends, firmware and its emulator harness."""
+"""Driver of the VBS: limits and interlocks, sensor conversion, sim and serial (Arduino Uno) backends, the host side of the Uno link, and the hardware-in-the-loop Uno stage (the vbs_uno firmware in simavr)."""

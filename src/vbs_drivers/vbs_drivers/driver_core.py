@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from vbs_sim.plant import ActuatorCommand
+from vbs_uno.board import pump_voltage_for_pwm
 
 from vbs_drivers import calibration as cal_mod
 from vbs_drivers.allocator import BallastAllocator, BallastRequest, Mode
@@ -31,7 +32,6 @@ from vbs_drivers.calibration import Calibration, CalibrationError, CalibrationPr
 from vbs_drivers.interlocks import TankReading, pump_head_pa
 from vbs_drivers.limits import DriverLimits, default_driver_limits
 from vbs_drivers.profile_access import initial_water_mass_kg, pump_from_profile
-from vbs_drivers.protocol import pump_voltage_for_pwm
 from vbs_drivers.telemetry import (
     FlowIntegrator,
     PressureEstimate,

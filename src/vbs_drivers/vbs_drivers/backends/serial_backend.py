@@ -1,11 +1,11 @@
 """Serial backend: the Arduino Uno firmware over a serial port (real /dev/ttyACM* or a pty).
 
-One I/O thread owns the port and a ``protocol.UnoLink``:
+One I/O thread owns the port and a ``vbs_drivers.link.UnoLink``:
 - opens the port (pyserial), waits for the firmware's ready banner (a real Uno resets when
   the port opens and says nothing during its bootloader delay); if no banner comes, a
   heartbeat ACK proves a firmware that was already running;
 - sets the firmware watchdog and telemetry period, then streams: telemetry frames are parsed
-  by protocol.py and handed to the driver, stamped with the driver's clock at reception;
+  by vbs_uno.codec and handed to the driver, stamped with the driver's clock at reception;
 - actuator commands are request/response, exactly one line (<= 41 bytes) in flight, so the
   Uno's 64-byte receive buffer cannot overflow; only the newest wanted command is applied,
   in a safe order (pump off before the valves change, valves before the pump starts);
@@ -24,9 +24,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from vbs_sim.plant import ActuatorCommand
+from vbs_uno.frames import Command, Heartbeat, SetPump, SetValves, Telemetry
 
-from vbs_drivers import protocol
 from vbs_drivers.backends.base import Backend, FrameCallback, LinkHealth
+from vbs_drivers.link import CommandRejected, CommandTimeout, UnoLink
 from vbs_drivers.telemetry import RawTelemetry
 
 MV_PER_V = 1000.0
@@ -61,12 +62,12 @@ class SerialConfig:
 
 
 def _open_pyserial(path: str, baud: int):
-    import serial  # pyserial
+    import serial  # optional dependency: pyserial, only where a port is opened
 
     return serial.Serial(path, baud, timeout=READ_TIMEOUT_S)
 
 
-def raw_from_protocol(t: protocol.Telemetry, stamp_ns: int) -> RawTelemetry:
+def raw_from_protocol(t: Telemetry, stamp_ns: int) -> RawTelemetry:
     return RawTelemetry(stamp_s=stamp_ns * 1e-9, seq=t.seq, uno_time_ms=t.uno_time_ms,
                         pressure_adc=t.pressure_adc, pressure_adc_samples=t.pressure_adc_samples,
                         flow_pulses=t.flow_pulses, pump_pwm=t.pump_pwm,
@@ -107,7 +108,7 @@ class SerialBackend(Backend):
         self._last_error = ""
         self._firmware = ""
         self._last_frame_wall = float("nan")
-        self._link: protocol.UnoLink | None = None
+        self._link: UnoLink | None = None
         self._base_errors = self._base_naks = self._base_timeouts = self._base_unmatched = 0
         self._timeouts_in_row = 0
 
@@ -154,7 +155,7 @@ class SerialBackend(Backend):
         if port is not None:
             try:
                 port.close()
-            except Exception:  # noqa: BLE001 - a vanished device may fail to close
+            except Exception:  # a vanished device may fail to close
                 pass
 
     def _run(self) -> None:
@@ -165,7 +166,7 @@ class SerialBackend(Backend):
                 self._session()
             except _Stop:
                 break
-            except Exception as exc:  # noqa: BLE001 - any port/protocol failure: reconnect
+            except Exception as exc:  # any port/protocol failure: reconnect
                 with self._lock:
                     self._last_error = f"{type(exc).__name__}: {exc}"
             finally:
@@ -186,7 +187,7 @@ class SerialBackend(Backend):
             delay = min(2.0 * delay, self.config.reconnect_max_s)
         self._set_state("closed")
 
-    def _on_telemetry(self, t: protocol.Telemetry) -> None:
+    def _on_telemetry(self, t: Telemetry) -> None:
         frame = raw_from_protocol(t, self._clock_ns())
         with self._lock:
             self._frames += 1
@@ -198,7 +199,7 @@ class SerialBackend(Backend):
         if self._stop.is_set():
             raise _Stop()
 
-    def _configure(self, link: protocol.UnoLink) -> None:
+    def _configure(self, link: UnoLink) -> None:
         c = self.config
         link.set_watchdog(c.watchdog_ms, c.response_timeout_s)
         link.set_telemetry_period(c.telemetry_period_ms, c.response_timeout_s)
@@ -208,7 +209,7 @@ class SerialBackend(Backend):
         c = self.config
         self._set_state("opening")
         self._port = self._open_port(c.port, c.baud)
-        link = protocol.UnoLink(self._port, on_telemetry=self._on_telemetry,
+        link = UnoLink(self._port, on_telemetry=self._on_telemetry,
                                 clock=self._mono)
         with self._lock:
             self._link = link
@@ -216,7 +217,7 @@ class SerialBackend(Backend):
         try:
             banner = link.wait_for_banner(c.banner_timeout_s)
             fw = banner.firmware_version
-        except protocol.CommandTimeout:
+        except CommandTimeout:
             link.heartbeat(c.response_timeout_s)   # no banner: a firmware already running?
             fw = "unknown (no banner; answered a heartbeat)"
         self._check_stop()
@@ -247,21 +248,21 @@ class SerialBackend(Backend):
                 if applied is None:                  # refused or lost: retry, not spam
                     retry_at = last_tx + c.heartbeat_period_s
             elif now - last_tx >= c.heartbeat_period_s:
-                self._request(link, protocol.Heartbeat(link.next_seq()))
+                self._request(link, Heartbeat(link.next_seq()))
                 last_tx = self._mono()
             else:
                 link.poll()
 
-    def _request(self, link: protocol.UnoLink, command: protocol.Command) -> bool:
+    def _request(self, link: UnoLink, command: Command) -> bool:
         """One request/response; a NAK or a lost reply is counted (by the link) and reported,
         not raised; ``MAX_TIMEOUTS_IN_ROW`` lost replies in a row end the session."""
         try:
             link.request(command, self.config.response_timeout_s)
-        except protocol.CommandRejected as exc:
+        except CommandRejected as exc:
             with self._lock:
                 self._last_error = str(exc)
             return False
-        except protocol.CommandTimeout as exc:
+        except CommandTimeout as exc:
             self._timeouts_in_row += 1
             with self._lock:
                 self._last_error = str(exc)
@@ -273,7 +274,7 @@ class SerialBackend(Backend):
             self._sent += 1
         return True
 
-    def _apply(self, link: protocol.UnoLink, new: ActuatorCommand,
+    def _apply(self, link: UnoLink, new: ActuatorCommand,
                old: ActuatorCommand | None) -> ActuatorCommand | None:
         """Pump off first if it stops or turns, then the valves, then the pump on."""
         mv = int(round(new.pump_voltage_v * MV_PER_V)) if new.pump_direction else 0
@@ -285,10 +286,10 @@ class SerialBackend(Backend):
         if pump_changes and (old is None or old.pump_direction != 0) and (
                 new.pump_direction == 0 or old is None
                 or old.pump_direction != new.pump_direction or valves_change):
-            ok &= self._request(link, protocol.SetPump(link.next_seq(), 0, 0))
+            ok &= self._request(link, SetPump(link.next_seq(), 0, 0))
         if valves_change:
-            ok &= self._request(link, protocol.SetValves(link.next_seq(), new.fill_valve_open,
-                                                         new.drain_valve_open))
+            ok &= self._request(link, SetValves(link.next_seq(), new.fill_valve_open,
+                                                new.drain_valve_open))
         if pump_changes and new.pump_direction != 0:
-            ok &= self._request(link, protocol.SetPump(link.next_seq(), new.pump_direction, mv))
+            ok &= self._request(link, SetPump(link.next_seq(), new.pump_direction, mv))
         return new if ok else None

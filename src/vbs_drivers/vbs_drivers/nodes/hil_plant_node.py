@@ -6,7 +6,7 @@ between it and the driver, instead of the plant's emulated Uno.
 The launcher starts this as the node named `plant` with `pty_link:=<run dir>/uno.pty` and
 the driver with `backend: serial, port: <run dir>/uno.pty`. This node builds the firmware
 and the harness if needed (make), starts the harness (its pty is the Uno's UART0), links
-`pty_link` to that pty, and steps the plant in real time with vbs_drivers.hil_bridge
+`pty_link` to that pty, and steps the plant in real time with vbs_drivers.hil_uno.HilUno
 between the plant and the emulated pins. The firmware boots `boot_delay_s` after the
 driver's command publishers appear (a real Uno resets when the host opens its port), so
 the driver sees the ready banner. Same topics as the plant node, except `uno/telemetry`
@@ -25,9 +25,9 @@ from rclpy.clock import Clock, ClockType
 from std_msgs.msg import Header
 from vbs_sim.nodes import plant_node
 from vbs_sim.nodes.plant_node import PlantNode
+from vbs_uno.simavr import EmulatorError, SimavrBoard
 
-from vbs_drivers.emulator import EmulatorError, UnoEmulator
-from vbs_drivers.hil_bridge import BridgeConfig, EmulatedUno
+from vbs_drivers.hil_uno import BridgeConfig, HilUno
 from vbs_sim import topics
 
 BOOT_POLL_S = 0.05   # [s, wall] how often to look for the driver before booting
@@ -44,17 +44,17 @@ def _descriptor(description: str, low: float | None = None, high: float | None =
 
 
 class HilPlantNode(PlantNode):
-    emulator: UnoEmulator | None = None
+    board: SimavrBoard | None = None
     pty_link: Path | None = None
 
     def __init__(self):
         try:
             super().__init__()
         except EmulatorError as exc:
-            self.release_emulator()
+            self.release_board()
             raise SystemExit(f"hil_plant: {exc}") from None
         except BaseException:
-            self.release_emulator()
+            self.release_board()
             raise
 
     def make_uno(self, profile):
@@ -92,20 +92,20 @@ class HilPlantNode(PlantNode):
                              "replace it")
         config = BridgeConfig.from_profile(profile)   # ValueError names the profile key
 
-        self.emulator = UnoEmulator(speed=1.0, report_ms=v["emulator_report_ms"],
-                                    build_first=v["emulator_build"],
-                                    log_path=v["emulator_log"] or None)
-        self.emulator.start()                       # EmulatorError: toolchain, build, start
+        self.board = SimavrBoard(speed=1.0, report_ms=v["emulator_report_ms"],
+                                 build_first=v["emulator_build"],
+                                 log_path=v["emulator_log"] or None)
+        self.board.start()                          # EmulatorError: toolchain, build, start
         if link is not None:
             tmp = link.with_name(f".{link.name}.{os.getpid()}")
             try:
                 tmp.unlink(missing_ok=True)
-                os.symlink(self.emulator.pty_path, tmp)
+                os.symlink(self.board.pty_path, tmp)
                 os.replace(tmp, link)              # atomic: never a missing or half link
             except OSError as exc:
                 raise ValueError(f"pty_link = {link}: cannot create the link ({exc})") from None
             self.pty_link = link
-        self.uno = EmulatedUno(self.emulator, config, time.monotonic)
+        self.uno = HilUno(self.board, config, time.monotonic)
         self.uno.sample(self.plant, 0.0)            # A0 right before the firmware's first read
 
         self.booted = False
@@ -117,7 +117,7 @@ class HilPlantNode(PlantNode):
             self.boot_timer = self.create_timer(BOOT_POLL_S, self.on_boot_check,
                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
-            f"uno emulator: firmware {self.emulator.elf.name} on {self.emulator.pty_path}"
+            f"uno emulator: firmware {self.board.elf.name} on {self.board.pty_path}"
             f"{f' (linked from {link})' if link else ''}, real time")
         return self.uno
 
@@ -157,7 +157,7 @@ class HilPlantNode(PlantNode):
                   ("sim_wall_ratio_window", f"{window:.4f}"),
                   ("sim_wall_ratio_min_window", f"{timing.min_window_ratio:.4f}"),
                   ("window_s", f"{timing.window_s:g}"), ("wall_s", f"{timing.wall_s:.2f}"),
-                  ("pty", self.emulator.pty_path), ("adc0_v", f"{self.uno.adc0_v:.4f}"),
+                  ("pty", self.board.pty_path), ("adc0_v", f"{self.uno.adc0_v:.4f}"),
                   ("flow_hz", f"{self.uno.flow_rate_hz:.3f}")]
         if pins is not None:
             values += [("emulator_t_ms", f"{pins.t_ms:.1f}"), ("pump_duty", f"{pins.pump_duty:.5f}"),
@@ -170,19 +170,19 @@ class HilPlantNode(PlantNode):
     def stop(self):
         super().stop()
         uno = getattr(self, "uno", None)
-        if uno is not None and self.emulator is not None:
+        if uno is not None and self.board is not None:
             t = uno.timing   # printed: after Ctrl-C the ROS context (rosout) is gone
             print(f"hil_plant: uno emulator kept x{t.ratio:.4f} of wall time over "
                   f"{t.wall_s:.1f} s (worst {t.window_s:g} s window x{t.min_window_ratio:.4f})",
                   flush=True)
-        self.release_emulator()
+        self.release_board()
 
-    def release_emulator(self):
+    def release_board(self):
         """Stop the harness and remove the pty link (if it is still ours)."""
-        emulator, self.emulator = self.emulator, None
-        pty = emulator.pty_path if emulator is not None else None
-        if emulator is not None:
-            emulator.stop()
+        board, self.board = self.board, None
+        pty = board.pty_path if board is not None else None
+        if board is not None:
+            board.stop()
         link, self.pty_link = self.pty_link, None
         if link is not None and link.is_symlink() and os.readlink(link) == pty:
             link.unlink()

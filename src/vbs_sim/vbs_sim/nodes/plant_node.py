@@ -22,12 +22,14 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure
 from std_msgs.msg import Header
+from vbs_uno.protocol import SAMPLE_COUNT_MAX, SAMPLE_COUNT_MIN, WATCHDOG_MS_MAX, WATCHDOG_MS_MIN
 
 from vbs_interfaces.msg import PumpCommand, TankState, UnoTelemetry, ValveCommand, VehicleState
 from vbs_sim import topics
 from vbs_sim.plant import Plant
 from vbs_sim.profile import ProfileError, load_profile
-from vbs_sim.uno_emulation import UnoConfig, UnoEmulation
+from vbs_sim.simulated_uno import MS_PER_S, SimulatedUno, UnoConfig
+from vbs_sim.uno_stage import UnoStage
 
 FRAME_ID = "vbs"
 
@@ -72,13 +74,15 @@ class PlantNode(Node):
         p("real_time_factor", 0.0, _float_range(
             "sim time without lockstep: sim/wall speed; 0 = as fast as possible", 0.0, 1000.0))
         p("diagnostics_period_s", 1.0, _float_range("[s] /diagnostics period", 0.1, 60.0))
-        p("uno_oversample", 16, ParameterDescriptor(
+        uno_defaults = UnoConfig()   # the firmware's numbers, from vbs_uno.board and .protocol
+        p("uno_oversample", uno_defaults.oversample, ParameterDescriptor(
             description="analogRead samples averaged per frame (firmware OVERSAMPLE)",
-            integer_range=[IntegerRange(from_value=1, to_value=64)]))
-        p("uno_pump_supply_v", 14.8, _float_range("[V] battery behind the pump PWM driver",
-                                                  9.0, 30.0))
-        p("uno_watchdog_s", 2.0, _float_range("[s] firmware failsafe after silent commands",
-                                              0.2, 60.0))
+            integer_range=[IntegerRange(from_value=SAMPLE_COUNT_MIN, to_value=SAMPLE_COUNT_MAX)]))
+        p("uno_pump_supply_v", uno_defaults.pump_supply_v, _float_range(
+            "[V] battery behind the pump PWM driver", 9.0, 30.0))
+        p("uno_watchdog_s", uno_defaults.watchdog_s, _float_range(
+            "[s] firmware failsafe after silent commands", WATCHDOG_MS_MIN / MS_PER_S,
+            WATCHDOG_MS_MAX / MS_PER_S))
 
         v = {name: self.get_parameter(name).value for name in (
             "telemetry_rate_hz", "physics_dt_s", "initial_depth_m", "initial_water_mass_kg",
@@ -129,10 +133,10 @@ class PlantNode(Node):
             f"{self.substeps} RK4 steps each, "
             f"{'simulated time' + (' (lockstep)' if v['lockstep'] else '') if v['publish_clock'] else 'real time'}")
 
-    def make_uno(self, profile):
-        """What stands between the plant and the driver. Here the emulated Uno of the sim
+    def make_uno(self, profile) -> UnoStage:
+        """What stands between the plant and the driver. Here the simulated Uno of the sim
         backend; vbs_drivers' hil_plant node puts the real firmware (simavr) there."""
-        return UnoEmulation(UnoConfig(
+        return SimulatedUno(UnoConfig(
             oversample=self.get_parameter("uno_oversample").value,
             pump_supply_v=self.get_parameter("uno_pump_supply_v").value,
             watchdog_s=self.get_parameter("uno_watchdog_s").value,

@@ -1,15 +1,17 @@
 """The compiled Uno firmware running in libsimavr, as a Python object.
 
-    with UnoEmulator() as emu:              # builds if needed, starts the harness paused
-        port, link = emu.connect()          # pyserial on the harness pty + UnoLink; boots
-        emu.set_adc0_voltage(1.0)           # transducer output on A0 [V]
-        emu.set_flow_rate_hz(40.0)          # hall pulses per second on D2
+    with SimavrBoard() as board:            # builds if needed, starts the harness paused
+        port = board.open_serial_and_boot() # pyserial on the harness pty; boots the firmware
+        link = UnoLink(port)                # (vbs_drivers.link) the host side of the line
+        link.wait_for_banner()
+        board.set_adc0_voltage(1.0)         # transducer output on A0 [V]
+        board.set_flow_rate_hz(40.0)        # hall pulses per second on D2
         link.set_pump(+1, 12000)
-        emu.pin_state().pump_duty           # duty measured on the pump pin (D5)
+        board.pin_state().pump_duty         # duty measured on the pump pin (D5)
 
-The harness (src/vbs_drivers/harness/vbs_harness.c) owns the pty and the simulated clock;
-its stdin/stdout control protocol is documented in docs/protocol.md ("Emulator harness").
-No rclpy here; pyserial is imported only by `open_serial`/`connect`.
+The harness (src/vbs_uno/harness/vbs_harness.c) owns the pty and the simulated clock; its
+stdin/stdout control protocol is documented in docs/protocol.md ("Emulator harness").
+Standard library only; pyserial is imported only by `open_serial`.
 """
 from __future__ import annotations
 
@@ -23,9 +25,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from vbs_drivers.protocol import BAUD_RATE, PUMP_SUPPLY_MV, UnoLink
+from vbs_uno.board import PUMP_SUPPLY_MV
+from vbs_uno.protocol import BAUD_RATE
 
-PACKAGE_DIR = Path(__file__).resolve().parents[1]          # src/vbs_drivers
+PACKAGE_DIR = Path(__file__).resolve().parents[1]          # src/vbs_uno
 FIRMWARE_DIR = PACKAGE_DIR / "firmware"
 HARNESS_DIR = PACKAGE_DIR / "harness"
 FIRMWARE_ELF = FIRMWARE_DIR / "build" / "vbs_firmware.elf"
@@ -91,7 +94,7 @@ class PinState:
             tx_lost=int(kv["tx_lost"]))
 
 
-class UnoEmulator:
+class SimavrBoard:
     """Runs the harness process; a context manager that always stops it."""
 
     def __init__(self, *, speed: float = 1.0, report_ms: int = 100, build_first: bool = True,
@@ -116,8 +119,9 @@ class UnoEmulator:
         self._booted = False
 
     # --- lifecycle -------------------------------------------------------------------------
-    def start(self) -> UnoEmulator:
-        """Start the harness with the CPU held (call `run`, `connect` or `reset` to boot)."""
+    def start(self) -> SimavrBoard:
+        """Start the harness with the CPU held (call `run`, `open_serial_and_boot` or `reset`
+        to boot)."""
         if self.proc is not None:
             raise EmulatorError("emulator already started")
         if self.build_first:
@@ -175,7 +179,7 @@ class UnoEmulator:
             self._log.close()
         return proc.returncode
 
-    def __enter__(self) -> UnoEmulator:
+    def __enter__(self) -> SimavrBoard:
         return self.start()
 
     def __exit__(self, *exc) -> None:
@@ -184,7 +188,7 @@ class UnoEmulator:
     # --- serial side -----------------------------------------------------------------------
     def open_serial(self, timeout_s: float = 0.02):
         """pyserial port on the harness pty (the firmware's UART0 at 115200 8N1)."""
-        import serial  # noqa: PLC0415 - optional dependency, only for the serial side
+        import serial  # optional dependency: pyserial, only for the serial side
 
         if self.pty_path is None:
             raise EmulatorError("emulator not started")
@@ -192,17 +196,16 @@ class UnoEmulator:
         self._serial = port
         return port
 
-    def connect(self, banner_timeout_s: float = 3.0, **link_kwargs) -> tuple[object, UnoLink]:
-        """Open the port, boot (or reset) the firmware as a real Uno does on port open,
-        wait for its ready banner; returns (serial port, UnoLink)."""
-        port = self.open_serial()
-        link = UnoLink(port, **link_kwargs)
+    def open_serial_and_boot(self, timeout_s: float = 0.02):
+        """Open the port, then boot (or reset) the firmware as a real Uno does on port open;
+        returns the pyserial port, on which the ready banner comes next (the host side,
+        vbs_drivers.link.UnoLink, waits for it)."""
+        port = self.open_serial(timeout_s)
         if self._booted:
             self.reset()
         else:
             self.run()
-        link.wait_for_banner(banner_timeout_s)
-        return port, link
+        return port
 
     # --- pins ------------------------------------------------------------------------------
     def set_adc0_voltage(self, volts: float) -> None:

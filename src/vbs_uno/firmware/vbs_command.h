@@ -1,6 +1,6 @@
 /* Host->Uno command line parser of the VBS serial protocol (docs/protocol.md).
  * Plain C, no Arduino dependency: the same rules as parse_command() in
- * src/vbs_drivers/vbs_drivers/protocol.py, checked in the same order. */
+ * src/vbs_uno/vbs_uno/codec.py, checked in the same order. */
 #ifndef VBS_COMMAND_H
 #define VBS_COMMAND_H
 

@@ -1,5 +1,5 @@
-/* Generated from src/vbs_drivers/vbs_drivers/protocol.py -- do not edit.
- * Regenerate: python3 src/vbs_drivers/vbs_drivers/protocol.py --c-header */
+/* Generated from src/vbs_uno/vbs_uno/c_header.py -- do not edit.
+ * Regenerate: python3 src/vbs_uno/vbs_uno/c_header.py */
 #ifndef VBS_PROTOCOL_GEN_H
 #define VBS_PROTOCOL_GEN_H
 

@@ -1,14 +1,15 @@
 """Hardware in the loop without hardware: the plant's Uno stage backed by the compiled
-firmware running in simavr (vbs_drivers.emulator.UnoEmulator).
+firmware running in simavr (vbs_uno.simavr.SimavrBoard).
 
-The plant node (vbs_sim.nodes.plant_node.PlantNode) calls the same methods on this as on
-vbs_sim.uno_emulation.UnoEmulation, but the data path is the real one:
+The plant node (vbs_sim.nodes.plant_node.PlantNode) calls the same methods
+(vbs_sim.uno_stage.UnoStage) on this as on its sibling vbs_sim.simulated_uno.SimulatedUno,
+but the data path is the real one:
 
-    driver (serial backend) --pty--> firmware in simavr --pins--> EmulatedUno --> Plant
-    Plant --sensor voltage, flow--> EmulatedUno --A0, D2--> firmware --telemetry--> driver
+    driver (serial backend) --pty--> firmware in simavr --pins--> HilUno --> Plant
+    Plant --sensor voltage, flow--> HilUno --A0, D2--> firmware --telemetry--> driver
 
 - pins -> plant (`actuator_command`): pump voltage = duty measured on D5 x the firmware's
-  pump supply (protocol.PUMP_SUPPLY_MV); direction from D7 (HIGH fill, LOW drain) while the
+  pump supply (vbs_uno.board.PUMP_SUPPLY_MV); direction from D7 (HIGH fill, LOW drain) while the
   pump runs; valves from D8 (fill) and D9 (drain); the failsafe flag from the D13 LED.
 - plant -> pins (`sample`): A0 = the transducer output `plant.sensor_voltage_v()` (eq. 8-10
   happen in the firmware's ADC and the driver), clipped to the ADC's 0..5 V input range; D2
@@ -30,9 +31,9 @@ from dataclasses import dataclass
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import VehicleProfile
 from vbs_sim.sensors import LPM_PER_M3PS, M3_PER_LITRE
-
-from vbs_drivers.emulator import EmulatorError, PinState, UnoEmulator
-from vbs_drivers.protocol import ADC_REFERENCE_MV, PUMP_SUPPLY_MV
+from vbs_sim.uno_stage import UnoStage
+from vbs_uno.board import ADC_REFERENCE_MV, PUMP_SUPPLY_MV
+from vbs_uno.simavr import EmulatorError, PinState, SimavrBoard
 
 MV_PER_V = 1000.0
 MS_PER_S = 1000.0
@@ -134,18 +135,18 @@ class RealTimeMonitor:
         return self._last[0] - self._first[0] if self._first and self._last else 0.0
 
 
-class EmulatedUno:
-    """The plant's Uno stage on a running UnoEmulator (same methods as UnoEmulation)."""
+class HilUno(UnoStage):
+    """The plant's Uno stage on a running SimavrBoard (sibling of vbs_sim's SimulatedUno)."""
 
     publishes_telemetry = False   # the driver gets the firmware's telemetry over serial
     # the count of refused commands lives in the firmware (its telemetry, read by the
     # driver); the pins do not show it
     rejected_commands = -1
 
-    def __init__(self, emulator: UnoEmulator, config: BridgeConfig, wall_clock):
-        if emulator.proc is None:
-            raise EmulatorError("EmulatedUno needs a started UnoEmulator")
-        self.emulator = emulator
+    def __init__(self, board: SimavrBoard, config: BridgeConfig, wall_clock):
+        if board.proc is None:
+            raise EmulatorError("HilUno needs a started SimavrBoard")
+        self.board = board
         self.cfg = config
         self._wall = wall_clock            # () -> [s] monotonic wall time
         self.timing = RealTimeMonitor(config.timing_window_s)
@@ -157,7 +158,7 @@ class EmulatedUno:
 
     def boot(self) -> None:
         """Release the firmware (the harness starts paused); time it from here on."""
-        self.emulator.run()
+        self.board.run()
         self.booted = True
 
     # --- commands: not on topics in HIL (the driver writes to the firmware's UART) ---------
@@ -169,8 +170,8 @@ class EmulatedUno:
 
     # --- pins -> plant -----------------------------------------------------------------------
     def _pins(self) -> PinState:
-        state = self.emulator.last_state   # updated by every state line (changes included)
-        return state if state is not None else self.emulator.pin_state()
+        state = self.board.last_state   # updated by every state line (changes included)
+        return state if state is not None else self.board.pin_state()
 
     def actuator_command(self, t_s: float) -> ActuatorCommand:
         self.pins = self._pins()
@@ -178,7 +179,7 @@ class EmulatedUno:
 
     @property
     def failsafe_active(self) -> bool:
-        pins = self.pins or self.emulator.last_state
+        pins = self.pins or self.board.last_state
         return bool(pins and pins.led)
 
     # --- plant -> pins -----------------------------------------------------------------------
@@ -186,18 +187,18 @@ class EmulatedUno:
         """Put the frame's transducer voltage on A0 and its water flow on D2; read the pins
         back (a fresh state line) and time the emulator against the wall clock."""
         self.adc0_v = adc_input_v(plant.sensor_voltage_v(), self.cfg)
-        self.emulator.set_adc0_voltage(self.adc0_v)
+        self.board.set_adc0_voltage(self.adc0_v)
         volume = plant.state.water_volume_m3
         change = 0.0 if self._last_volume_m3 is None else volume - self._last_volume_m3
         self._last_volume_m3 = volume
         rate = flow_pulse_rate_hz(change, dt_s, self.cfg)
         if rate != self.flow_rate_hz:
-            self.emulator.set_flow_rate_hz(rate)
+            self.board.set_flow_rate_hz(rate)
             self.flow_rate_hz = rate
-        self.pins = self.emulator.pin_state()
+        self.pins = self.board.pin_state()
         if self.booted:
             self.timing.add(self._wall(), self.pins.t_ms / MS_PER_S)
 
     def telemetry_fields(self, plant: Plant) -> dict:
-        raise RuntimeError("EmulatedUno: the firmware sends the telemetry over its serial "
+        raise RuntimeError("HilUno: the firmware sends the telemetry over its serial "
                            "port (publishes_telemetry is False); the plant must not publish it")

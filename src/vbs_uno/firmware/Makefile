@@ -8,7 +8,9 @@ MCU := atmega328p
 F_CPU := 16000000L
 BUILD := build
 PORT ?= /dev/ttyACM0
-PROTOCOL_PY := ../vbs_drivers/protocol.py
+# the generator and the two modules whose constants it writes (standard library only)
+GENERATOR_PY := ../vbs_uno/c_header.py
+GENERATOR_INPUTS := $(GENERATOR_PY) ../vbs_uno/board.py ../vbs_uno/protocol.py
 
 CC := avr-gcc
 CXX := avr-g++
@@ -40,9 +42,9 @@ all: $(BUILD)/vbs_firmware.hex
 
 # protocol_gen.h is committed (so the Arduino IDE builds too) and regenerated here from the
 # Python definition whenever that is newer; tests/test_protocol_header.py checks they agree.
-protocol_gen.h: $(PROTOCOL_PY)
+protocol_gen.h: $(GENERATOR_INPUTS)
 	@if command -v python3 >/dev/null; then \
-	  python3 $(PROTOCOL_PY) --c-header > $@.tmp && \
+	  python3 $(GENERATOR_PY) > $@.tmp && \
 	  { cmp -s $@.tmp $@ && rm -f $@.tmp && touch $@ || mv $@.tmp $@; }; \
 	else echo "python3 missing: using the committed $@"; touch $@; fi
 

@@ -1,47 +1,45 @@
-"""What the Arduino Uno adds between the plant and the driver when the driver's sim backend
-talks to the simulated plant: oversampled 10-bit pressure readings (eq. 8), the flow-pulse
-counter, PWM quantisation of the pump voltage, command range checks and the firmware's
-watchdog failsafe (pump off, fill closed, drain open when commands stop).
+"""The simulated Uno: what the Arduino Uno adds between the plant and the driver when the
+driver's sim backend talks to the simulated plant: oversampled 10-bit pressure readings
+(eq. 8), the flow-pulse counter, PWM quantisation of the pump voltage, command range checks
+and the firmware's watchdog failsafe (pump off, fill closed, drain open when commands stop).
 
-The numbers mirror the firmware (vbs_drivers/protocol.py: OVERSAMPLE, PUMP_SUPPLY_MV,
-WATCHDOG_MS_DEFAULT, PUMP_MV_MIN/MAX); tests/test_plant_node.py checks that they agree.
-No ROS in here: the plant node calls it.
+The board's numbers and PWM arithmetic are vbs_uno's (board: OVERSAMPLE, PUMP_SUPPLY_MV,
+PUMP_MV_MIN/MAX, the PWM maths; protocol: WATCHDOG_MS_DEFAULT, the sample-count range).
+No ROS in here: the plant node calls it (the `vbs_sim.uno_stage.UnoStage` contract).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from vbs_uno.board import (
+    OVERSAMPLE,
+    PUMP_MV_MAX,
+    PUMP_MV_MIN,
+    PUMP_SUPPLY_MV,
+    pump_duty_for_pwm,
+    pump_pwm_for_voltage,
+)
+from vbs_uno.protocol import SAMPLE_COUNT_MAX, SAMPLE_COUNT_MIN, WATCHDOG_MS_DEFAULT
+
 from vbs_sim.plant import ActuatorCommand, Plant
+from vbs_sim.uno_stage import UnoStage
 
-PWM_TOP = 255   # Timer0 8-bit fast PWM: duty = (OCR + 1) / 256; 0 and 255 are constant
-
-
-def pwm_for_voltage(voltage_v: float, supply_v: float) -> int:
-    """Compare value the firmware writes for a pump voltage (nearest 1/256 duty step)."""
-    if voltage_v <= 0.0:
-        return 0
-    steps = round(voltage_v * (PWM_TOP + 1) / supply_v)
-    return max(0, min(PWM_TOP, steps - 1))
-
-
-def voltage_for_pwm(pwm: int, supply_v: float) -> float:
-    """[V] mean voltage the PWM driver gives the pump for a compare value."""
-    if pwm <= 0:
-        return 0.0
-    return supply_v if pwm >= PWM_TOP else supply_v * (pwm + 1) / (PWM_TOP + 1)
+MV_PER_V = 1000.0
+MS_PER_S = 1000.0
 
 
 @dataclass
 class UnoConfig:
-    oversample: int = 16           # analogRead samples averaged per telemetry frame
-    pump_supply_v: float = 14.8    # [V] battery behind the PWM pump driver
-    watchdog_s: float = 2.0        # [s] no valid command for this long -> failsafe
-    pump_min_v: float = 9.0        # [V] pump voltage range accepted when on
-    pump_max_v: float = 14.0
+    oversample: int = OVERSAMPLE                        # analogRead samples per telemetry frame
+    pump_supply_v: float = PUMP_SUPPLY_MV / MV_PER_V    # [V] battery behind the PWM pump driver
+    watchdog_s: float = WATCHDOG_MS_DEFAULT / MS_PER_S  # [s] no valid command -> failsafe
+    pump_min_v: float = PUMP_MV_MIN / MV_PER_V          # [V] pump voltage range accepted when on
+    pump_max_v: float = PUMP_MV_MAX / MV_PER_V
 
     def __post_init__(self):
-        if not 1 <= self.oversample <= 64:
-            raise ValueError(f"uno_oversample = {self.oversample}: allowed [1, 64]")
+        if not SAMPLE_COUNT_MIN <= self.oversample <= SAMPLE_COUNT_MAX:
+            raise ValueError(f"uno_oversample = {self.oversample}: allowed "
+                             f"[{SAMPLE_COUNT_MIN}, {SAMPLE_COUNT_MAX}]")
         if not self.pump_max_v <= self.pump_supply_v:
             raise ValueError(f"uno_pump_supply_v = {self.pump_supply_v} V must be >= the pump's "
                              f"max {self.pump_max_v} V")
@@ -49,9 +47,9 @@ class UnoConfig:
             raise ValueError(f"uno_watchdog_s = {self.watchdog_s}: must be > 0")
 
 
-class UnoEmulation:
-    """The Uno as the plant node sees it (the HIL variant in vbs_drivers has the same
-    methods): commands in, ActuatorCommand to the plant, telemetry fields out."""
+class SimulatedUno(UnoStage):
+    """The Uno stage of the sim backend (its HIL sibling is vbs_drivers.hil_uno.HilUno):
+    commands in, ActuatorCommand to the plant, telemetry fields out."""
 
     publishes_telemetry = True   # the plant node publishes uno/telemetry for the driver
 
@@ -75,7 +73,7 @@ class UnoEmulation:
             self.rejected_commands += 1
             return False
         self.direction = direction if on else 0
-        self.pwm = pwm_for_voltage(voltage_v, self.cfg.pump_supply_v) if on else 0
+        self.pwm = pump_pwm_for_voltage(voltage_v, self.cfg.pump_supply_v) if on else 0
         self._valid_command(t_s)
         return True
 
@@ -100,7 +98,9 @@ class UnoEmulation:
     @property
     def pump_voltage_v(self) -> float:
         """Mean voltage the PWM driver gives the pump."""
-        return voltage_for_pwm(self.pwm, self.cfg.pump_supply_v) if self.direction else 0.0
+        if not self.direction:
+            return 0.0
+        return pump_duty_for_pwm(self.pwm) * self.cfg.pump_supply_v
 
     # --- what reaches the driver --------------------------------------------------------
     def sample(self, plant: Plant, _dt_s: float) -> None:

@@ -1,0 +1,119 @@
+"""Generator of firmware/protocol_gen.h: every constant the firmware and the harness share
+with vbs_uno.board and vbs_uno.protocol.
+
+    python3 src/vbs_uno/vbs_uno/c_header.py > src/vbs_uno/firmware/protocol_gen.h
+
+The firmware Makefile runs it with the system python3 (no venv, no install): standard
+library only, and importable as a file path (see the bottom of this module).
+tests/test_protocol_header.py checks that the committed header is what it generates.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+if __name__ == "__main__" and not __package__:
+    # run as a file (the firmware Makefile): make the package `vbs_uno` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from vbs_uno.board import (  # noqa: E402 - after the path set-up above
+    ADC_MAX_COUNT,
+    ADC_REFERENCE_MV,
+    HW_WATCHDOG_MS,
+    OVERSAMPLE,
+    PIN_DRAIN_VALVE,
+    PIN_FILL_VALVE,
+    PIN_FLOW,
+    PIN_PRESSURE,
+    PIN_PUMP_DIR,
+    PIN_PUMP_PWM,
+    PIN_STATUS_LED,
+    PRESSURE_ADC_CHANNEL,
+    PUMP_MV_MAX,
+    PUMP_MV_MIN,
+    PUMP_SUPPLY_MV,
+    PWM_TOP,
+)
+from vbs_uno.protocol import (  # noqa: E402
+    BAUD_RATE,
+    COMMAND_LINE_MAX,
+    CRC8_POLY,
+    FIRMWARE_VERSION,
+    PROTOCOL_VERSION,
+    REPORT_LINE_MAX,
+    SAMPLE_COUNT_MAX,
+    SAMPLE_COUNT_MIN,
+    SEQ_MAX,
+    SEQ_UNKNOWN,
+    TALKER,
+    TELEMETRY_PERIOD_MS_DEFAULT,
+    TELEMETRY_PERIOD_MS_MAX,
+    TELEMETRY_PERIOD_MS_MIN,
+    WATCHDOG_MS_DEFAULT,
+    WATCHDOG_MS_MAX,
+    WATCHDOG_MS_MIN,
+    FrameType,
+    Reason,
+)
+
+GENERATOR = "src/vbs_uno/vbs_uno/c_header.py"
+
+
+def generate() -> str:
+    """The text of protocol_gen.h."""
+    lines = [
+        f"/* Generated from {GENERATOR} -- do not edit.",
+        f" * Regenerate: python3 {GENERATOR} */",
+        "#ifndef VBS_PROTOCOL_GEN_H", "#define VBS_PROTOCOL_GEN_H", "",
+        f"#define VBS_PROTOCOL_VERSION {PROTOCOL_VERSION}",
+        f'#define VBS_FIRMWARE_VERSION "{FIRMWARE_VERSION}"',
+        f'#define VBS_TALKER "{TALKER}"',
+        f"#define VBS_BAUD_RATE {BAUD_RATE}UL",
+        f"#define VBS_COMMAND_LINE_MAX {COMMAND_LINE_MAX}",
+        f"#define VBS_REPORT_LINE_MAX {REPORT_LINE_MAX}",
+        f"#define VBS_CRC8_POLY 0x{CRC8_POLY:02X}", "",
+    ]
+    for pin, name in ((PIN_FLOW, "FLOW"), (PIN_PUMP_PWM, "PUMP_PWM"), (PIN_PUMP_DIR, "PUMP_DIR"),
+                      (PIN_FILL_VALVE, "FILL_VALVE"), (PIN_DRAIN_VALVE, "DRAIN_VALVE"),
+                      (PIN_STATUS_LED, "STATUS_LED"), (PIN_PRESSURE, "PRESSURE")):
+        lines += [f"#define VBS_PIN_{name} {pin.arduino}      /* {pin.role} */",
+                  f"#define VBS_PIN_{name}_PORT '{pin.port}'",
+                  f"#define VBS_PIN_{name}_BIT {pin.bit}"]
+    lines += [
+        f"#define VBS_PRESSURE_ADC_CHANNEL {PRESSURE_ADC_CHANNEL}", "",
+        f"#define VBS_ADC_MAX_COUNT {ADC_MAX_COUNT}",
+        f"#define VBS_ADC_REFERENCE_MV {ADC_REFERENCE_MV}",
+        f"#define VBS_OVERSAMPLE {OVERSAMPLE}",
+        f"#define VBS_PUMP_SUPPLY_MV {PUMP_SUPPLY_MV}UL",
+        f"#define VBS_PUMP_MV_MIN {PUMP_MV_MIN}",
+        f"#define VBS_PUMP_MV_MAX {PUMP_MV_MAX}",
+        f"#define VBS_PWM_TOP {PWM_TOP}",
+        f"#define VBS_HW_WATCHDOG_MS {HW_WATCHDOG_MS}", "",
+        f"#define VBS_SEQ_MAX {SEQ_MAX}UL",
+        f"#define VBS_SEQ_UNKNOWN ({SEQ_UNKNOWN})",
+        f"#define VBS_TELEMETRY_PERIOD_MS_DEFAULT {TELEMETRY_PERIOD_MS_DEFAULT}",
+        f"#define VBS_TELEMETRY_PERIOD_MS_MIN {TELEMETRY_PERIOD_MS_MIN}",
+        f"#define VBS_TELEMETRY_PERIOD_MS_MAX {TELEMETRY_PERIOD_MS_MAX}",
+        f"#define VBS_WATCHDOG_MS_DEFAULT {WATCHDOG_MS_DEFAULT}",
+        f"#define VBS_WATCHDOG_MS_MIN {WATCHDOG_MS_MIN}",
+        f"#define VBS_WATCHDOG_MS_MAX {WATCHDOG_MS_MAX}",
+        f"#define VBS_SAMPLE_COUNT_MIN {SAMPLE_COUNT_MIN}",
+        f"#define VBS_SAMPLE_COUNT_MAX {SAMPLE_COUNT_MAX}", "",
+    ]
+    lines += [f"#define VBS_REASON_{r.name} {int(r)}" for r in Reason]
+    lines += [""]
+    lines += [f"#define VBS_TYPE_{t.name} '{t.value}'" for t in FrameType]
+    lines += ["", "#endif /* VBS_PROTOCOL_GEN_H */", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str]) -> int:
+    if argv:
+        print(f"usage: python3 {GENERATOR}   (prints firmware/protocol_gen.h)", file=sys.stderr)
+        return 2
+    sys.stdout.write(generate())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

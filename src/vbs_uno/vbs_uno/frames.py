@@ -1,0 +1,134 @@
+"""The frames of the Uno line protocol as dataclasses (vbs_uno.protocol has their fields'
+ranges, vbs_uno.codec turns them into lines and back)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from vbs_uno.board import MCUSR_WDRF
+from vbs_uno.protocol import REPORT_LINE_MAX, SEQ_UNKNOWN, Reason
+
+
+# --- host -> Uno commands -------------------------------------------------------------------
+@dataclass(frozen=True)
+class SetPump:
+    """P,<seq>,<direction -1|0|1>,<voltage mV: 0 if off, else 9000..14000>."""
+
+    seq: int
+    direction: int
+    voltage_mv: int
+
+
+@dataclass(frozen=True)
+class SetValves:
+    """V,<seq>,<fill 0|1>,<drain 0|1> (1 = energised = open)."""
+
+    seq: int
+    fill_open: bool
+    drain_open: bool
+
+
+@dataclass(frozen=True)
+class SetTelemetryPeriod:
+    """R,<seq>,<period ms: 0 = off, else 20..10000>."""
+
+    seq: int
+    period_ms: int
+
+
+@dataclass(frozen=True)
+class SetWatchdog:
+    """W,<seq>,<failsafe timeout ms 200..60000>."""
+
+    seq: int
+    timeout_ms: int
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    """H,<seq>: keeps the firmware watchdog fed; the ACK reports the configuration."""
+
+    seq: int
+
+
+@dataclass(frozen=True)
+class SampleRequest:
+    """S,<seq>,<count 1..64>: raw A0 samples for calibration, returned in the ACK."""
+
+    seq: int
+    count: int
+
+
+# --- Uno -> host reports --------------------------------------------------------------------
+@dataclass(frozen=True)
+class Banner:
+    """B,<firmware version>,<protocol version>,<MCUSR reset flags>,<supply mV>,<oversample>."""
+
+    firmware_version: str
+    protocol_version: int
+    reset_flags: int
+    supply_mv: int
+    oversample: int
+
+    @property
+    def watchdog_reset(self) -> bool:
+        return bool(self.reset_flags & MCUSR_WDRF)
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """T frame: raw values as the Uno measured them (no unit conversion)."""
+
+    seq: int
+    uno_time_ms: int
+    pressure_adc_sum: int
+    pressure_adc_samples: int
+    flow_pulses: int
+    pump_pwm: int
+    pump_direction: int
+    fill_valve_open: bool
+    drain_valve_open: bool
+    failsafe_active: bool
+    rejected_commands: int
+
+    @property
+    def pressure_adc(self) -> float:
+        """[counts] mean of the oversampled analogRead(A0) (eq. 8)."""
+        return self.pressure_adc_sum / self.pressure_adc_samples
+
+
+@dataclass(frozen=True)
+class Ack:
+    """A,<seq>,<command type>[,values]: P -> (pwm,), H -> (watchdog ms, period ms),
+    S -> (count, sum, min, max); other commands no values."""
+
+    seq: int
+    command: str
+    values: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class Nak:
+    """N,<seq or -1>,<reason code>."""
+
+    seq: int
+    reason: Reason
+
+
+Command = SetPump | SetValves | SetTelemetryPeriod | SetWatchdog | Heartbeat | SampleRequest
+Report = Banner | Telemetry | Ack | Nak
+Frame = Command | Report
+ACTUATION_FRAMES = (SetPump, SetValves)    # the commands that move water
+
+
+@dataclass
+class ProtocolError(Exception):
+    """A line that is not a valid frame. Returned (not raised) by the parsers; also raised
+    by the link helpers. `seq` is the command's sequence number when it could be trusted."""
+
+    reason: Reason
+    detail: str
+    line: bytes = b""
+    seq: int = SEQ_UNKNOWN
+
+    def __str__(self) -> str:
+        return f"{self.reason.name}: {self.detail} (line {self.line[:REPORT_LINE_MAX]!r})"
