@@ -62,7 +62,8 @@ class FakeUno:
 
     def boot(self) -> None:
         self.write(b"\x00\xffgarbage from the bootloader\n")
-        self.write(codec.encode(Banner(protocol.FIRMWARE_VERSION, protocol.PROTOCOL_VERSION, 1, 14800, 16)))
+        self.write(codec.encode(Banner(protocol.FIRMWARE_VERSION, protocol.PROTOCOL_VERSION, 1,
+                                       14800, 16)))
         self.booted = True
 
     def telemetry(self) -> None:
@@ -175,7 +176,8 @@ def test_waits_for_banner_then_configures_and_streams_telemetry(rig):
     assert f.pressure_adc == pytest.approx(300.0) and f.pressure_adc_samples == 16
     assert f.flow_pulses == 3 * f.seq
     h = backend.health()
-    assert h.connected and h.state == "streaming" and h.firmware_version == protocol.FIRMWARE_VERSION
+    assert h.connected and h.state == "streaming"
+    assert h.firmware_version == protocol.FIRMWARE_VERSION
     assert h.malformed_lines >= 1                # the bootloader garbage line
 
 

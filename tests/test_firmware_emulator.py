@@ -38,8 +38,8 @@ def _telemetry_after(link: UnoLink, timeout_s: float = 1.0) -> Telemetry:
 
 def test_ready_banner_reports_versions_and_supply(uno):
     emu, link = uno
-    assert link.banner == Banner(protocol.FIRMWARE_VERSION, protocol.PROTOCOL_VERSION, link.banner.reset_flags,
-                                 board.PUMP_SUPPLY_MV, board.OVERSAMPLE)
+    assert link.banner == Banner(protocol.FIRMWARE_VERSION, protocol.PROTOCOL_VERSION,
+                                 link.banner.reset_flags, board.PUMP_SUPPLY_MV, board.OVERSAMPLE)
     assert not link.banner.watchdog_reset
     # the banner comes again after a reset (as on port open of a real Uno), before telemetry
     emu.reset()
@@ -71,7 +71,8 @@ def test_pump_pin_duty_matches_commanded_voltage(uno, voltage_mv):
     state = emu.pin_state()
     # duty = V / V_supply, quantised to the nearest 1/256 step: within half a step; the
     # edge-timed measurement adds < 1e-3 (timer callback granularity in simavr).
-    assert state.pump_duty == pytest.approx(voltage_mv / board.PUMP_SUPPLY_MV, abs=PWM_STEP / 2 + 1e-3)
+    assert state.pump_duty == pytest.approx(voltage_mv / board.PUMP_SUPPLY_MV,
+                                            abs=PWM_STEP / 2 + 1e-3)
     assert state.pump_duty == pytest.approx(board.pump_duty_for_pwm(ack.values[0]), abs=1e-3)
     assert state.pump_dir_high                         # +1 = fill routing
     telemetry = _telemetry_after(link)
@@ -118,8 +119,10 @@ def _refusal_cases() -> list[tuple[str, bytes]]:
         ("pump direction 2", codec.frame_line("P", [19, 2, 12000])),
         ("pump off with voltage", codec.frame_line("P", [20, 0, 9000])),
         ("valve level 2", codec.frame_line("V", [21, 2, 0])),
-        ("telemetry period below min", codec.frame_line("R", [22, protocol.TELEMETRY_PERIOD_MS_MIN - 1])),
-        ("telemetry period above max", codec.frame_line("R", [23, protocol.TELEMETRY_PERIOD_MS_MAX + 1])),
+        ("telemetry period below min",
+         codec.frame_line("R", [22, protocol.TELEMETRY_PERIOD_MS_MIN - 1])),
+        ("telemetry period above max",
+         codec.frame_line("R", [23, protocol.TELEMETRY_PERIOD_MS_MAX + 1])),
         ("watchdog below min", codec.frame_line("W", [24, protocol.WATCHDOG_MS_MIN - 1])),
         ("watchdog above max", codec.frame_line("W", [25, protocol.WATCHDOG_MS_MAX + 1])),
         ("zero samples", codec.frame_line("S", [26, 0])),

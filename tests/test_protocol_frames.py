@@ -29,7 +29,8 @@ ALL_FRAMES = [
     SetValves(4, True, False), SetTelemetryPeriod(5, 0), SetTelemetryPeriod(6, 20),
     SetWatchdog(7, protocol.WATCHDOG_MS_MAX), Heartbeat(protocol.SEQ_MAX), SampleRequest(9, 64),
     Banner("0.1.0", 1, board.MCUSR_WDRF, 14800, 16),
-    Telemetry(protocol.U32_MAX, protocol.U32_MAX, 16 * 1023, 16, protocol.U32_MAX, 255, -1, True, True, True, 3),
+    Telemetry(protocol.U32_MAX, protocol.U32_MAX, 16 * 1023, 16, protocol.U32_MAX, 255, -1, True,
+              True, True, 3),
     Ack(10, "P", (207,)), Ack(11, "V"), Ack(12, "H", (2000, 100)), Ack(13, "S", (4, 40, 9, 11)),
     Nak(protocol.SEQ_UNKNOWN, Reason.BAD_CHECKSUM), Nak(14, Reason.OUT_OF_RANGE),
 ]
