@@ -7,7 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from vbs_sim.added_mass import ellipsoid_added_mass_kg, lamb_k_factors
 from vbs_sim.level import level_from_water_volume_m, water_volume_from_level_m3
-from vbs_sim.profile import LevelSensorParams, load_profile
+from vbs_sim.profile import load_profile
+from vbs_sim.profile_schema import LevelSensorParams
 from vbs_sim.pump import LPM_PER_M3PS, Pump
 from vbs_sim.seawater import SeaWater
 from vbs_sim.tank import BallastTank, boyle_pressure_pa, inner_volume_for_buoyancy_m3

@@ -1,6 +1,7 @@
 """Profile loading and validation: clear errors that name the key, its unit and range."""
 import pytest
-from vbs_sim.profile import ProfileError, load_profile, parameter_table
+from vbs_sim.profile import load_profile, parameter_table
+from vbs_sim.profile_schema import ProfileError
 
 
 def test_default_profile_is_the_standalone_vbs_of_table2():

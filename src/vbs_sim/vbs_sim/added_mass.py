@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-from vbs_sim.profile import HullParams
+from vbs_sim.profile_schema import HullParams
 
 SPHERE_LIMIT_ECCENTRICITY = 1.0e-4   # below: series limit (avoid 0/0)
 

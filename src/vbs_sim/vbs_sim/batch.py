@@ -81,6 +81,8 @@ class BatchResult:
 
 
 def _accel(z, w, p: BatchParams, drag_factor, inertia):
+    """Eq. 17 (vbs_sim.heave.eq17_acceleration_mps2) on arrays, inlined for speed, plus the
+    surface emergence and damping of heave.py."""
     force = p.delta_b_kg * p.gravity_mps2 - drag_factor * np.abs(w) * w          # eq. 15
     if p.vertical_extent_m > 0.0:
         s = np.clip(-z / p.vertical_extent_m, 0.0, 1.0)

@@ -80,9 +80,19 @@ class HeaveParams:
         return self.mass_kg + self.added_mass_kg
 
 
+def eq17_acceleration_mps2(w_mps: float, delta_b_kg: float, gravity_mps2: float,
+                           drag_factor_kgpm: float, inertia_kg: float) -> float:
+    """Eq. 17: dw/dt = -C_D rho A_p |w| w / (2 (m + m_a)) + dB g / (m + m_a), from its three
+    coefficients g, 1/2 C_D rho A_p and m + m_a. The one written form of eq. 17: the
+    controller's model and estimator (vbs_control) call it; ``plant.py`` and ``batch.py``
+    inline the same expression in their RK4 loops for speed."""
+    return (delta_b_kg * gravity_mps2 - drag_factor_kgpm * abs(w_mps) * w_mps) / inertia_kg
+
+
 def heave_acceleration_mps2(w_mps: float, delta_b_kg: float, p: HeaveParams) -> float:
-    """Eq. 17: dw/dt = -C_D rho A_p |w| w / (2 (m + m_a)) + dB g / (m + m_a)."""
-    return (delta_b_kg * p.gravity_mps2 - p.drag_factor_kgpm * abs(w_mps) * w_mps) / p.inertia_kg
+    """Eq. 17 for the body ``p`` (submerged)."""
+    return eq17_acceleration_mps2(w_mps, delta_b_kg, p.gravity_mps2, p.drag_factor_kgpm,
+                                  p.inertia_kg)
 
 
 def terminal_velocity_mps(delta_b_kg: float, p: HeaveParams) -> float:

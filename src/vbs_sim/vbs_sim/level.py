@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from vbs_sim.profile import LevelSensorParams
+from vbs_sim.profile_schema import LevelSensorParams
 
 
 def datum_offset_m(tank_inner_radius_m: float, datum_radius_m: float) -> float:

@@ -8,6 +8,14 @@ bounds clip the water volume, the surface/floor bounds clip the hull.
 Per-step cost is a few dozen float operations per RK4 stage (no arrays, no allocation but
 the returned PlantState), so it runs at 100 Hz in a node and ~10^4-10^5 steps/s in benches.
 
+Eq. 17 is written out inline in ``_derivs`` (with emergence, surface damping and the water
+mass in the inertia) rather than calling ``vbs_sim.heave.heave_acceleration_mps2``: the plant
+steps at 100 Hz in a node and 10^4-10^5 times a second in benches, and a call per RK4 stage
+costs. Keep the two in step.
+
+Disturbances (vbs_sim.disturbance): ``Plant(..., disturbance=d)`` takes the sea density and an
+external vertical force from ``d`` in every evaluation of the derivatives.
+
 Sign conventions (docs/contracts.md): z, w positive down; dB = m_total - rho V_sub > 0 sinks;
 water flow positive INTO the tank; pressures absolute [Pa].
 """
@@ -17,13 +25,15 @@ import math
 import random
 from dataclasses import dataclass
 
+from vbs_sim.disturbance import Disturbance
 from vbs_sim.heave import cap_fraction, waterplane_fraction
-from vbs_sim.profile import ProfileError, VehicleProfile, load_profile
-from vbs_sim.pump import Pump
+from vbs_sim.profile import VehicleProfile, load_profile
+from vbs_sim.profile_schema import ProfileError
+from vbs_sim.pump import pump_model
 from vbs_sim.seawater import SeaWater
 from vbs_sim.sensors import FlowSensor, PressureTransducer
 from vbs_sim.tank import BallastTank
-from vbs_sim.valves import DRAIN, FILL, HydraulicCircuit
+from vbs_sim.valves import HydraulicCircuit
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,23 +80,27 @@ class PlantState:
 
 
 class Plant:
-    """``Plant(profile, initial_depth_m=0.0, initial_water_mass_kg=None, seed=None)``.
+    """``Plant(profile, initial_depth_m=0.0, initial_water_mass_kg=None, seed=None,
+    disturbance=None)``.
 
     ``initial_water_mass_kg`` None takes the profile's ``tank.initial_water_mass_kg``, or
     the neutral water mass when that is null too. ``seed`` seeds the sensor noise.
+    ``disturbance`` (a vbs_sim.disturbance.Disturbance) changes the sea density and adds an
+    external vertical force; None: the calm sea of the profile.
     ``step(dt)`` integrates in equal RK4 substeps no longer than ``max_substep_s`` (numerical:
     the floating hull's heave period is ~1.2 s, so coarse steps would be unstable there).
     """
 
     def __init__(self, profile: VehicleProfile | str | None = None, initial_depth_m: float = 0.0,
                  initial_water_mass_kg: float | None = None, seed: int | None = None,
-                 max_substep_s: float = 0.05):
+                 max_substep_s: float = 0.05, disturbance: Disturbance | None = None):
         if profile is None or isinstance(profile, str):
             profile = load_profile(profile or "standalone_vbs")
         self.profile = profile
         self.sea = SeaWater(profile.sea)
         self.tank = BallastTank.from_params(profile.tank)
-        self.pump = Pump(profile)
+        self.pump = pump_model(profile)
+        self.disturbance = disturbance
         self.circuit = HydraulicCircuit(profile.valves, self.pump)
         self.transducer = PressureTransducer.from_profile(profile)
         self.flow_sensor = FlowSensor.from_profile(profile)
@@ -116,9 +130,7 @@ class Plant:
                                f"height {self._height:.3f} m")
 
         if initial_water_mass_kg is None:
-            initial_water_mass_kg = profile.tank.initial_water_mass_kg
-        if initial_water_mass_kg is None:
-            initial_water_mass_kg = profile.neutral_water_mass_kg
+            initial_water_mass_kg = profile.initial_water_mass_kg
         rho_w = self.sea.density_kgpm3(max(initial_depth_m, 0.0))
         v_w = initial_water_mass_kg / rho_w
         if not 0.0 <= v_w <= self._v_w_max:
@@ -144,7 +156,10 @@ class Plant:
 
     # ------------------------------------------------------------------ physics
     def _density(self, z: float) -> float:
-        return self._rho0 if self._const_rho else self.sea.density_kgpm3(z)
+        rho = self._rho0 if self._const_rho else self.sea.density_kgpm3(z)
+        if self.disturbance is not None:
+            rho = self.disturbance.density_kgpm3(self._t, z, rho)
+        return rho
 
     def _sea_pressure(self, z: float) -> float:
         if z <= 0.0:
@@ -180,6 +195,8 @@ class Plant:
             k = rho * self._g * self._a_max * waterplane_fraction(-z / self._height)
             force -= 2.0 * self._zeta * math.sqrt(k * inertia) * w
         a = force / inertia                                # eq. 16-17
+        if self.disturbance is not None:                   # external force, + down
+            a += self.disturbance.force_n(self._t, z, w) / inertia
         if cmd.pump_direction != 0:
             power = self.pump.electrical_power_w(cmd.pump_voltage_v, pump_q, pump_dp)
         else:
@@ -287,19 +304,3 @@ class Plant:
     def air_content(self) -> float:
         """K = p V_air^n of the cushion (drops when the relief valve vents)."""
         return self._air
-
-
-def _example() -> None:  # pragma: no cover - quick manual check
-    plant = Plant()
-    fill = ActuatorCommand(12.0, FILL, True, False)
-    for _ in range(3000):
-        s = plant.step(0.01, fill if plant.state.water_mass_kg < 4.5 else IDLE)
-    print(s)
-    drain = ActuatorCommand(12.0, DRAIN, False, True)
-    for _ in range(20000):
-        s = plant.step(0.01, drain if s.water_mass_kg > 0.5 else IDLE)
-    print(s)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    _example()

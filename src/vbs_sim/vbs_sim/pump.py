@@ -14,10 +14,18 @@ check valves is the passive path flow (``valves.py``).
 
 Electrical model (assumed): P_el = V * I_0 + Q * max(dp, 0) / eta_h, i.e. a no-load current
 I_0 plus hydraulic power over a hydraulic efficiency; current I = P_el / V.
+
+``pump_model(profile, calibration=None)`` is the one factory of the pump curve that the
+plant, the driver (allocator and energy estimate) and the controller's model use: this model,
+or, when the calibration record holds a measured curve (Fig. 6a), that curve
+(``vbs_sim.calibrated_pump``). Change the curve here and every user follows.
 """
 from __future__ import annotations
 
-from vbs_sim.profile import PumpParams, VehicleProfile
+from vbs_sim.calibrated_pump import CalibratedPump
+from vbs_sim.calibration import Calibration
+from vbs_sim.profile import VehicleProfile
+from vbs_sim.profile_schema import PumpParams
 
 LPM_PER_M3PS = 60_000.0
 
@@ -40,10 +48,6 @@ class Pump:
         self._droop = (1.0 - pump.flow_fraction_at_shutoff) / pump.shutoff_pressure_pa
         self.no_load_current_a = pump.no_load_current_a
         self.hydraulic_efficiency = pump.hydraulic_efficiency
-
-    @classmethod
-    def from_profile(cls, profile: VehicleProfile) -> Pump:
-        return cls(profile)
 
     def free_flow_m3ps(self, voltage_v: float) -> float:
         """Flow at zero pressure difference [m^3/s]."""
@@ -100,3 +104,16 @@ class Pump:
             return 0.0
         v = voltage_v if voltage_v < self.max_voltage_v else self.max_voltage_v
         return self.electrical_power_w(voltage_v, flow_m3ps, dp_pa) / v
+
+
+def pump_model(profile: VehicleProfile, calibration: Calibration | None = None
+               ) -> Pump | CalibratedPump:
+    """The pump curve of ``profile``: the model ``Pump``, or the model scaled by the measured
+    curve when ``calibration`` has one (>= 2 points; the file's heads and mass rates, the
+    pump's 9-14 V range, the profile's surface density for mass <-> volume)."""
+    pump = Pump(profile)
+    if calibration is None or not calibration.has_pump_curve:
+        return pump
+    return CalibratedPump(pump, profile.pump.min_voltage_v, profile.pump.max_voltage_v,
+                          calibration.pump_curve_voltage_v, calibration.pump_curve_flow_kgps,
+                          calibration.pump_curve_head_pa, profile.surface_density_kgpm3)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vbs_sim.profile import ProfileError, SeaParams
+from vbs_sim.profile_schema import ProfileError, SeaParams
 
 DBAR_PER_PA = 1.0e-4
 

@@ -21,7 +21,8 @@ import math
 import random
 from dataclasses import dataclass
 
-from vbs_sim.profile import AdcParams, FlowSensorParams, TransducerParams, VehicleProfile
+from vbs_sim.profile import VehicleProfile
+from vbs_sim.profile_schema import AdcParams, FlowSensorParams, TransducerParams
 
 PA_PER_MPA = 1.0e6
 M3_PER_LITRE = 1.0e-3

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from vbs_sim.profile import StabilityComponent
+from vbs_sim.profile_schema import StabilityComponent
 
 
 def centre_of_gravity_m(components: Iterable[StabilityComponent]) -> float:

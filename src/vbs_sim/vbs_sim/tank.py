@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vbs_sim.profile import ProfileError, TankParams
+from vbs_sim.profile_schema import ProfileError, TankParams
 
 
 def inner_volume_for_buoyancy_m3(delta_b_kg: float, volumetric_efficiency: float,

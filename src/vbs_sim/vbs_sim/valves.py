@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import math
 
-from vbs_sim.profile import ValveParams, VehicleProfile
-from vbs_sim.pump import Pump
+from vbs_sim.calibrated_pump import CalibratedPump
+from vbs_sim.profile import VehicleProfile
+from vbs_sim.profile_schema import ValveParams
+from vbs_sim.pump import Pump, pump_model
 
 FILL = 1
 DRAIN = -1
@@ -40,7 +42,7 @@ class HydraulicCircuit:
     __slots__ = ("pump", "area_m2", "discharge_coefficient", "laminar_transition_pa",
                  "coil_power_w", "_k_sqrt2")
 
-    def __init__(self, valves: ValveParams, pump: Pump):
+    def __init__(self, valves: ValveParams, pump: Pump | CalibratedPump):
         self.pump = pump
         self.area_m2 = math.pi * valves.orifice_diameter_m ** 2 / 4.0
         self.discharge_coefficient = valves.discharge_coefficient
@@ -50,7 +52,7 @@ class HydraulicCircuit:
 
     @classmethod
     def from_profile(cls, profile: VehicleProfile) -> HydraulicCircuit:
-        return cls(profile.valves, Pump(profile))
+        return cls(profile.valves, pump_model(profile))
 
     def passive_flow_m3ps(self, dp_forward_pa: float, density_kgpm3: float) -> float:
         """Forward flow through an open path driven by dp_forward > 0 (0 otherwise)."""

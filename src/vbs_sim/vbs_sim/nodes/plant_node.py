@@ -26,7 +26,8 @@ from std_msgs.msg import Header
 from vbs_interfaces.msg import PumpCommand, TankState, UnoTelemetry, ValveCommand, VehicleState
 from vbs_sim import topics
 from vbs_sim.plant import Plant
-from vbs_sim.profile import ProfileError, load_profile
+from vbs_sim.profile import load_profile
+from vbs_sim.profile_schema import ProfileError
 from vbs_sim.uno_emulation import UnoConfig, UnoEmulation
 
 FRAME_ID = "vbs"
