@@ -27,7 +27,8 @@ from vbs_drivers.interlocks import (
     TANK_EMPTY,
     TANK_FULL,
 )
-from vbs_drivers.limits import DriverLimits, LimitsError
+from vbs_drivers.limits import DriverLimits
+from vbs_sim.limits import LimitsError
 from vbs_sim.plant import Plant
 from vbs_sim.profile import load_profile
 

@@ -4,18 +4,20 @@ recover them; results go to the calibration file and are loaded back."""
 from __future__ import annotations
 
 import pytest
-from vbs_drivers.calibration import (
+from vbs_drivers.calibration_procedures import (
     KIND_FLOW_PULSES,
     KIND_PRESSURE_ZERO,
     KIND_PUMP_CURVE,
+)
+from vbs_drivers.driver_core import DriverCore
+from vbs_drivers.driver_params import default_driver_params, validate_driver_params
+from vbs_drivers.telemetry import RawTelemetry
+from vbs_sim.calibration import (
     Calibration,
     CalibrationError,
     load_calibration,
     save_calibration,
 )
-from vbs_drivers.driver_core import DriverCore
-from vbs_drivers.driver_params import default_driver_params, validate_driver_params
-from vbs_drivers.telemetry import RawTelemetry
 from vbs_sim.plant import Plant
 from vbs_sim.profile import load_profile
 from vbs_sim.pump import Pump

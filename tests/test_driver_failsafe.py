@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import pytest
 from vbs_drivers.allocator import BallastRequest, Mode
-from vbs_drivers.calibration import Calibration
 from vbs_drivers.driver_core import NS_PER_S, DriverCore
 from vbs_drivers.driver_params import (
     ParameterError,
@@ -11,6 +10,7 @@ from vbs_drivers.driver_params import (
     validate_driver_params,
 )
 from vbs_drivers.telemetry import RawTelemetry
+from vbs_sim.calibration import Calibration
 from vbs_sim.profile import load_profile
 
 PROFILE = load_profile("standalone_vbs")

@@ -10,11 +10,12 @@ import firmware_fixtures
 import pytest
 import serial
 from vbs_drivers.backends.serial_backend import SerialBackend, SerialConfig
-from vbs_drivers.calibration import KIND_PRESSURE_ZERO, Calibration
+from vbs_drivers.calibration_procedures import KIND_PRESSURE_ZERO
 from vbs_drivers.driver_core import DriverCore
 from vbs_drivers.driver_params import default_driver_params, validate_driver_params
 from vbs_drivers.emulator import UnoEmulator
 from vbs_drivers.protocol import frame_line, pump_pwm_for_mv
+from vbs_sim.calibration import Calibration
 from vbs_sim.plant import ActuatorCommand
 from vbs_sim.profile import load_profile
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 import math
 
 import pytest
-from vbs_drivers.calibration import Calibration
 from vbs_drivers.driver_core import sensor_model
 from vbs_drivers.limits import DriverLimits
 from vbs_drivers.telemetry import (
@@ -13,6 +12,7 @@ from vbs_drivers.telemetry import (
     TelemetryConverter,
     convert_pressure,
 )
+from vbs_sim.calibration import Calibration
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import load_profile
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from vbs_sim.plant import ActuatorCommand
+from vbs_sim.pump import pump_model
 
 from vbs_drivers.interlocks import (
     TankReading,
@@ -60,8 +61,9 @@ class BallastRequest:
     target_water_mass_kg: float = 0.0  # [kg] MODE_TARGET_MASS
 
 
-class PumpCurve(Protocol):
-    """What the allocator needs of a pump model (vbs_sim.pump.Pump or a calibrated curve)."""
+class FlowModel(Protocol):
+    """The flow-vs-voltage curve the allocator inverts (what ``vbs_sim.pump.pump_model``
+    returns: the model pump, or the calibrated one)."""
 
     def flow_m3ps(self, voltage_v: float, dp_pa: float) -> float: ...
 
@@ -85,7 +87,7 @@ class BallastAllocator:
     """Maps ballast requests to safe actuator commands; keeps the sequencing state."""
 
     def __init__(self, profile: Any = None, limits: DriverLimits | None = None,
-                 pump: PumpCurve | None = None):
+                 pump: FlowModel | None = None):
         if limits is None:
             if profile is None:
                 raise ValueError("BallastAllocator needs a profile or explicit limits")
@@ -93,8 +95,7 @@ class BallastAllocator:
         if pump is None:
             if profile is None:
                 raise ValueError("BallastAllocator needs a profile or an explicit pump curve")
-            from vbs_drivers.profile_access import pump_from_profile
-            pump = pump_from_profile(profile)
+            pump = pump_model(profile)
         self.limits = limits
         self.pump = pump
         self.sequencer = PumpValveSequencer(limits.valve_settle_s)

@@ -1,31 +1,30 @@
-"""Calibration of the driver's sensors and pump, and the calibration file it loads at start-up.
+"""Calibration procedures of the driver's sensors and pump (the ``calibrate`` service).
 
 Three procedures, each fed the telemetry stream (sim or serial backend alike) and telling the
-driver which pump command to send meanwhile:
-- pressure zero (eq. 10's V_offset, "calibrated at the initial stage"): with the vehicle at
+driver which pump command to send meanwhile; each stores its result in the unit's calibration
+record (``vbs_sim.calibration.Calibration``, saved to ``calibration_file``):
+- ``PressureZero`` (eq. 10's V_offset, "calibrated at the initial stage"): with the vehicle at
   the surface (gauge pressure 0), V_offset = mean of the eq. 9 sensor voltages over the window;
   its variance is the standard error of that mean (plus the quantisation floor when the
   samples do not vary);
-- flow-sensor pulses per litre: the fill pump runs at its nominal voltage for the window and
-  the pulses are counted; K = pulses / known volume, where the known volume is what that run
-  moves, measured independently (e.g. weighing the vehicle before and after);
-- pump flow-vs-voltage curve (paper Fig. 6a): the pump runs at each voltage step for a fixed
-  time; the flow of a step is (pulses after the settle time) / K / time, as a mass rate.
-The file is YAML (``calibration_file``): absent file = nothing calibrated, profile values used.
+- ``FlowPulses`` (flow-sensor pulses per litre): the fill pump runs at its nominal voltage for
+  the window and the pulses are counted; K = pulses / known volume, where the known volume is
+  what that run moves, measured independently (e.g. weighing the vehicle before and after);
+- ``PumpCurveProcedure`` (pump flow-vs-voltage curve, paper Fig. 6a): the pump runs at each
+  voltage step for a fixed time; the flow of a step is (pulses after the settle time) / K /
+  time, as a mass rate.
 """
 from __future__ import annotations
 
 import datetime as _dt
 import math
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
-from typing import Any
+from dataclasses import dataclass
 
-import yaml
-from vbs_sim.plant import ActuatorCommand
+from vbs_sim.calibration import Calibration, CalibrationError
+from vbs_sim.plant import IDLE, ActuatorCommand
 
-from vbs_drivers.allocator import BallastAllocator
-from vbs_drivers.interlocks import TankReading
+from vbs_drivers.allocator import SEQUENCING, BallastAllocator
+from vbs_drivers.interlocks import TankReading, pump_head_pa
 from vbs_drivers.telemetry import LITRE_M3, RawTelemetry, SensorModel
 from vbs_sim import sensors
 
@@ -34,109 +33,6 @@ KIND_FLOW_PULSES = 1
 KIND_PUMP_CURVE = 2
 KIND_NAMES = {KIND_PRESSURE_ZERO: "pressure_zero", KIND_FLOW_PULSES: "flow_pulses",
               KIND_PUMP_CURVE: "pump_curve"}
-FILE_VERSION = 1
-OFFSET_RANGE_V = (0.0, 5.0)   # [V] the Uno's ADC input range (eq. 9, 5 V reference)
-DEFAULT_CALIBRATION_FILE = Path("~/.config/vbs/calibration.yaml")
-IDLE = ActuatorCommand(pump_voltage_v=0.0, pump_direction=0, fill_valve_open=False,
-                       drain_valve_open=False)
-
-
-class CalibrationError(ValueError):
-    """A calibration file or request is invalid; the message names the key."""
-
-
-@dataclass
-class Calibration:
-    """Contents of the calibration file (None = not calibrated: the profile value is used)."""
-
-    pressure_offset_v: float | None = None
-    pressure_offset_variance_v2: float | None = None
-    pressure_offset_samples: int | None = None
-    pulses_per_litre: float | None = None
-    flow_pulses_counted: int | None = None
-    pump_curve_voltage_v: list[float] = field(default_factory=list)
-    pump_curve_flow_kgps: list[float] = field(default_factory=list)   # + fills
-    pump_curve_head_pa: list[float] = field(default_factory=list)     # head during each step
-    updated: dict[str, str] = field(default_factory=dict)             # kind -> ISO time
-    path: str = ""
-    loaded: bool = False
-
-    def summary(self) -> str:
-        parts = [f"V_offset={self.pressure_offset_v:.4f} V" if self.pressure_offset_v
-                 is not None else "V_offset=profile",
-                 f"K={self.pulses_per_litre:.1f} pulses/L" if self.pulses_per_litre
-                 is not None else "K=profile",
-                 f"pump curve {len(self.pump_curve_voltage_v)} points"]
-        return ", ".join(parts)
-
-
-_FLOAT_KEYS = ("pressure_offset_v", "pressure_offset_variance_v2", "pulses_per_litre")
-_INT_KEYS = ("pressure_offset_samples", "flow_pulses_counted")
-_LIST_KEYS = ("pump_curve_voltage_v", "pump_curve_flow_kgps", "pump_curve_head_pa")
-
-
-def resolve_calibration_path(path: str | Path) -> Path:
-    return (Path(path) if str(path) else DEFAULT_CALIBRATION_FILE).expanduser()
-
-
-def load_calibration(path: str | Path) -> Calibration:
-    """Read a calibration file; a missing file gives an empty (not loaded) Calibration."""
-    p = resolve_calibration_path(path)
-    if not p.exists():
-        return Calibration(path=str(p), loaded=False)
-    try:
-        doc = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f"{p}: not valid YAML: {exc}") from exc
-    if not isinstance(doc, dict):
-        raise CalibrationError(f"{p}: the top level must be a mapping")
-    if doc.get("version") != FILE_VERSION:
-        raise CalibrationError(f"{p}: version {doc.get('version')!r}, expected {FILE_VERSION}")
-    cal = Calibration(path=str(p), loaded=True)
-    for key in _FLOAT_KEYS:
-        v = doc.get(key)
-        if v is not None:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise CalibrationError(f"{p}: {key} = {v!r} is not a finite number")
-            setattr(cal, key, float(v))
-    for key in _INT_KEYS:
-        v = doc.get(key)
-        if v is not None:
-            setattr(cal, key, int(v))
-    for key in _LIST_KEYS:
-        v = doc.get(key) or []
-        if not isinstance(v, list) or not all(isinstance(x, (int, float)) for x in v):
-            raise CalibrationError(f"{p}: {key} must be a list of numbers")
-        setattr(cal, key, [float(x) for x in v])
-    n = {len(cal.pump_curve_voltage_v), len(cal.pump_curve_flow_kgps),
-         len(cal.pump_curve_head_pa)}
-    if len(n) != 1:
-        raise CalibrationError(f"{p}: pump_curve_voltage_v, pump_curve_flow_kgps and "
-                               "pump_curve_head_pa must have the same length")
-    if cal.pulses_per_litre is not None and cal.pulses_per_litre <= 0.0:
-        raise CalibrationError(f"{p}: pulses_per_litre = {cal.pulses_per_litre} must be > 0")
-    lo, hi = OFFSET_RANGE_V
-    if cal.pressure_offset_v is not None and not lo <= cal.pressure_offset_v <= hi:
-        raise CalibrationError(f"{p}: pressure_offset_v = {cal.pressure_offset_v} V is "
-                               f"outside [{lo}, {hi}] V")
-    cal.updated = {str(k): str(v) for k, v in (doc.get("updated") or {}).items()}
-    return cal
-
-
-def save_calibration(cal: Calibration, path: str | Path) -> Path:
-    p = resolve_calibration_path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    doc: dict[str, Any] = {"version": FILE_VERSION}
-    d = asdict(cal)
-    for key in (*_FLOAT_KEYS, *_INT_KEYS, *_LIST_KEYS):
-        doc[key] = d[key]
-    doc["updated"] = dict(cal.updated)
-    tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text("# VBS driver calibration (vbs_drivers.calibration); SI units\n"
-                   + yaml.safe_dump(doc, sort_keys=False))
-    tmp.replace(p)
-    cal.path, cal.loaded = str(p), True
-    return p
 
 
 def _now_iso() -> str:
@@ -293,7 +189,7 @@ class FlowPulses(CalibrationProcedure):
         running = elapsed < self.duration_s
         cmd, limited = self.allocator.direct(1 if running else 0, self.voltage_v, reading,
                                              frame.stamp_s)
-        if running and limited and limited != "sequencing":
+        if running and limited and limited != SEQUENCING:
             self.abort(f"interlock {limited} stopped the fill after {elapsed:.1f} s")
         elif not running and cmd.pump_direction == 0 and not cmd.fill_valve_open:
             # the valve has closed: no more pulses can come from this run
@@ -313,7 +209,7 @@ class FlowPulses(CalibrationProcedure):
         cal.updated[KIND_NAMES[self.kind]] = _now_iso()
 
 
-class PumpCurve(CalibrationProcedure):
+class PumpCurveProcedure(CalibrationProcedure):
     """Fig. 6a: water mass rate at each pump voltage (fill if the tank is below half, else
     drain); the flow of a step is measured after its settle time."""
 
@@ -355,7 +251,6 @@ class PumpCurve(CalibrationProcedure):
         in_step = frame.stamp_s - self._step_t0
         if in_step >= self.settle_s:
             self._window.add(frame)
-            from vbs_drivers.interlocks import pump_head_pa
             self._heads.append(pump_head_pa(self.direction, reading))
         if in_step >= self.step_s:
             self._close_step()
@@ -366,7 +261,7 @@ class PumpCurve(CalibrationProcedure):
             self._step_t0 = frame.stamp_s
         cmd, limited = self.allocator.direct(self.direction, self.voltages_v[self._index],
                                              reading, frame.stamp_s)
-        if limited and limited != "sequencing":
+        if limited and limited != SEQUENCING:
             self.abort(f"interlock {limited} stopped the pump at "
                        f"{self.voltages_v[self._index]} V (step {self._index + 1})")
         return cmd

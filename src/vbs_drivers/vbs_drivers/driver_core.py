@@ -22,15 +22,18 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any
 
-from vbs_sim.plant import ActuatorCommand
+from vbs_sim.calibration import Calibration, CalibrationError, save_calibration
+from vbs_sim.plant import IDLE, ActuatorCommand
+from vbs_sim.profile import VehicleProfile
+from vbs_sim.pump import pump_model
+from vbs_sim.tank import BallastTank
 
-from vbs_drivers import calibration as cal_mod
-from vbs_drivers.allocator import BallastAllocator, BallastRequest, Mode
+from vbs_drivers import calibration_procedures as procedures
+from vbs_drivers.allocator import REJECTED, BallastAllocator, BallastRequest, Mode
 from vbs_drivers.backends.base import LinkHealth
-from vbs_drivers.calibration import Calibration, CalibrationError, CalibrationProcedure
+from vbs_drivers.calibration_procedures import CalibrationProcedure, CalibrationResult
 from vbs_drivers.interlocks import TankReading, pump_head_pa
 from vbs_drivers.limits import DriverLimits, default_driver_limits
-from vbs_drivers.profile_access import initial_water_mass_kg, pump_from_profile
 from vbs_drivers.protocol import pump_voltage_for_pwm
 from vbs_drivers.telemetry import (
     FlowIntegrator,
@@ -43,6 +46,10 @@ from vbs_drivers.telemetry import (
 
 NS_PER_S = 1_000_000_000
 OK, WARN, ERROR, STALE = 0, 1, 2, 3   # diagnostic_msgs/DiagnosticStatus levels
+# limited_by of the driver's own commands (besides the allocator's and the interlocks' names)
+CALIBRATING = "calibrating"   # a calibration procedure commands the pump
+FAILSAFE = "failsafe"         # ballast commands stale: the failsafe action
+NO_COMMAND = "no_command"     # no ballast command yet: holding
 
 
 @dataclass(frozen=True)
@@ -65,7 +72,7 @@ class ActuatorEstimate:
     """What the driver applies now, with the pump's electrical estimate (profile model)."""
 
     command: ActuatorCommand
-    pump_power_w: float        # [W] at the present head
+    pump_power_w: float        # [W] at the present head (vbs_sim.pump.pump_model)
     pump_energy_j: float       # [J] since the driver started (telemetry time)
     limited_by: str
     failsafe_active: bool
@@ -94,9 +101,9 @@ def limits_overrides(params: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def sensor_model(profile: Any, limits: DriverLimits, calibration: Calibration) -> SensorModel:
-    from vbs_sim.tank import BallastTank
-
+def sensor_model(profile: VehicleProfile, limits: DriverLimits,
+                 calibration: Calibration) -> SensorModel:
+    """The conversion constants: the profile's, with V_offset and K from the calibration."""
     t, a = profile.sensor.transducer, profile.sensor.adc
     offset = calibration.pressure_offset_v
     offset_var = calibration.pressure_offset_variance_v2
@@ -117,22 +124,24 @@ def sensor_model(profile: Any, limits: DriverLimits, calibration: Calibration) -
 class DriverCore:
     """Thread-safe (one lock): callbacks may come from executor and serial threads."""
 
-    def __init__(self, profile: Any, params: dict[str, Any], calibration: Calibration):
+    def __init__(self, profile: VehicleProfile, params: dict[str, Any],
+                 calibration: Calibration):
         self.profile = profile
         self.params = params
         self.limits = DriverLimits.from_profile(profile, limits_overrides(params))
-        self.allocator = BallastAllocator(profile, limits=self.limits)
         self.calibration = calibration
+        # the pump curve (calibrated, Fig. 6a, if the file has one): allocator and energy
+        self.pump = pump_model(profile, calibration)
+        self.allocator = BallastAllocator(profile, limits=self.limits, pump=self.pump)
         self.command_timeout_ns = int(params["command_timeout_s"] * NS_PER_S)
         self.diagnostics_period_ns = int(params["diagnostics_period_s"] * NS_PER_S)
         self.failsafe_request = (BallastRequest(Mode.EMERGENCY_SURFACE)
                                  if params["failsafe_action"] == "drain"
                                  else BallastRequest(Mode.IDLE))
         w0 = params["initial_water_mass_kg"]
-        self.initial_water_mass_kg = initial_water_mass_kg(profile) if w0 < 0.0 else w0
+        self.initial_water_mass_kg = profile.initial_water_mass_kg if w0 < 0.0 else w0
         self._lock = threading.RLock()
         self._build_converter()
-        self._apply_pump_curve()
         self.last_ballast_ns: int | None = None
         self.last_ballast_request: BallastRequest | None = None
         self.failsafe_active = False
@@ -146,21 +155,14 @@ class DriverCore:
         self._last_diag_ns: int | None = None
         self._diag_rejected = 0
         self.pump_energy_j = 0.0
-        self._energy_pump = pump_from_profile(profile)   # electrical model of the pump
         self.procedure: CalibrationProcedure | None = None
         self.procedure_done = threading.Event()
 
     def _apply_pump_curve(self) -> None:
-        """Use the calibrated flow-vs-voltage curve (Fig. 6a) in the allocator, if any."""
-        c = self.calibration
-        if len(c.pump_curve_voltage_v) >= 2:
-            from vbs_drivers.profile_access import pump_from_profile
-            from vbs_drivers.pump_curve import CalibratedPump
-
-            self.allocator.pump = CalibratedPump(
-                pump_from_profile(self.profile), self.limits.pump_min_voltage_v,
-                self.limits.pump_max_voltage_v, c.pump_curve_voltage_v, c.pump_curve_flow_kgps,
-                c.pump_curve_head_pa, self.limits.water_density_kgpm3)
+        """Use the calibration record's pump curve (if any) in the allocator and the energy
+        estimate."""
+        self.pump = pump_model(self.profile, self.calibration)
+        self.allocator.pump = self.pump
 
     def _build_converter(self, keep_mass: bool = False) -> None:
         model = sensor_model(self.profile, self.limits, self.calibration)
@@ -173,8 +175,7 @@ class DriverCore:
         old = getattr(self, "converter", None)
         self.converter = TelemetryConverter(model, flow)
         if keep_mass and old is not None:
-            flow._last_pulses = old.flow._last_pulses
-            flow.air_content = old.flow.air_content
+            flow.continue_from(old.flow)
 
     # -- inputs -------------------------------------------------------------------------
     def on_ballast(self, request: BallastRequest, stamp_ns: int) -> StampedCommand:
@@ -182,8 +183,8 @@ class DriverCore:
         with self._lock:
             if self.procedure is not None and not self.procedure.done:
                 self.ignored_during_calibration += 1
-                cmd = self._last_cmd or cal_mod.IDLE
-                return StampedCommand(cmd, stamp_ns, "calibrating")
+                cmd = self._last_cmd or IDLE
+                return StampedCommand(cmd, stamp_ns, CALIBRATING)
             reason = self.allocator.submit(request)
             if not reason:   # only a valid command proves the controller is alive
                 self.last_ballast_ns = stamp_ns
@@ -191,7 +192,7 @@ class DriverCore:
                 self.failsafe_active = False
             cmd, limited = self.allocator.update(self._last_reading, stamp_ns / NS_PER_S)
             if reason:
-                limited = "rejected_command"
+                limited = REJECTED
             self._last_cmd = cmd
             return StampedCommand(cmd, stamp_ns, limited)
 
@@ -205,8 +206,8 @@ class DriverCore:
                 reading.sea_pressure_pa + reading.tank_air_pressure_pa):
             return 0.0
         head = pump_head_pa(cmd.pump_direction, reading)
-        q = self._energy_pump.flow_m3ps(cmd.pump_voltage_v, head)
-        return self._energy_pump.electrical_power_w(cmd.pump_voltage_v, q, head)
+        q = self.pump.flow_m3ps(cmd.pump_voltage_v, head)
+        return self.pump.electrical_power_w(cmd.pump_voltage_v, q, head)
 
     def on_telemetry(self, frame: RawTelemetry) -> TelemetryOutput:
         with self._lock:
@@ -224,7 +225,7 @@ class DriverCore:
                 cmd = self.procedure.step(frame, reading)
                 if self.procedure.done:
                     self.procedure_done.set()
-                out = StampedCommand(cmd, stamp_ns, "calibrating")
+                out = StampedCommand(cmd, stamp_ns, CALIBRATING)
             elif self.stale(stamp_ns):
                 if self.last_ballast_ns is not None and not self.failsafe_active:
                     self.failsafe_active = True
@@ -234,14 +235,14 @@ class DriverCore:
                 self.allocator.force(request)   # the driver's own, not a controller command
                 cmd, limited = self.allocator.update(reading, t_s)
                 out = StampedCommand(cmd, stamp_ns, limited or
-                                     ("failsafe" if self.failsafe_active else "no_command"))
+                                     (FAILSAFE if self.failsafe_active else NO_COMMAND))
             else:
                 cmd, limited = self.allocator.update(reading, t_s)
                 if cmd != self._last_cmd:
                     out = StampedCommand(cmd, self.last_ballast_ns, limited)
             if out is not None:
                 self._last_cmd = out.command
-            applied = self._last_cmd or cal_mod.IDLE
+            applied = self._last_cmd or IDLE
             actuators = ActuatorEstimate(
                 applied, self._pump_power_w(applied, reading), self.pump_energy_j,
                 self.allocator.status.limited_by, self.failsafe_active,
@@ -262,31 +263,31 @@ class DriverCore:
         p = self.params
         with self._lock:
             if self.procedure is not None and not self.procedure.done:
-                raise CalibrationError(f"a {cal_mod.KIND_NAMES[self.procedure.kind]} "
+                raise CalibrationError(f"a {procedures.KIND_NAMES[self.procedure.kind]} "
                                        "calibration is already running")
             model = self.converter.model
-            if kind == cal_mod.KIND_PRESSURE_ZERO:
-                proc = cal_mod.PressureZero(model, self.allocator, duration_s or
+            if kind == procedures.KIND_PRESSURE_ZERO:
+                proc = procedures.PressureZero(model, self.allocator, duration_s or
                                             p["calibration.pressure_zero_duration_s"])
-            elif kind == cal_mod.KIND_FLOW_PULSES:
-                proc = cal_mod.FlowPulses(model, self.allocator, known_volume_l,
+            elif kind == procedures.KIND_FLOW_PULSES:
+                proc = procedures.FlowPulses(model, self.allocator, known_volume_l,
                                           duration_s or p["calibration.flow_pulses_duration_s"],
                                           self.profile.pump.nominal_voltage_v)
-            elif kind == cal_mod.KIND_PUMP_CURVE:
-                proc = cal_mod.PumpCurve(model, self.allocator,
-                                         p["calibration.pump_curve_voltages_v"],
-                                         duration_s or p["calibration.pump_curve_step_s"],
-                                         p["calibration.pump_curve_settle_s"],
-                                         model.pulses_per_litre,
-                                         self.converter.flow.water_mass_kg)
+            elif kind == procedures.KIND_PUMP_CURVE:
+                proc = procedures.PumpCurveProcedure(
+                    model, self.allocator, p["calibration.pump_curve_voltages_v"],
+                    duration_s or p["calibration.pump_curve_step_s"],
+                    p["calibration.pump_curve_settle_s"], model.pulses_per_litre,
+                    self.converter.flow.water_mass_kg)
             else:
                 raise CalibrationError(f"kind {kind} is not one of "
-                                       f"{sorted(cal_mod.KIND_NAMES)} ({cal_mod.KIND_NAMES})")
+                                       f"{sorted(procedures.KIND_NAMES)} "
+                                       f"({procedures.KIND_NAMES})")
             self.procedure = proc
             self.procedure_done.clear()
             return proc
 
-    def finish_calibration(self, path: str) -> cal_mod.CalibrationResult:
+    def finish_calibration(self, path: str) -> CalibrationResult:
         """Store a finished procedure's result in the file and use it from now on."""
         with self._lock:
             proc = self.procedure
@@ -298,7 +299,7 @@ class DriverCore:
             result = proc.result
             if result.success:
                 proc.apply(self.calibration)
-                cal_mod.save_calibration(self.calibration, path)
+                save_calibration(self.calibration, path)
                 self._build_converter(keep_mass=True)
                 self._apply_pump_curve()
             return result
@@ -375,7 +376,7 @@ class DriverCore:
                  "pump_curve_points": str(len(c.pump_curve_voltage_v)),
                  "allocator_pump_curve": type(self.allocator.pump).__name__,
                  **{f"updated_{k}": v for k, v in c.updated.items()},
-                 "running": (cal_mod.KIND_NAMES[self.procedure.kind]
+                 "running": (procedures.KIND_NAMES[self.procedure.kind]
                              if self.procedure is not None else "")}))
 
             if pressure is not None and tank is not None:

@@ -148,6 +148,13 @@ class FlowIntegrator:
     def reset(self, water_mass_kg: float, variance_kg2: float) -> None:
         self.water_mass_kg, self.variance_kg2 = float(water_mass_kg), float(variance_kg2)
 
+    def continue_from(self, previous: FlowIntegrator) -> None:
+        """Count on from where ``previous`` stopped (a converter rebuilt with a new sensor
+        model after a calibration): its last pulse counter value and the tank's air content
+        (the next frame's pulses are the ones since its last frame)."""
+        self._last_pulses = previous._last_pulses
+        self.air_content = previous.air_content
+
     def air_pressure_pa(self) -> float:
         """Eq. 4 for the estimated water volume and the estimated air content."""
         v_water = self.water_mass_kg / self.model.water_density_kgpm3

@@ -31,16 +31,14 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.time import Time
 from sensor_msgs.msg import FluidPressure
-from vbs_sim.profile import ProfileError, load_profile
+from vbs_sim.calibration import CalibrationError, load_calibration, resolve_calibration_path
+from vbs_sim.limits import LimitsError
+from vbs_sim.profile import load_profile
+from vbs_sim.profile_schema import ProfileError
 
 from vbs_drivers.allocator import BallastRequest
 from vbs_drivers.backends.serial_backend import SerialBackend, SerialConfig
 from vbs_drivers.backends.sim_backend import SimBackend
-from vbs_drivers.calibration import (
-    CalibrationError,
-    load_calibration,
-    resolve_calibration_path,
-)
 from vbs_drivers.driver_core import DriverCore, StampedCommand, TelemetryOutput
 from vbs_drivers.driver_params import (
     SPECS,
@@ -49,7 +47,6 @@ from vbs_drivers.driver_params import (
     describe,
     validate_driver_params,
 )
-from vbs_drivers.limits import LimitsError
 from vbs_drivers.telemetry import RawTelemetry
 from vbs_interfaces.msg import (
     ActuatorState,
