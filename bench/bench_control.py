@@ -2,7 +2,7 @@
 
 Run: `make bench-control` (= .venv/bin/python bench/bench_control.py [--quick]).
 Writes bench/results/control_bench.csv and bench/results/control_best_runs.png and prints
-the table. Each run is the closed loop of vbs_control.scenario (real vbs_sim.Plant, the
+the table. Each run is the closed loop of vbs_bringup.closed_loop (real vbs_sim.Plant, the
 driver's sensor conversion and BallastAllocator, the EKF and the controller at 10 Hz).
 Bound: vbs_control.bounds.min_time_between_depths on the TRUE plant; "arr/bound" divides
 the arrival time (first entry into +-0.5 m) by the time the time-optimal move-and-stop
@@ -18,14 +18,21 @@ import time
 from pathlib import Path
 
 import numpy as np
+from vbs_bringup.closed_loop import FRESH_WATER_DENSITY_KGPM3, Scenario, run_scenario
+from vbs_control.bounds import (
+    min_time_between_depths,
+    propeller_energy_eq20_j,
+    vbs_energy_eq19_j,
+)
+from vbs_control.controllers import STRATEGIES
+from vbs_control.model import VehicleModel
+from vbs_sim.profile import load_profile
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 
 
-def scenarios(quick: bool):
-    from vbs_control.scenario import Scenario
-
+def scenarios(quick: bool) -> list[Scenario]:
     base = [Scenario("sea 0->10", 0, 10), Scenario("sea 0->30", 0, 30),
             Scenario("sea 0->60", 0, 60), Scenario("sea 60->20", 60, 20)]
     if quick:
@@ -47,16 +54,6 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="only the four sea-water steps")
     args = ap.parse_args(argv)
-    from vbs_control.bounds import (
-        min_time_between_depths,
-        propeller_energy_eq20_j,
-        vbs_energy_eq19_j,
-    )
-    from vbs_control.controllers import STRATEGIES
-    from vbs_control.model import HeaveModel
-    from vbs_control.scenario import FRESH_WATER_DENSITY_KGPM3, run_scenario
-    from vbs_sim.profile import load_profile
-
     RESULTS.mkdir(parents=True, exist_ok=True)
     rows, runs, bounds = [], {}, {}
     t0 = time.monotonic()
@@ -65,7 +62,7 @@ def main(argv=None) -> int:
         if key not in bounds:
             over = {"sea.density_kgpm3": FRESH_WATER_DENSITY_KGPM3} if scn.water == "fresh" else None
             prof = load_profile("standalone_vbs", over)
-            b = min_time_between_depths(HeaveModel.from_profile(prof), scn.start_depth_m,
+            b = min_time_between_depths(VehicleModel.from_profile(prof), scn.start_depth_m,
                                         scn.target_depth_m)
             entry = b.t_s[np.argmax(np.abs(b.depth_m - scn.target_depth_m) <= 0.5)]
             bounds[key] = (b, float(entry), prof)
@@ -117,10 +114,10 @@ def main(argv=None) -> int:
 
 
 def _plot(rows, runs) -> None:
-    import matplotlib
+    import matplotlib  # optional dependency: only the plot needs matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # optional dependency: see above
 
     names = list(dict.fromkeys(r["scenario"] for r in rows))
     fig, axes = plt.subplots(len(names), 1, figsize=(9, 2.4 * len(names)), squeeze=False)

@@ -2,7 +2,7 @@
 
 1. Simulated-time speed: wall time of a mission through the real graph (separate node
    processes over DDS, lockstep) vs the same mission's simulated duration (real-time
-   factor), and vs the in-process closed loop (vbs_control.scenario: same plant,
+   factor), and vs the in-process closed loop (vbs_bringup.closed_loop: same plant,
    estimator, controller and allocator code, no ROS) as the baseline.
 2. Real-time latency: from a telemetry frame (the pressure sample) leaving the plant to the
    pump command that answers it (driver -> controller -> driver), median and p99, measured
@@ -23,6 +23,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+from vbs_bringup.closed_loop import Scenario, run_scenario
+from vbs_bringup.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
@@ -44,11 +46,8 @@ def run_mission(mission: str, domain: int) -> dict:
 
 
 def in_process_baseline(mission: str) -> dict:
-    """The same legs through vbs_control.scenario's closed loop, in this process (each leg
-    from rest at the previous goal: the same work per simulated second as the graph)."""
-    from vbs_bringup.mission import load_mission
-    from vbs_control.scenario import Scenario, run_scenario
-
+    """The same legs through vbs_bringup.closed_loop, in this process (each leg from rest at
+    the previous goal: the same work per simulated second as the graph)."""
     m = load_mission(mission)
     t0 = time.monotonic()
     sim_s, start = 0.0, 0.0

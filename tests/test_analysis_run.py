@@ -1,5 +1,5 @@
 """Bag analysis on a closed-loop run: legs, metrics equal to the ones computed live by the
-control scenario (vbs_control.scenario, same samples), figures and the report."""
+closed loop (vbs_bringup.closed_loop, same samples), figures and the report."""
 import json
 import math
 
@@ -11,8 +11,7 @@ from vbs_bringup.analyze import main as analyze_main
 from vbs_bringup.bag.analysis import leg_table, load_run, segment_legs
 from vbs_bringup.bag.schema import message_definition
 from vbs_bringup.bag.writer import BagWriter
-
-scenario = pytest.importorskip("vbs_control.scenario")
+from vbs_bringup.closed_loop import Scenario, run_scenario
 
 NS = "/vbs"
 TYPES = {"plant/state": "vbs_interfaces/msg/VehicleState",
@@ -25,7 +24,7 @@ TYPES = {"plant/state": "vbs_interfaces/msg/VehicleState",
 @pytest.fixture(scope="module")
 def live_run():
     # a short dive 0 -> 5 m and a 20 s hold: ~2 s of CPU
-    return scenario.run_scenario(scenario.Scenario("dive5", 0.0, 5.0, hold_s=20.0))
+    return run_scenario(Scenario("dive5", 0.0, 5.0, hold_s=20.0))
 
 
 def _store():

@@ -6,18 +6,18 @@ import math
 
 import numpy as np
 import pytest
+from vbs_bringup.closed_loop import Scenario, run_scenario
 from vbs_control.bounds import min_time_between_depths, min_time_to_reach_depth
 from vbs_control.estimator import DepthEstimator
 from vbs_control.metrics import leg_metrics
-from vbs_control.model import HeaveModel
-from vbs_control.scenario import Scenario, run_scenario
+from vbs_control.model import VehicleModel
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import load_profile
 
 
 @pytest.fixture(scope="module")
 def model():
-    return HeaveModel.from_profile(load_profile("standalone_vbs"))
+    return VehicleModel.from_profile(load_profile("standalone_vbs"))
 
 
 # -- metrics on synthetic signals with known answers -------------------------------------

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 import pytest
+from vbs_bringup.closed_loop import Scenario, run_scenario
 from vbs_control.estimator import DepthEstimator
 from vbs_control.hold import HoldConfig, HoldRegulator
-from vbs_control.model import HeaveModel
-from vbs_control.scenario import Scenario, run_scenario
+from vbs_control.model import VehicleModel
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import load_profile
 from vbs_sim.sensors import PressureTransducer
@@ -25,7 +25,7 @@ def profile():
 
 @pytest.fixture(scope="module")
 def model(profile):
-    return HeaveModel.from_profile(profile)
+    return VehicleModel.from_profile(profile)
 
 
 def test_fill_quantum_at_60m_is_two_periods_of_orifice_flow(model, profile):

@@ -15,7 +15,6 @@
   <exec_depend>vbs_interfaces</exec_depend>
   <exec_depend>vbs_sim</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>vbs_drivers</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

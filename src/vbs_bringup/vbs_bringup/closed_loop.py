@@ -1,5 +1,6 @@
 """Closed-loop scenario simulation: the real plant, the driver's sensor conversion and
-allocator, the estimator and a controller, at the node's rates, with disturbances.
+allocator, the estimator and a controller, at the node's rates, with disturbances. It
+composes all three layers below (vbs_sim, vbs_drivers, vbs_control), so it lives here.
 
 Loop per control period (the telemetry period, 0.1 s by default):
   plant (vbs_sim.Plant, RK4 at plant_dt_s) -> ADC counts + flow pulses (vbs_sim.sensors)
@@ -7,33 +8,37 @@ Loop per control period (the telemetry period, 0.1 s by default):
   -> DepthEstimator (predict with the commanded rate, update with depth and water mass)
   -> controller.update -> BallastRequest -> BallastAllocator (interlocks, pump curve,
   valve sequencing) -> ActuatorCommand held on the plant for the next period.
-Disturbances the plant gets and the controller does not know: a density change at a given
-time, a vertical force (a current-like drag pulse), sensor noise scaling; the controller's
-model may be wrong in mass and drag (scales), and the water may be fresh.
+Disturbances the plant gets (through its public hook, vbs_sim.disturbance) and the
+controller does not know: a density change at a given time, a vertical force (a current-like
+drag pulse), sensor noise scaling; the controller's model may be wrong in mass and drag
+(scales), and the water may be fresh. The driver's conversion starts from driver.yaml's
+defaults (initial water-mass uncertainty, flow-pulse error) and no calibration file.
 """
 from __future__ import annotations
 
 import functools
 import math
-import types
 from dataclasses import dataclass
 
 import numpy as np
+from vbs_control.bounds import min_time_between_depths
+from vbs_control.config import load_controller_config
+from vbs_control.controllers import make_controller
+from vbs_control.controllers.base import PHASE_SAFE
+from vbs_control.estimator import DepthEstimator
+from vbs_control.metrics import LegMetrics, leg_metrics
+from vbs_control.model import VehicleModel
 from vbs_drivers.allocator import BallastAllocator, BallastRequest, Mode
 from vbs_drivers.driver_core import sensor_model
 from vbs_drivers.interlocks import TankReading
-from vbs_drivers.limits import DriverLimits
+from vbs_drivers.limits import DriverLimits, load_driver_config
 from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry, TelemetryConverter
+from vbs_sim.calibration import Calibration
+from vbs_sim.disturbance import Disturbance
 from vbs_sim.plant import Plant
-from vbs_sim.profile import load_profile
-
-from .controller import PHASE_SAFE, load_controller_config, make_controller
-from .estimator import DepthEstimator
-from .metrics import LegMetrics, leg_metrics
-from .model import HeaveModel
+from vbs_sim.profile import VehicleProfile, load_profile
 
 FRESH_WATER_DENSITY_KGPM3 = 1000.0   # [kg/m^3] fresh water at ~4-20 degC
-FLOW_PULSE_SIGMA_FRACTION = 0.05     # [-] driver.yaml default
 
 
 @dataclass(frozen=True)
@@ -74,27 +79,26 @@ class ScenarioRun:
     metrics: LegMetrics
 
 
-class DisturbedPlant(Plant):
-    """vbs_sim.Plant with an external vertical force and a time-varying density.
+class ScenarioDisturbance(Disturbance):
+    """The scenario's sea: the density steps by ``density_change_kgpm3`` at
+    ``density_change_time_s`` (acting on buoyancy, drag and inflow density) and, while the
+    hull is submerged, a vertical force ``disturbance_force_n`` sin(2 pi t / period)."""
 
-    Overrides the plant's private hooks ``_derivs`` and ``_density`` (no public API for
-    disturbances exists): the density change acts on buoyancy, drag and inflow density.
-    """
+    def __init__(self, scn: Scenario):
+        self.scn = scn
 
-    def __init__(self, *args, force_fn=None, density_fn=None, **kwargs):
-        self._force_fn = force_fn
-        self._density_fn = density_fn
-        super().__init__(*args, **kwargs)
+    def density_kgpm3(self, t_s: float, depth_m: float, nominal_kgpm3: float) -> float:
+        scn = self.scn
+        if scn.density_change_kgpm3 and t_s >= scn.density_change_time_s:
+            return nominal_kgpm3 + scn.density_change_kgpm3
+        return nominal_kgpm3
 
-    def _density(self, z: float) -> float:
-        rho = super()._density(z)
-        return rho if self._density_fn is None else self._density_fn(self._t, rho)
-
-    def _derivs(self, z, w, v_w, m_w, cmd):
-        dz, a, q, dm, power = super()._derivs(z, w, v_w, m_w, cmd)
-        if self._force_fn is not None and z > 0.0:
-            a += self._force_fn(self._t) / (self._m_dry + m_w + self._m_a)
-        return dz, a, q, dm, power
+    def force_n(self, t_s: float, depth_m: float, velocity_mps: float) -> float:
+        scn = self.scn
+        if depth_m <= 0.0 or scn.disturbance_force_n == 0.0:
+            return 0.0
+        phase = 2.0 * math.pi * t_s / scn.disturbance_period_s
+        return scn.disturbance_force_n * math.sin(phase)
 
 
 @functools.lru_cache(maxsize=64)
@@ -102,13 +106,11 @@ def _bound_time_s(profile_name: str, density_kgpm3: float, start_m: float,
                   target_m: float) -> float:
     """Time-optimal move-and-stop time on the true plant (cached: the shooting costs more
     than a closed-loop run and the bench asks for the same legs again and again)."""
-    from .bounds import min_time_between_depths
-
     prof = load_profile(profile_name, {"sea.density_kgpm3": density_kgpm3})
-    return min_time_between_depths(HeaveModel.from_profile(prof), start_m, target_m).time_s
+    return min_time_between_depths(VehicleModel.from_profile(prof), start_m, target_m).time_s
 
 
-def _profiles(scn: Scenario, profile_name: str):
+def _profiles(scn: Scenario, profile_name: str) -> tuple[VehicleProfile, VehicleProfile]:
     overrides = {}
     if scn.water == "fresh":
         overrides["sea.density_kgpm3"] = FRESH_WATER_DENSITY_KGPM3
@@ -137,7 +139,7 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
     if duration_s is None:
         duration_s = 1.6 * _bound_time_s(profile_name, true.sea.density_kgpm3,
                                          scn.start_depth_m, scn.target_depth_m) + scn.hold_s
-    model = HeaveModel.from_profile(nominal, mass_scale=scn.mass_scale,
+    model = VehicleModel.from_profile(nominal, mass_scale=scn.mass_scale,
                                     drag_scale=scn.drag_scale)
     cfg = load_controller_config()
     est_cfg = {k.split(".", 1)[1]: v for k, v in cfg.items() if k.startswith("estimator.")}
@@ -147,26 +149,15 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
         overrides.setdefault("floor_depth_m", floor_depth_m)
     ctrl = make_controller(controller, nominal, model=model, **overrides)
 
-    def force(t):
-        if scn.disturbance_force_n == 0.0:
-            return 0.0
-        phase = 2.0 * math.pi * t / scn.disturbance_period_s
-        return scn.disturbance_force_n * math.sin(phase)
-
-    def density(t, rho):
-        if scn.density_change_kgpm3 and t >= scn.density_change_time_s:
-            return rho + scn.density_change_kgpm3
-        return rho
-
     w0 = true.neutral_water_mass_kg
-    plant = DisturbedPlant(true, initial_depth_m=scn.start_depth_m, initial_water_mass_kg=w0,
-                           seed=scn.seed, force_fn=force, density_fn=density)
+    plant = Plant(true, initial_depth_m=scn.start_depth_m, initial_water_mass_kg=w0,
+                  seed=scn.seed, disturbance=ScenarioDisturbance(scn))
     limits = DriverLimits.from_profile(nominal)
     alloc = BallastAllocator(nominal, limits=limits)
-    calib = types.SimpleNamespace(pressure_offset_v=None, pressure_offset_variance_v2=None,
-                                  pulses_per_litre=None)
-    smodel = sensor_model(nominal, limits, calib)
-    flow = FlowIntegrator(smodel, w0, 0.05**2, FLOW_PULSE_SIGMA_FRACTION)
+    smodel = sensor_model(nominal, limits, Calibration())   # no calibration file
+    driver = load_driver_config()
+    flow = FlowIntegrator(smodel, w0, driver["initial_water_mass_std_kg"] ** 2,
+                          driver["flow_pulse_sigma_fraction"])
     conv = TelemetryConverter(smodel, flow)
     est = DepthEstimator(model=model, initial_depth_m=scn.start_depth_m,
                          initial_water_mass_kg=w0, **est_cfg)

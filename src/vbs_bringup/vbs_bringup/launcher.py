@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
+from vbs_sim.mappings import deep_merge
 
 from vbs_sim import topics
 
@@ -79,14 +80,6 @@ NODE_SPECS = {
     "depth_controller": NodeSpec("depth_controller", "vbs_control", "depth_controller"),
     "mission": NodeSpec("mission", "vbs_bringup", "mission"),
 }
-
-
-def deep_merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for key, value in extra.items():
-        out[key] = deep_merge(out[key], value) if isinstance(value, dict) and isinstance(
-            out.get(key), dict) else value
-    return out
 
 
 def parse_value(text: str):

@@ -23,7 +23,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from vbs_sim.energy import propeller_energy_j, vbs_energy_j
 
-from .model import HeaveModel
+from .model import VehicleModel
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ class BoundResult:
 
 @dataclass(frozen=True)
 class _Sim:
-    model: HeaveModel
+    model: VehicleModel
     dt_s: float
 
     def rate(self, direction: int, z: float, m_w: float) -> float:
@@ -91,7 +91,7 @@ class _Sim:
         return (z, w, mw), rec
 
 
-def min_time_between_depths(model: HeaveModel, start_depth_m: float, target_depth_m: float,
+def min_time_between_depths(model: VehicleModel, start_depth_m: float, target_depth_m: float,
                             *, dt_s: float = 0.25) -> BoundResult:
     """Minimum time to go from rest and neutral at start_depth_m to rest and neutral at
     target_depth_m (the time-optimal bang-bang ballast profile on ``model``).
@@ -156,7 +156,7 @@ def min_time_between_depths(model: HeaveModel, start_depth_m: float, target_dept
         velocity_mps=arr[:, 2], net_buoyancy_kg=arr[:, 3], rate_kg_s=arr[:, 4])
 
 
-def min_time_to_reach_depth(model: HeaveModel, start_depth_m: float, depth_m: float,
+def min_time_to_reach_depth(model: VehicleModel, start_depth_m: float, depth_m: float,
                             *, dt_s: float = 0.1, t_max_s: float = 3600.0) -> float:
     """Minimum time to first REACH depth_m from rest and neutral at start_depth_m (no stop:
     push at the maximum rate until the tank limit). A strict lower bound of any arrival."""

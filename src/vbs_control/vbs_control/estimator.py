@@ -8,7 +8,7 @@ State x = [z, w, m_w, delta]:
          other steady force / g). Random walk.
 Net buoyancy dB = m_w - m_w_neutral + delta (eq. 14 with the nominal neutral water mass).
 
-Process model (eq. 17-18, nominal parameters of the controller's HeaveModel):
+Process model (eq. 17-18, nominal parameters of the controller's VehicleModel):
   dw/dt = (g dB - k |w| w) / (m + m_a),   dz/dt = w,   dm_w/dt = rate (commanded or
   measured flow), d(delta)/dt = noise.
 Measurements: depth from the pressure sensor (eq. 8-11, quantised), water mass from the
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import HeaveModel
+from .model import VehicleModel
 
 _Z, _W, _MW, _DELTA = range(4)
 _MIN_WATER_VAR_KG2 = 1.0e-8   # [kg^2] floor of a water-mass reading's variance (0.1 g)
@@ -69,13 +69,13 @@ class EstimatorState:
 class DepthEstimator:
     """EKF of depth, heave velocity, tank water mass and a buoyancy bias."""
 
-    def __init__(self, profile=None, *, model: HeaveModel | None = None,
+    def __init__(self, profile=None, *, model: VehicleModel | None = None,
                  initial_depth_m: float = 0.0, initial_water_mass_kg: float | None = None,
                  initial_bias_kg: float = 0.0, **cfg):
         if model is None:
             if profile is None:
                 raise ValueError("DepthEstimator: give a profile or a model")
-            model = HeaveModel.from_profile(profile)
+            model = VehicleModel.from_profile(profile)
         self.model = model
         self.cfg = EstimatorConfig(**cfg)
         self.reset(initial_depth_m, initial_water_mass_kg, initial_bias_kg)
@@ -104,7 +104,7 @@ class DepthEstimator:
         k = m.drag_k_kgpm
         w = x[_W]
         b = self._net_buoyancy(x)
-        accel = (m.gravity_mps2 * b - k * abs(w) * w) / inertia          # eq. 17
+        accel = m.acceleration_mps2(w, b)                                   # eq. 17
         on_surface = x[_Z] <= self.cfg.surface_depth_m and accel <= 0.0 and w <= 0.0
         dadw = -2.0 * k * abs(w) / inertia
         dadb = m.gravity_mps2 / inertia

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .model import HeaveModel
+from .model import VehicleModel
 
 # periods after a valve closes before the flow count is final: one period of flow while the
 # valve closes (vbs_drivers.sequencer) and one for the count to reach the telemetry
@@ -75,7 +75,7 @@ class HoldCommand:
 class HoldRegulator:
     """Stateful: the manoeuvre in progress (target mass, direction) and the dwell."""
 
-    def __init__(self, model: HeaveModel, config: HoldConfig | None = None):
+    def __init__(self, model: VehicleModel, config: HoldConfig | None = None):
         self.model = model
         self.cfg = config or HoldConfig()
         self.reset()

@@ -1,41 +1,39 @@
-"""The controller's model of the vehicle: heave (eq. 13-18) and the ballast actuator limits.
+"""The controller's model of the vehicle: heave (eq. 13-18) and the ballast actuator limits as
+the controller assumes them.
 
-Built from a vbs_sim profile (the one place in vbs_control that reads profile keys), with
-optional scale factors so a scenario can give the controller a model that is wrong on
+``VehicleModel.from_profile(profile)`` (the one place in vbs_control that reads profile keys)
+composes vbs_sim's pieces: the heave coefficients (``vbs_sim.heave.HeaveParams`` at neutral
+ballast; eq. 17 through ``vbs_sim.heave.eq17_acceleration_mps2``), the operating limits
+(``vbs_sim.limits.VehicleLimits``: tank empty/full, rated depth, pump head), the pump curve
+(``vbs_sim.pump.pump_model``, calibrated when a calibration record is given), the tank's air
+cushion and the valve paths. Optional scale factors give a scenario a model that is wrong on
 purpose (mass / drag errors of +-20 %). The estimator, the reference trajectory, the
 controllers and the time-optimal bound all use this one object.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
-from typing import Any
 
-from vbs_sim.pump import Pump
-from vbs_sim.sensors import PressureTransducer
+from vbs_sim.calibrated_pump import CalibratedPump
+from vbs_sim.calibration import Calibration
+from vbs_sim.heave import HeaveParams, eq17_acceleration_mps2, terminal_velocity_mps
+from vbs_sim.limits import VehicleLimits
+from vbs_sim.profile import VehicleProfile
+from vbs_sim.pump import Pump, pump_model
+from vbs_sim.sensors import M3_PER_LITRE, PressureTransducer
 from vbs_sim.tank import BallastTank
 from vbs_sim.valves import HydraulicCircuit
 
-LITRE_M3 = 1.0e-3   # [m^3/L]
-
 
 @dataclass(frozen=True)
-class HeaveModel:
+class VehicleModel:
     """Nominal heave and hydraulic parameters (SI)."""
 
+    heave: HeaveParams              # eq. 15-17 at neutral ballast, rho_f the controller assumes
     dry_mass_kg: float              # m without ballast water
-    added_mass_kg: float            # m_a
-    drag_coefficient: float         # C_D
-    projected_area_m2: float        # A_p
-    density_kgpm3: float            # rho_f the controller assumes
-    displaced_volume_m3: float      # V_di
-    gravity_mps2: float             # g
     atmospheric_pressure_pa: float  # P_a
-    water_min_kg: float             # tank empty limit (driver) [kg]
-    water_max_kg: float             # tank full limit (driver) [kg]
-    rated_depth_m: float            # no filling at/below this (driver interlock) [m]
-    pump_max_pressure_pa: float     # pump head limit [Pa]
-    pump: Pump
+    limits: VehicleLimits           # tank empty/full, rated depth, pump head (driver interlocks)
+    pump: Pump | CalibratedPump
     tank: BallastTank
     circuit: HydraulicCircuit       # pump + valve paths (passive flow at depth)
     floor_depth_m: float | None = None
@@ -45,76 +43,103 @@ class HeaveModel:
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
-    def from_profile(cls, profile: Any, *, mass_scale: float = 1.0, drag_scale: float = 1.0,
-                     density_kgpm3: float | None = None) -> HeaveModel:
+    def from_profile(cls, profile: VehicleProfile, *, mass_scale: float = 1.0,
+                     drag_scale: float = 1.0, density_kgpm3: float | None = None,
+                     calibration: Calibration | None = None) -> VehicleModel:
         """Model of ``profile``; mass_scale multiplies the inertia m + m_a and drag_scale C_D
         (deliberate model errors; the mass error is of inertia: a weight error is a buoyancy
-        bias, which the estimator learns)."""
+        bias, which the estimator learns). ``calibration``: the unit's calibration record,
+        whose pump curve (if any) replaces the profile's (vbs_sim.pump.pump_model)."""
         for name, value in (("mass_scale", mass_scale), ("drag_scale", drag_scale)):
             if not 0.1 <= value <= 10.0:
-                raise ValueError(f"HeaveModel: {name} = {value} outside [0.1, 10] (-)")
-        from vbs_drivers.limits import DriverLimits
-
-        limits = DriverLimits.from_profile(profile)
+                raise ValueError(f"VehicleModel: {name} = {value} outside [0.1, 10] (-)")
         rho = profile.surface_density_kgpm3 if density_kgpm3 is None else float(density_kgpm3)
+        hull = profile.hull
+        neutral_water_kg = rho * hull.displaced_volume_m3 - hull.dry_mass_kg   # eq. 14
+        pump = pump_model(profile, calibration)
         return cls(
-            dry_mass_kg=profile.hull.dry_mass_kg,
-            added_mass_kg=profile.added_mass_kg,
-            inertia_scale=mass_scale,
-            drag_coefficient=profile.hull.drag_coefficient * drag_scale,
-            projected_area_m2=profile.hull.projected_area_m2,
-            density_kgpm3=rho,
-            displaced_volume_m3=profile.hull.displaced_volume_m3,
-            gravity_mps2=profile.sea.gravity_mps2,
+            heave=HeaveParams(mass_kg=hull.dry_mass_kg + neutral_water_kg,
+                              added_mass_kg=profile.added_mass_kg,
+                              drag_coefficient=hull.drag_coefficient * drag_scale,
+                              projected_area_m2=hull.projected_area_m2,
+                              density_kgpm3=rho,
+                              gravity_mps2=profile.sea.gravity_mps2,
+                              displaced_volume_m3=hull.displaced_volume_m3),
+            dry_mass_kg=hull.dry_mass_kg,
             atmospheric_pressure_pa=profile.sea.atmospheric_pressure_pa,
-            water_min_kg=limits.tank_empty_water_mass_kg,
-            water_max_kg=limits.tank_full_water_mass_kg,
-            rated_depth_m=limits.rated_depth_m,
-            pump_max_pressure_pa=limits.pump_max_pressure_pa,
-            pump=Pump.from_profile(profile),
-            circuit=HydraulicCircuit(profile.valves, Pump.from_profile(profile)),
+            limits=VehicleLimits.from_profile(profile),
+            inertia_scale=mass_scale,
+            pump=pump,
+            circuit=HydraulicCircuit(profile.valves, pump),
             tank=BallastTank.from_params(profile.tank),
             floor_depth_m=profile.sea.floor_depth_m,
-            flow_pulse_mass_kg=LITRE_M3 / profile.sensor.flow.pulses_per_litre * rho,
+            flow_pulse_mass_kg=M3_PER_LITRE / profile.sensor.flow.pulses_per_litre * rho,
             depth_count_m=PressureTransducer.from_profile(profile).depth_per_count_m(
                 rho, profile.sea.gravity_mps2),
         )
 
-    def scaled(self, *, mass_scale: float = 1.0, drag_scale: float = 1.0) -> HeaveModel:
-        return replace(self, inertia_scale=self.inertia_scale * mass_scale,
-                       drag_coefficient=self.drag_coefficient * drag_scale)
+    def scaled(self, *, mass_scale: float = 1.0, drag_scale: float = 1.0) -> VehicleModel:
+        heave = replace(self.heave, drag_coefficient=self.heave.drag_coefficient * drag_scale)
+        return replace(self, heave=heave, inertia_scale=self.inertia_scale * mass_scale)
 
     # -- heave (eq. 13-18) --------------------------------------------------------------
     @property
+    def density_kgpm3(self) -> float:
+        """rho_f the controller assumes [kg/m^3]."""
+        return self.heave.density_kgpm3
+
+    @property
+    def gravity_mps2(self) -> float:
+        return self.heave.gravity_mps2
+
+    @property
     def neutral_water_mass_kg(self) -> float:
         """Water mass at dB = 0: rho V_di - m_dry (eq. 14)."""
-        return self.density_kgpm3 * self.displaced_volume_m3 - self.dry_mass_kg
+        return self.density_kgpm3 * self.heave.displaced_volume_m3 - self.dry_mass_kg
 
     @property
     def inertia_kg(self) -> float:
-        """m + m_a at neutral ballast (eq. 15 left side)."""
-        return self.inertia_scale * (self.dry_mass_kg + self.neutral_water_mass_kg
-                                     + self.added_mass_kg)
+        """m + m_a at neutral ballast (eq. 15 left side), times the model's inertia error."""
+        return self.inertia_scale * self.heave.inertia_kg
 
     @property
     def drag_k_kgpm(self) -> float:
         """k = 1/2 C_D rho A_p, so F_D = k |w| w (eq. 13)."""
-        return 0.5 * self.drag_coefficient * self.density_kgpm3 * self.projected_area_m2
+        return self.heave.drag_factor_kgpm
 
     def acceleration_mps2(self, velocity_mps: float, net_buoyancy_kg: float) -> float:
-        """Eq. 17."""
-        k = self.drag_k_kgpm
-        return (self.gravity_mps2 * net_buoyancy_kg
-                - k * abs(velocity_mps) * velocity_mps) / self.inertia_kg
+        """Eq. 17 (vbs_sim.heave) with the model's inertia."""
+        return eq17_acceleration_mps2(velocity_mps, net_buoyancy_kg, self.gravity_mps2,
+                                      self.drag_k_kgpm, self.inertia_kg)
 
     def terminal_velocity_mps(self, net_buoyancy_kg: float) -> float:
-        """Eq. 17 with dw/dt = 0: w = sign(dB) sqrt(g |dB| / k)."""
-        return math.copysign(math.sqrt(self.gravity_mps2 * abs(net_buoyancy_kg)
-                                       / self.drag_k_kgpm), net_buoyancy_kg)
+        """Eq. 17 with dw/dt = 0: w = sign(dB) sqrt(g |dB| / k) (vbs_sim.heave)."""
+        return terminal_velocity_mps(net_buoyancy_kg, self.heave)
 
     def buoyancy_for_velocity_kg(self, velocity_mps: float) -> float:
         """Inverse of terminal_velocity_mps: dB = k |w| w / g."""
         return self.drag_k_kgpm * abs(velocity_mps) * velocity_mps / self.gravity_mps2
+
+    # -- actuator limits (vbs_sim.limits) -------------------------------------------------
+    @property
+    def water_min_kg(self) -> float:
+        """Tank empty limit [kg] (the driver's interlock)."""
+        return self.limits.tank_empty_water_mass_kg
+
+    @property
+    def water_max_kg(self) -> float:
+        """Tank full limit [kg] (the driver's interlock)."""
+        return self.limits.tank_full_water_mass_kg
+
+    @property
+    def rated_depth_m(self) -> float:
+        """No filling at/below this (the driver's interlock) [m]."""
+        return self.limits.rated_depth_m
+
+    @property
+    def pump_max_pressure_pa(self) -> float:
+        """Pump head limit [Pa]."""
+        return self.limits.pump_max_pressure_pa
 
     @property
     def buoyancy_limits_kg(self) -> tuple[float, float]:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .model import HeaveModel
+from .model import VehicleModel
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,7 @@ class ReferencePoint:
     jerk_mps3: float
 
 
-def loop_bandwidth_radps(model: HeaveModel, rate_kgps: float, distance_m: float) -> float:
+def loop_bandwidth_radps(model: VehicleModel, rate_kgps: float, distance_m: float) -> float:
     """omega = (g u / ((m + m_a) d))^(1/3): a depth error d saturates the rate u when the
     triple-integrator loop z''' = g u / (m + m_a) has its three poles at -omega."""
     return (model.gravity_mps2 * rate_kgps / (model.inertia_kg * distance_m)) ** (1.0 / 3.0)
@@ -67,7 +67,7 @@ def loop_bandwidth_radps(model: HeaveModel, rate_kgps: float, distance_m: float)
 class ReferenceTrajectory:
     """Stateful reference generator; call ``step`` once per control period."""
 
-    def __init__(self, model: HeaveModel, config: ReferenceConfig | None = None):
+    def __init__(self, model: VehicleModel, config: ReferenceConfig | None = None):
         self.model = model
         self.cfg = config or ReferenceConfig()
         self.reset(0.0)

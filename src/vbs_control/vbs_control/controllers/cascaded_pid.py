@@ -14,15 +14,16 @@ the direction that the integral pushes) and a clamp of the integral's velocity s
 """
 from __future__ import annotations
 
-from ..controller import ControllerConfig, DepthController
-from ..model import HeaveModel
+from ..config import ControllerConfig
+from ..model import VehicleModel
 from ..reference import loop_bandwidth_radps
+from .base import DepthController
 
 
 class CascadedPID(DepthController):
     name = "cascaded_pid"
 
-    def __init__(self, model: HeaveModel, config: ControllerConfig, *,
+    def __init__(self, model: VehicleModel, config: ControllerConfig, *,
                  integral_velocity_limit_mps: float = 0.05, bandwidth_scale: float = 1.0):
         if not integral_velocity_limit_mps >= 0.0:
             raise ValueError("cascaded_pid: 'integral_velocity_limit_mps' must be >= 0 m/s")

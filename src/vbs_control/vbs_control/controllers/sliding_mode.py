@@ -17,15 +17,16 @@ the steady-state correction, so there is nothing to wind up.
 """
 from __future__ import annotations
 
-from ..controller import ControllerConfig, DepthController
-from ..model import HeaveModel
+from ..config import ControllerConfig
+from ..model import VehicleModel
 from ..reference import loop_bandwidth_radps
+from .base import DepthController
 
 
 class SlidingMode(DepthController):
     name = "sliding_mode"
 
-    def __init__(self, model: HeaveModel, config: ControllerConfig, *,
+    def __init__(self, model: VehicleModel, config: ControllerConfig, *,
                  robust_fraction: float = 0.5, bandwidth_scale: float = 1.0):
         if not 0.0 < robust_fraction <= 2.0:
             raise ValueError("sliding_mode: 'robust_fraction' must be in (0, 2]")

@@ -20,10 +20,12 @@ from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
-from vbs_sim.profile import ProfileError, load_profile
+from vbs_sim.profile import load_profile
+from vbs_sim.profile_schema import ProfileError
 
-from vbs_control.controller import load_controller_config
+from vbs_control.config import load_controller_config
 from vbs_control.controllers import make_controller
+from vbs_control.controllers.base import PHASE_SAFE
 from vbs_control.estimator import DepthEstimator
 from vbs_control.goal_tracker import GoalOutcome, GoalTracker
 from vbs_interfaces.action import GoToDepth
@@ -117,7 +119,7 @@ class DepthControllerNode(Node):
         out = None
         if self.mode == SetMode.Request.MODE_DEPTH:
             out = self.controller.update(t_s, est, self.setpoint_m)
-            if out.phase == "safe":
+            if out.phase == PHASE_SAFE:
                 command.mode = BallastCommand.MODE_EMERGENCY_SURFACE
             else:
                 command.mode = BallastCommand.MODE_RATE

@@ -1,0 +1,214 @@
+"""The depth-controller interface and what every strategy shares.
+
+``vbs_control.controllers.make_controller(name, profile, **overrides)`` -> a DepthController;
+``ctrl.update(t_s, estimate, setpoint_m)`` -> ControlOutput. A strategy (a sibling module in
+``controllers/``, registered in ``controllers.STRATEGIES``) only implements ``_feedback``:
+the ballast rate from the estimate and the reference point. This base class does the rest,
+the same for every strategy:
+- setpoint limits: the surface and min(rated depth, sea floor - margin);
+- the reference trajectory (reference.py): no step jumps, achievable rates;
+- actuator limits (the pump's max rate at this depth / back-pressure, tank empty/full,
+  no filling below the rated depth) with a ``saturated`` flag for anti-windup;
+- the output stage against valve chatter: the pump cannot run below its 9 V flow, so a
+  small |rate| becomes on/off with hysteresis (on above ``on_fraction`` of the 9 V flow,
+  off below ``off_fraction``) and a minimum dwell in each state;
+- safe mode: drain at the maximum rate (emergency surface), reference following the estimate;
+- the hold (hold.py): once the reference has stopped at the setpoint and the vehicle is
+  close and slow, the ballast is moved in short manoeuvres to the mass that keeps the
+  vehicle in a narrow limit cycle, valves closed in between (phase "hold", still a rate
+  command: the node needs no change); beyond ``hold.exit_error_m`` or too fast, transit.
+Tuning is derived from the model (see reference.loop_bandwidth_radps), not hand-picked.
+"""
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+from ..config import ControllerConfig
+from ..hold import HoldRegulator
+from ..model import VehicleModel
+from ..reference import ReferencePoint, ReferenceTrajectory, loop_bandwidth_radps
+
+PHASE_TRANSIT = "transit"
+PHASE_HOLD = "hold"
+PHASE_SAFE = "safe"
+# the hold is left above this x the speed it accepts on entry (hysteresis: no flip-flop)
+HOLD_EXIT_SPEED_HYSTERESIS = 1.5
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    rate_kg_s: float                # ballast rate command, + fills [kg/s]
+    reference_depth_m: float
+    reference_velocity_mps: float
+    saturated: bool                 # the command was clipped by an actuator limit
+    phase: str                      # "transit" | "hold" | "safe"
+    unclipped_rate_kg_s: float = 0.0  # what the feedback asked for before limits [kg/s]
+
+
+class DepthController(ABC):
+    """Base of every strategy; see the module docstring."""
+
+    name = "base"
+
+    def __init__(self, model: VehicleModel, config: ControllerConfig):
+        self.model = model
+        self.cfg = config
+        self.reference = ReferenceTrajectory(model, config.reference)
+        self.hold = HoldRegulator(model, config.hold)
+        self._safe = False
+        self.reset()
+
+    # -- public API -----------------------------------------------------------------------
+    def reset(self, depth_m: float = 0.0, velocity_mps: float = 0.0,
+              net_buoyancy_kg: float = 0.0) -> None:
+        self.reference.reset(depth_m, velocity_mps, net_buoyancy_kg)
+        self._t_last: float | None = None
+        self._pump_dir = 0
+        self._t_switch = -math.inf
+        self._holding = False
+        self._hold_target_m = math.nan
+        self.hold.reset()
+        self._reset_strategy()
+
+    def set_safe_mode(self, enabled: bool) -> None:
+        self._safe = bool(enabled)
+
+    @property
+    def safe_mode(self) -> bool:
+        return self._safe
+
+    def setpoint_limits_m(self) -> tuple[float, float]:
+        deepest = self.model.rated_depth_m
+        floor = self.cfg.floor_depth_m or (self.model.floor_depth_m or 0.0)
+        if floor > 0.0:
+            deepest = min(deepest, floor - self.cfg.floor_margin_m)
+        return self.cfg.min_depth_m, deepest
+
+    def update(self, t_s: float, estimate, setpoint_m: float) -> ControlOutput:
+        dt = self.cfg.period_s if self._t_last is None else t_s - self._t_last
+        self._t_last = t_s
+        if dt <= 0.0:
+            dt = self.cfg.period_s
+        z, w, b = estimate.depth_m, estimate.velocity_mps, estimate.net_buoyancy_kg
+        m_w = getattr(estimate, "water_mass_kg", b + self.model.neutral_water_mass_kg)
+        bias = getattr(estimate, "buoyancy_bias_kg", 0.0)
+        drain_max, fill_max = self._rate_limits(z, m_w)
+        if self._safe:
+            self.reference.reset(z, w, b)
+            self._reset_strategy()
+            self._holding = False
+            return ControlOutput(-drain_max, z, w, True, PHASE_SAFE, -drain_max)
+        lo, hi = self.setpoint_limits_m()
+        target = min(max(setpoint_m, lo), hi)
+        w_max = self.cfg.hold.max_speed_factor * self.hold.stoppable_speed_mps(
+            z, m_w, self.cfg.period_s)
+        if self._holding and (abs(z - target) > self.cfg.hold.exit_error_m
+                              or abs(w) > HOLD_EXIT_SPEED_HYSTERESIS * w_max
+                              or abs(target - self._hold_target_m) > self.cfg.hold_band_m):
+            self._leave_hold(z, w, b)
+        if not self._holding and abs(self.reference.z - z) > self.cfg.resync_error_m:
+            self.reference.reset(z, w, b)           # anti-windup of the reference itself
+            self._reset_strategy()
+        ref = self.reference.step(dt, target, bias)
+        if not self._holding and self._arrived(target, ref, z, w, b, m_w):
+            self._holding, self._hold_target_m = True, target
+            self.hold.reset()
+        if self._holding:
+            self._hold_target_m = target
+            return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max)
+        u_raw = self._feedback(dt, estimate, ref, drain_max, fill_max)
+        u = min(max(u_raw, -drain_max), fill_max)
+        saturated = u != u_raw
+        self._after_limits(u_raw, u)
+        u = self._output_stage(t_s, u, z, m_w)
+        return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated, PHASE_TRANSIT, u_raw)
+
+    # -- hold -----------------------------------------------------------------------------
+    def _arrived(self, target: float, ref: ReferencePoint, z: float, w: float, b: float,
+                 m_w: float) -> bool:
+        """Hand over to the hold when the reference has stopped at the setpoint and the
+        vehicle is close and slow: within the hold band of it and slower than a few times what
+        one resolution step of the hold stops within its band (hold.max_speed_factor)."""
+        w_res = self.hold.stoppable_speed_mps(z, m_w, self.cfg.period_s)
+        return (abs(target - ref.depth_m) < self.cfg.hold.band_m
+                and abs(ref.velocity_mps) < w_res and abs(target - z) < self.cfg.hold_band_m
+                and abs(w) < self.cfg.hold.max_speed_factor * w_res
+                and abs(b) <= self.hold.max_buoyancy_kg(
+                    self.hold.resolution_kg(z, m_w, self.cfg.period_s)))
+
+    def _leave_hold(self, z: float, w: float, b: float) -> None:
+        self._holding = False
+        self.hold.reset()
+        self.reference.reset(z, w, b)
+        self._reset_strategy()
+
+    def _hold_output(self, dt, z, w, b, m_w, bias, ref, drain_max, fill_max) -> ControlOutput:
+        m, margin = self.model, self.cfg.tank_margin_kg
+        n = m.neutral_water_mass_kg
+        b_lim = (m.water_min_kg + margin - n + bias, m.water_max_kg - margin - n + bias)
+        # the hold regulates to the setpoint itself (at rest, neutral): the reference's
+        # nominal model cannot fill below the rated depth and would lead it astray there
+        cmd = self.hold.update(dt, z, w, b, m_w, self._hold_target_m, drain_max, fill_max,
+                               b_lim)
+        u = cmd.rate_kg_s
+        self._pump_dir = (u > 0.0) - (u < 0.0)
+        return ControlOutput(u, ref.depth_m, ref.velocity_mps, False, PHASE_HOLD, u)
+
+    # -- shared pieces ------------------------------------------------------------------
+    def _rate_limits(self, depth_m: float, water_mass_kg: float) -> tuple[float, float]:
+        m = self.model
+        fill = m.max_rate_kgps(+1, depth_m, water_mass_kg)
+        drain = m.max_rate_kgps(-1, depth_m, water_mass_kg)
+        if water_mass_kg >= m.water_max_kg - self.cfg.tank_margin_kg or (
+                depth_m >= m.fill_limit_depth_m(self.cfg.fill_margin_counts)):
+            fill = 0.0
+        if water_mass_kg <= m.water_min_kg + self.cfg.tank_margin_kg:
+            drain = 0.0
+        return drain, fill
+
+    def _output_stage(self, t_s: float, u: float, depth_m: float, water_mass_kg: float) -> float:
+        """On/off with hysteresis below the pump's minimum flow, and a minimum OFF time
+        before the pump may start again (turning off is never delayed: a pulse at depth,
+        where the open fill valve alone lets in ~0.1 kg/s, must stay short)."""
+        direction = (u > 0.0) - (u < 0.0)
+        q_min = self.model.min_rate_kgps(direction or 1, depth_m, water_mass_kg)
+        mag = abs(u)
+        if self._pump_dir != 0:
+            want_on = mag >= self.cfg.off_fraction * q_min and direction == self._pump_dir
+        else:
+            want_on = mag >= self.cfg.on_fraction * q_min
+        new_dir = direction if want_on else 0
+        if new_dir != 0 and self._pump_dir == 0 and mag < q_min and (
+                t_s - self._t_switch < self.cfg.min_dwell_s):
+            new_dir = 0                            # small correction: wait the minimum off time
+        if new_dir != self._pump_dir and self._pump_dir != 0:
+            self._t_switch = t_s                   # the pump stops now: off time starts
+        self._pump_dir = new_dir
+        if new_dir == 0:
+            return 0.0
+        return new_dir * max(mag, q_min)
+
+    def scheduled_bandwidth_radps(self, drain_max: float, fill_max: float) -> float:
+        """Gain scheduling: the loop bandwidth for the WEAKER of the two rates available
+        here (draining at 60 m is ~5x slower than filling), so that a depth error of
+        linear_distance_m saturates neither direction (reference.loop_bandwidth_radps)."""
+        rates = [r for r in (drain_max, fill_max) if r > 0.0]
+        u = min(rates) if rates else self.model.max_rate_kgps(+1, 0.0,
+                                                              self.model.neutral_water_mass_kg)
+        return loop_bandwidth_radps(self.model, u, self.cfg.linear_distance_m)
+
+    # -- strategy hooks -----------------------------------------------------------------
+    @abstractmethod
+    def _feedback(self, dt_s: float, estimate, ref: ReferencePoint, drain_max: float,
+                  fill_max: float) -> float:
+        """Ballast rate [kg/s] (+ fills) before limits."""
+
+    def _after_limits(self, u_raw: float, u: float) -> None:
+        """Anti-windup hook: called with the rate before and after the limits."""
+        return None
+
+    def _reset_strategy(self) -> None:
+        """Clear integrators and filters."""
+        return None
