@@ -3,7 +3,7 @@
 <package format="3">
   <name>vbs_bringup</name>
   <version>0.1.0</version>
-  <description>Launcher, parameter profiles, missions, MCAP recorder, replay and analysis of the VBS graph.</description>
+  <description>Launcher, parameter profiles, missions, MCAP recorder, replay and analysis of the VBS graph; the in-process closed loop (sim + driver + control).</description>
   <maintainer email="vbs@example.org">VBS developers</maintainer>
   <license>Apache-2.0</license>
 

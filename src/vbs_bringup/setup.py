@@ -15,7 +15,7 @@ setup(
     zip_safe=True,
     maintainer='VBS developers',
     maintainer_email='vbs@example.org',
-    description='Launcher, parameter profiles, missions, MCAP recorder, replay and analysis of the VBS graph.',
+    description='Launcher, parameter profiles, missions, MCAP recorder, replay and analysis of the VBS graph; the in-process closed loop (sim + driver + control).',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -210,7 +210,7 @@ class BagWriter:
 
     def _open_file(self) -> None:
         path = self.path / f"{self.path.name}_{self._file_index}.mcap"
-        stream = open(path, "xb")  # noqa: SIM115 - closed in _close_file_locked
+        stream = open(path, "xb")  # closed in _close_file_locked
         writer = McapWriter(stream, chunk_size=self.options.chunk_size_bytes,
                             compression=_COMPRESSION[self.options.compression])
         writer.start(profile=PROFILE, library=_library_name())

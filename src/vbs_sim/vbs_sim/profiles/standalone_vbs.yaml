@@ -115,5 +115,5 @@ design:
     rod_radius_m: 0.004                         # R_is
     float_volume_m3: 0.0                        # V_0
 
-driver: {}        # free-form: filled by the driver package
-controller: {}    # free-form: filled by the control package
+driver: {}        # free-form: DriverLimits overrides (vbs_drivers.limits), validated there
+controller: {}    # free-form: controller parameter overrides (vbs_control.controllers.make_controller)
