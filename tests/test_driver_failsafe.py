@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import pytest
-from vbs_drivers.allocator import BallastRequest, Mode
+from vbs_drivers.allocator import REJECTED, BallastRequest, Mode
 from vbs_drivers.driver_core import NS_PER_S, DriverCore
 from vbs_drivers.driver_params import (
     ParameterError,
@@ -113,7 +113,7 @@ def test_rejected_commands_are_counted_and_do_not_refresh_the_timeout():
     core.on_telemetry(frame(0.0))
     core.on_ballast(BallastRequest(Mode.RATE, 0.07), ns(0.0))
     sc = core.on_ballast(BallastRequest(Mode.RATE, float("nan")), ns(0.4))
-    assert sc.limited_by == "rejected_command" and sc.stamp_ns == ns(0.4)   # still answered
+    assert sc.limited_by == REJECTED and sc.stamp_ns == ns(0.4)   # still answered
     assert core.allocator.status.rejected_count == 1
     out = core.on_telemetry(frame(0.6, 1))       # 0.6 s after the last VALID command
     assert core.failsafe_active and out.command is not None

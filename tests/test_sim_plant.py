@@ -4,6 +4,7 @@ import math
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from vbs_sim.disturbance import Disturbance
 from vbs_sim.heave import HeaveParams, exact_time_to_depth_s, terminal_velocity_mps
 from vbs_sim.plant import ActuatorCommand, Plant, PlantState
 from vbs_sim.profile import load_profile
@@ -158,6 +159,39 @@ def test_gsw_density_makes_deep_water_denser(profile):
     # hydrostatic pressure consistent with integrating rho g within 0.1 %
     assert s.sea_pressure_pa - 101325.0 == pytest.approx(p.surface_density_kgpm3 * G * 60.0,
                                                          rel=2e-3)
+
+
+class _Push(Disturbance):
+    """A constant downward force and a denser sea from t = 5 s."""
+
+    def __init__(self, force_n: float, extra_density_kgpm3: float):
+        self.f, self.d_rho = force_n, extra_density_kgpm3
+
+    def density_kgpm3(self, t_s, depth_m, nominal_kgpm3):
+        return nominal_kgpm3 + (self.d_rho if t_s >= 5.0 else 0.0)
+
+    def force_n(self, t_s, depth_m, velocity_mps):
+        return self.f
+
+
+def test_the_calm_disturbance_leaves_the_plant_unchanged(profile):
+    """The base Disturbance is the calm sea: the same trajectory as no disturbance."""
+    plain = Plant(profile, initial_depth_m=10.0, initial_water_mass_kg=3.5)
+    calm = Plant(profile, initial_depth_m=10.0, initial_water_mass_kg=3.5,
+                 disturbance=Disturbance())
+    assert run(plain, FILL, 20.0) == run(calm, FILL, 20.0)
+
+
+def test_a_disturbance_force_and_density_act_on_the_heave(profile):
+    """Neutral at 10 m: a 2 N push gives a = F / (m + m_a) (eq. 15-17); a +10 kg/m^3 denser sea
+    makes it lighter by 10 V_di and enters the state's density."""
+    plant = Plant(profile, initial_depth_m=10.0, disturbance=_Push(2.0, 10.0))
+    inertia = profile.neutral_mass_kg + profile.added_mass_kg
+    assert plant.state.heave_acceleration_mps2 == pytest.approx(2.0 / inertia, rel=1e-9)
+    s = run(plant, IDLE, 6.0)
+    assert s.water_density_kgpm3 == pytest.approx(RHO + 10.0)
+    assert s.net_buoyancy_kg == pytest.approx(-10.0 * profile.hull.displaced_volume_m3,
+                                              abs=1e-9)
 
 
 def test_sensor_voltage_follows_eq10_inverse(profile):

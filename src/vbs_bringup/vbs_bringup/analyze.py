@@ -39,8 +39,8 @@ def print_metrics(metrics: pd.DataFrame) -> None:
     """The per-leg table on the terminal (rich when available)."""
     rows = [[_fmt(r[c], spec) for c, _, spec in COLUMNS] for _, r in metrics.iterrows()]
     try:
-        from rich.console import Console
-        from rich.table import Table
+        from rich.console import Console  # optional dependency: a nicer table when present
+        from rich.table import Table  # optional dependency: see above
     except ImportError:
         print("  ".join(h for _, h, _ in COLUMNS))
         for row in rows:

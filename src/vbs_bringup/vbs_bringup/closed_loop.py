@@ -53,7 +53,7 @@ class Scenario:
     drag_scale: float = 1.0                # controller model C_D / true C_D
     noise_scale: float = 1.0               # transducer noise x this
     disturbance_force_n: float = 0.0       # amplitude of a vertical force (+ down) [N]
-    disturbance_period_s: float = 60.0     # its period (raised-cosine pulses) [s]
+    disturbance_period_s: float = 60.0     # its period (a sinusoid) [s]
     hold_s: float = 120.0                  # simulated time after the bound's arrival [s]
     seed: int = 1
 
@@ -140,7 +140,7 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
         duration_s = 1.6 * _bound_time_s(profile_name, true.sea.density_kgpm3,
                                          scn.start_depth_m, scn.target_depth_m) + scn.hold_s
     model = VehicleModel.from_profile(nominal, mass_scale=scn.mass_scale,
-                                    drag_scale=scn.drag_scale)
+                                      drag_scale=scn.drag_scale)
     cfg = load_controller_config()
     est_cfg = {k.split(".", 1)[1]: v for k, v in cfg.items() if k.startswith("estimator.")}
     est_cfg.update(estimator_overrides or {})

@@ -25,7 +25,7 @@ from vbs_sim.plant import IDLE, ActuatorCommand
 
 from vbs_drivers.allocator import SEQUENCING, BallastAllocator
 from vbs_drivers.interlocks import TankReading, pump_head_pa
-from vbs_drivers.telemetry import LITRE_M3, RawTelemetry, SensorModel
+from vbs_drivers.telemetry import RawTelemetry, SensorModel
 from vbs_sim import sensors
 
 KIND_PRESSURE_ZERO = 0   # vbs_interfaces/Calibrate KIND_* mirrored as plain ints
@@ -269,8 +269,8 @@ class PumpCurveProcedure(CalibrationProcedure):
     def _close_step(self) -> None:
         w = self._window
         dt = w.duration_s
-        rate = (w.pulses / self.pulses_per_litre * LITRE_M3 * self.model.water_density_kgpm3
-                / dt) if dt > 0.0 else math.nan
+        rate = (w.pulses / self.pulses_per_litre * sensors.M3_PER_LITRE
+                * self.model.water_density_kgpm3 / dt) if dt > 0.0 else math.nan
         self.flow_kgps.append(self.direction * rate)
         self.head_pa.append(sum(self._heads) / len(self._heads) if self._heads else math.nan)
         self._window, self._heads = _PulseWindow(), []

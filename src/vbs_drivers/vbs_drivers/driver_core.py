@@ -31,7 +31,6 @@ from vbs_sim.tank import BallastTank
 from vbs_drivers import calibration_procedures as procedures
 from vbs_drivers.allocator import REJECTED, BallastAllocator, BallastRequest, Mode
 from vbs_drivers.backends.base import LinkHealth
-from vbs_drivers.calibration_procedures import CalibrationProcedure, CalibrationResult
 from vbs_drivers.interlocks import TankReading, pump_head_pa
 from vbs_drivers.limits import DriverLimits, default_driver_limits
 from vbs_drivers.protocol import pump_voltage_for_pwm
@@ -155,7 +154,7 @@ class DriverCore:
         self._last_diag_ns: int | None = None
         self._diag_rejected = 0
         self.pump_energy_j = 0.0
-        self.procedure: CalibrationProcedure | None = None
+        self.procedure: procedures.CalibrationProcedure | None = None
         self.procedure_done = threading.Event()
 
     def _apply_pump_curve(self) -> None:
@@ -259,7 +258,7 @@ class DriverCore:
 
     # -- calibration ----------------------------------------------------------------------
     def start_calibration(self, kind: int, known_volume_l: float, duration_s: float
-                          ) -> CalibrationProcedure:
+                          ) -> procedures.CalibrationProcedure:
         p = self.params
         with self._lock:
             if self.procedure is not None and not self.procedure.done:
@@ -287,7 +286,7 @@ class DriverCore:
             self.procedure_done.clear()
             return proc
 
-    def finish_calibration(self, path: str) -> CalibrationResult:
+    def finish_calibration(self, path: str) -> procedures.CalibrationResult:
         """Store a finished procedure's result in the file and use it from now on."""
         with self._lock:
             proc = self.procedure

@@ -30,7 +30,6 @@ from vbs_sim.tank import BallastTank
 
 from vbs_sim import sensors
 
-LITRE_M3 = 1.0e-3          # [m^3/L]
 U32_MODULUS = 2 ** 32      # flow_pulses is the firmware's uint32 counter
 
 
@@ -82,7 +81,7 @@ class SensorModel:
 
     @property
     def pulse_mass_kg(self) -> float:
-        return LITRE_M3 / self.pulses_per_litre * self.water_density_kgpm3
+        return sensors.M3_PER_LITRE / self.pulses_per_litre * self.water_density_kgpm3
 
 
 @dataclass(frozen=True)

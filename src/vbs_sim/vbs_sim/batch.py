@@ -81,7 +81,7 @@ class BatchResult:
 
 
 def _accel(z, w, p: BatchParams, drag_factor, inertia):
-    """Eq. 17 (vbs_sim.heave.eq17_acceleration_mps2) on arrays, inlined for speed, plus the
+    """Eq. 17 on arrays (vbs_sim.heave.heave_acceleration_mps2, inlined for speed), plus the
     surface emergence and damping of heave.py."""
     force = p.delta_b_kg * p.gravity_mps2 - drag_factor * np.abs(w) * w          # eq. 15
     if p.vertical_extent_m > 0.0:

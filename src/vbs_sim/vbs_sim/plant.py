@@ -194,7 +194,7 @@ class Plant:
         if z < 0.0 and self._zeta > 0.0:                   # wave-radiation stand-in
             k = rho * self._g * self._a_max * waterplane_fraction(-z / self._height)
             force -= 2.0 * self._zeta * math.sqrt(k * inertia) * w
-        a = force / inertia                                # eq. 16-17
+        a = force / inertia                  # eq. 16-17 (heave.heave_acceleration_mps2 inline)
         if self.disturbance is not None:                   # external force, + down
             a += self.disturbance.force_n(self._t, z, w) / inertia
         if cmd.pump_direction != 0:

@@ -30,7 +30,7 @@ class SeaWater:
 
     def _build_table(self, sea: SeaParams) -> None:
         try:
-            import gsw
+            import gsw  # optional dependency: only when sea.density_model is gsw
         except ImportError as exc:  # pragma: no cover - gsw is in the venv
             raise ProfileError("sea.density_model = 'gsw' needs the gsw package "
                                "(pip install gsw)") from exc
