@@ -30,7 +30,6 @@ from vbs_sim.tank import BallastTank
 
 from vbs_sim import sensors
 
-LITRE_M3 = 1.0e-3          # [m^3/L]
 U32_MODULUS = 2 ** 32      # flow_pulses is the firmware's uint32 counter
 
 
@@ -82,7 +81,7 @@ class SensorModel:
 
     @property
     def pulse_mass_kg(self) -> float:
-        return LITRE_M3 / self.pulses_per_litre * self.water_density_kgpm3
+        return sensors.M3_PER_LITRE / self.pulses_per_litre * self.water_density_kgpm3
 
 
 @dataclass(frozen=True)
@@ -147,6 +146,13 @@ class FlowIntegrator:
 
     def reset(self, water_mass_kg: float, variance_kg2: float) -> None:
         self.water_mass_kg, self.variance_kg2 = float(water_mass_kg), float(variance_kg2)
+
+    def continue_from(self, previous: FlowIntegrator) -> None:
+        """Count on from where ``previous`` stopped (a converter rebuilt with a new sensor
+        model after a calibration): its last pulse counter value and the tank's air content
+        (the next frame's pulses are the ones since its last frame)."""
+        self._last_pulses = previous._last_pulses
+        self.air_content = previous.air_content
 
     def air_pressure_pa(self) -> float:
         """Eq. 4 for the estimated water volume and the estimated air content."""

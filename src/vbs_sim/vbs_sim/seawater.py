@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vbs_sim.profile import ProfileError, SeaParams
+from vbs_sim.profile_schema import ProfileError, SeaParams
 
 DBAR_PER_PA = 1.0e-4
 
@@ -30,7 +30,7 @@ class SeaWater:
 
     def _build_table(self, sea: SeaParams) -> None:
         try:
-            import gsw
+            import gsw  # optional dependency: only when sea.density_model is gsw
         except ImportError as exc:  # pragma: no cover - gsw is in the venv
             raise ProfileError("sea.density_model = 'gsw' needs the gsw package "
                                "(pip install gsw)") from exc

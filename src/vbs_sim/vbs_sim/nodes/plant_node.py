@@ -27,7 +27,8 @@ from vbs_uno.protocol import SAMPLE_COUNT_MAX, SAMPLE_COUNT_MIN, WATCHDOG_MS_MAX
 from vbs_interfaces.msg import PumpCommand, TankState, UnoTelemetry, ValveCommand, VehicleState
 from vbs_sim import topics
 from vbs_sim.plant import Plant
-from vbs_sim.profile import ProfileError, load_profile
+from vbs_sim.profile import load_profile
+from vbs_sim.profile_schema import ProfileError
 from vbs_sim.simulated_uno import MS_PER_S, SimulatedUno, UnoConfig
 from vbs_sim.uno_stage import UnoStage
 
