@@ -81,7 +81,7 @@ class PlantState:
 
 class Plant:
     """``Plant(profile, initial_depth_m=0.0, initial_water_mass_kg=None, seed=None,
-    disturbance=None)``.
+    disturbance=None, initial_heave_velocity_mps=0.0)``.
 
     ``initial_water_mass_kg`` None takes the profile's ``tank.initial_water_mass_kg``, or
     the neutral water mass when that is null too. ``seed`` seeds the sensor noise.
@@ -93,7 +93,8 @@ class Plant:
 
     def __init__(self, profile: VehicleProfile | str | None = None, initial_depth_m: float = 0.0,
                  initial_water_mass_kg: float | None = None, seed: int | None = None,
-                 max_substep_s: float = 0.05, disturbance: Disturbance | None = None):
+                 max_substep_s: float = 0.05, disturbance: Disturbance | None = None,
+                 initial_heave_velocity_mps: float = 0.0):
         if profile is None or isinstance(profile, str):
             profile = load_profile(profile or "standalone_vbs")
         self.profile = profile
@@ -145,7 +146,7 @@ class Plant:
                              f"(sea.floor_depth_m = {self._floor} m)")
         self._t = 0.0
         self._z = z
-        self._w = 0.0
+        self._w = float(initial_heave_velocity_mps)
         self._v_w = v_w
         self._m_w = initial_water_mass_kg
         self._air = self.tank.sealed_air_content
