@@ -18,11 +18,13 @@ import tempfile
 import time
 from pathlib import Path
 
+import rclpy
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from rosbags.typesys import Stores, get_typestore
 from vbs_bringup.bag.schema import message_definition
 from vbs_bringup.bag.writer import BagWriter, WriterOptions
+from vbs_bringup.nodes.recorder_node import RecorderNode
 
 ROOT = Path(__file__).resolve().parents[1]
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -64,9 +66,6 @@ def bench_bag_writer(data: list[bytes], folder: Path) -> float:
 
 
 def bench_recorder_node(folder: Path, count: int, rate_hz: float) -> tuple[float, int, int]:
-    import rclpy
-    from vbs_bringup.nodes.recorder_node import RecorderNode
-
     rclpy.init(args=["--ros-args", "-p", f"output:={folder / 'rec'}", "-p", "namespace:=/vbs"])
     node = RecorderNode()
     pub = subprocess.Popen([sys.executable, str(ROOT / "tests/peers/bag_publisher.py"),

@@ -10,7 +10,7 @@ from vbs_drivers.calibration_procedures import (
     KIND_PUMP_CURVE,
 )
 from vbs_drivers.driver_core import DriverCore
-from vbs_drivers.driver_params import default_driver_params, validate_driver_params
+from vbs_drivers.nodes.driver_params import CHECKS, PARAMETERS
 from vbs_drivers.telemetry import RawTelemetry
 from vbs_sim.calibration import (
     Calibration,
@@ -18,6 +18,7 @@ from vbs_sim.calibration import (
     load_calibration,
     save_calibration,
 )
+from vbs_sim.parameters import validate
 from vbs_sim.plant import Plant
 from vbs_sim.profile import load_profile
 from vbs_sim.pump import Pump
@@ -35,8 +36,7 @@ def true_plant(depth_m: float, mass_kg: float, seed: int = 7) -> Plant:
 
 
 def make_core(mass_kg: float, **overrides) -> DriverCore:
-    params = validate_driver_params({**default_driver_params(),
-                                     "initial_water_mass_kg": mass_kg, **overrides})
+    params = validate(PARAMETERS, {"initial_water_mass_kg": mass_kg, **overrides}, CHECKS)
     return DriverCore(DRIVER_PROFILE, params, Calibration())
 
 
@@ -168,8 +168,8 @@ def test_calibrated_pump_curve_is_used_by_the_allocator(tmp_path):
                                             0.9 * 4.5e-3 / 60 * 14 / 12 * RHO],
                       pump_curve_head_pa=[0.0, 0.0])
     save_calibration(cal, tmp_path / "c.yaml")
-    params = validate_driver_params({**default_driver_params(), "initial_water_mass_kg": 2.5,
-                                     "limits.valve_settle_s": 0.0})
+    params = validate(PARAMETERS, {"initial_water_mass_kg": 2.5, "limits.valve_settle_s": 0.0},
+                      CHECKS)
     core = DriverCore(DRIVER_PROFILE, params, load_calibration(tmp_path / "c.yaml"))
     cmd, _ = core.allocator.allocate(BallastRequest(Mode.RATE, rate), reading)
     assert cmd.pump_voltage_v == pytest.approx(v_model / 0.9, rel=1e-6)

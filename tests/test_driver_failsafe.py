@@ -4,13 +4,10 @@ from __future__ import annotations
 import pytest
 from vbs_drivers.allocator import REJECTED, BallastRequest, Mode
 from vbs_drivers.driver_core import NS_PER_S, DriverCore
-from vbs_drivers.driver_params import (
-    ParameterError,
-    default_driver_params,
-    validate_driver_params,
-)
+from vbs_drivers.nodes.driver_params import CHECKS, PARAMETERS
 from vbs_drivers.telemetry import RawTelemetry
 from vbs_sim.calibration import Calibration
+from vbs_sim.parameters import ParameterError, validate
 from vbs_sim.profile import load_profile
 
 PROFILE = load_profile("standalone_vbs")
@@ -18,7 +15,7 @@ ADC_10M = (0.5 + 0.4 * 1025 * 9.81 * 10.0 / 0.4e6) * 1023 / 5.0   # 10 m (eq. 9-
 
 
 def make_core(**overrides) -> DriverCore:
-    params = validate_driver_params({**default_driver_params(), **overrides})
+    params = validate(PARAMETERS, overrides, CHECKS)
     return DriverCore(PROFILE, params, Calibration())
 
 
@@ -34,7 +31,7 @@ def ns(t_s: float) -> int:
 
 
 def test_default_parameters_are_valid_and_complete():
-    params = validate_driver_params(default_driver_params())
+    params = validate(PARAMETERS, {}, CHECKS)
     assert params["backend"] == "sim" and params["command_timeout_s"] == 1.0
 
 
@@ -44,7 +41,7 @@ def test_default_parameters_are_valid_and_complete():
 ])
 def test_invalid_parameter_is_refused_naming_it(name, value):
     with pytest.raises(ParameterError, match=name.replace(".", r"\.")):
-        validate_driver_params({**default_driver_params(), name: value})
+        validate(PARAMETERS, {name: value}, CHECKS)
 
 
 def test_before_any_ballast_command_the_driver_holds_and_answers_every_frame():

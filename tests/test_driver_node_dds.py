@@ -29,7 +29,6 @@ from vbs_interfaces.msg import (  # noqa: E402
 from vbs_interfaces.srv import Calibrate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-PARAMS = ROOT / "src/vbs_drivers/vbs_drivers/config/driver.yaml"
 RHO_G = 1025.0 * 9.81
 ADC_20M = (0.5 + RHO_G * 20.0 / 0.4e6) * 1023 / 5.0      # eq. 9-11 inverse, 20 m
 
@@ -74,8 +73,7 @@ class TelemetrySource:
 
 @pytest.fixture
 def driver(start_python, tmp_path):
-    p = start_python("-m", "vbs_drivers.nodes.driver_node", "--ros-args",
-                     "--params-file", str(PARAMS), "-p", "backend:=sim",
+    p = start_python("-m", "vbs_drivers.nodes.driver_node", "--ros-args", "-p", "backend:=sim",
                      "-p", f"calibration_file:={tmp_path / 'cal.yaml'}",
                      "-p", "command_timeout_s:=0.5", "-p", "failsafe_action:=drain",
                      "-p", "initial_water_mass_kg:=2.5", "-p", "diagnostics_period_s:=0.2",

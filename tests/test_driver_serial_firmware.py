@@ -12,8 +12,9 @@ import serial
 from vbs_drivers.backends.serial_backend import SerialBackend, SerialConfig
 from vbs_drivers.calibration_procedures import KIND_PRESSURE_ZERO
 from vbs_drivers.driver_core import DriverCore
-from vbs_drivers.driver_params import default_driver_params, validate_driver_params
+from vbs_drivers.nodes.driver_params import CHECKS, PARAMETERS
 from vbs_sim.calibration import Calibration
+from vbs_sim.parameters import validate
 from vbs_sim.plant import ActuatorCommand
 from vbs_sim.profile import load_profile
 from vbs_uno.board import pump_pwm_for_mv
@@ -104,7 +105,7 @@ def test_backend_streams_real_firmware_and_drives_its_pins(emu):
         wait_for(lambda: len(frames) >= 3, what="telemetry")
         assert backend.health().firmware_version != ""
         # telemetry -> engineering units through the driver core (eq. 8-11)
-        params = validate_driver_params({**default_driver_params(), "backend": "serial"})
+        params = validate(PARAMETERS, {"backend": "serial"}, CHECKS)
         core = DriverCore(load_profile("standalone_vbs"), params, Calibration())
         out = core.on_telemetry(frames[-1])
         # 2.5 V -> 0.8 MPa gauge -> 79.6 m; the AVR truncates to a whole count (0.19 m)
@@ -172,7 +173,7 @@ def test_unplug_lets_the_firmware_failsafe_hold_then_reconnect_restores(emu):
 def test_pressure_zero_calibration_through_the_firmware(emu):
     """Calibration over the serial path: V_offset from the firmware's oversampled ADC."""
     ports, frames = [], []
-    params = validate_driver_params({**default_driver_params(), "backend": "serial"})
+    params = validate(PARAMETERS, {"backend": "serial"}, CHECKS)
     core = DriverCore(load_profile("standalone_vbs"), params, Calibration())
     results = []
 

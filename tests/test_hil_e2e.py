@@ -18,7 +18,6 @@ import pytest
 from rosbags.highlevel import AnyReader
 from vbs_bringup.launcher import HIL_PTY_LINK
 from vbs_bringup.mission import load_mission
-from vbs_drivers.driver_params import default_driver_params
 from vbs_drivers.hil_uno import (
     BridgeConfig,
     HilUno,
@@ -27,6 +26,8 @@ from vbs_drivers.hil_uno import (
     adc_input_v,
     flow_pulse_rate_hz,
 )
+from vbs_drivers.nodes.driver_params import PARAMETERS as DRIVER_PARAMETERS
+from vbs_sim.parameters import defaults
 from vbs_sim.profile import load_profile
 from vbs_sim.sensors import M3_PER_LITRE, PA_PER_MPA, depth_per_count_m
 from vbs_sim.uno_stage import UnoStage
@@ -240,7 +241,7 @@ def test_plant_ground_truth_reaches_each_goal_within_tolerance(hil_run):
 def test_telemetry_topic_carries_the_firmware_frames(hil_run):
     frames = hil_run.series[f"{NS}/{topics.UNO_TELEMETRY}"]
     assert len(frames) > 100
-    period_ms = default_driver_params()["serial.telemetry_period_ms"]   # set by the driver
+    period_ms = defaults(DRIVER_PARAMETERS)["serial.telemetry_period_ms"]   # set by the driver
     seq = np.array([f.seq for f in frames])
     uno_ms = np.array([f.uno_time_ms for f in frames])
     assert np.all(np.diff(seq) == 1), "every firmware frame reached the topic once, in order"

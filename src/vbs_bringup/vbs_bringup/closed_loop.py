@@ -11,8 +11,9 @@ Loop per control period (the telemetry period, 0.1 s by default):
 Disturbances the plant gets (through its public hook, vbs_sim.disturbance) and the
 controller does not know: a density change at a given time, a vertical force (a current-like
 drag pulse), sensor noise scaling; the controller's model may be wrong in mass and drag
-(scales), and the water may be fresh. The driver's conversion starts from driver.yaml's
-defaults (initial water-mass uncertainty, flow-pulse error) and no calibration file.
+(scales), and the water may be fresh. The driver's conversion starts from the driver node's
+default parameters (initial water-mass uncertainty, flow-pulse error) and no calibration
+file.
 """
 from __future__ import annotations
 
@@ -22,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from vbs_control.bounds import min_time_between_depths
-from vbs_control.config import load_controller_config
 from vbs_control.controllers import make_controller
 from vbs_control.controllers.base import PHASE_SAFE
 from vbs_control.estimator import DepthEstimator
@@ -31,10 +31,12 @@ from vbs_control.model import VehicleModel
 from vbs_drivers.allocator import BallastAllocator, BallastRequest, Mode
 from vbs_drivers.driver_core import sensor_model
 from vbs_drivers.interlocks import TankReading
-from vbs_drivers.limits import DriverLimits, load_driver_config
+from vbs_drivers.limits import DriverLimits
+from vbs_drivers.nodes import driver_params
 from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry, TelemetryConverter
 from vbs_sim.calibration import Calibration
 from vbs_sim.disturbance import Disturbance
+from vbs_sim.parameters import defaults
 from vbs_sim.plant import Plant
 from vbs_sim.profile import VehicleProfile, load_profile
 
@@ -141,9 +143,7 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
                                          scn.start_depth_m, scn.target_depth_m) + scn.hold_s
     model = VehicleModel.from_profile(nominal, mass_scale=scn.mass_scale,
                                       drag_scale=scn.drag_scale)
-    cfg = load_controller_config()
-    est_cfg = {k.split(".", 1)[1]: v for k, v in cfg.items() if k.startswith("estimator.")}
-    est_cfg.update(estimator_overrides or {})
+    est_cfg = dict(estimator_overrides or {})   # EstimatorConfig's defaults otherwise
     overrides = dict(controller_overrides or {})
     if floor_depth_m is not None:
         overrides.setdefault("floor_depth_m", floor_depth_m)
@@ -155,7 +155,7 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
     limits = DriverLimits.from_profile(nominal)
     alloc = BallastAllocator(nominal, limits=limits)
     smodel = sensor_model(nominal, limits, Calibration())   # no calibration file
-    driver = load_driver_config()
+    driver = defaults(driver_params.PARAMETERS)
     flow = FlowIntegrator(smodel, w0, driver["initial_water_mass_std_kg"] ** 2,
                           driver["flow_pulse_sigma_fraction"])
     conv = TelemetryConverter(smodel, flow)

@@ -1,9 +1,13 @@
 """Python launcher for the VBS graph: what `ros2 launch` would do, with no ros2 CLI.
 
-Starts the nodes as separate processes with one merged parameter file, prefixes and
-streams their logs (and keeps a log file per node), watches them, and shuts everything
-down cleanly on Ctrl-C, when a required node dies, or when the mission node finishes.
-Then it summarises the recorded run (bag + summary.json + plot under runs/<run name>/).
+Before it starts anything (and before the run folder exists) it checks every parameter of
+every node it is about to start against that node's table (vbs_bringup.graph_parameters;
+`-1` for a float becomes `-1.0`), loads the vehicle profiles they name and the mission:
+bad input is one line and exit status 2. Then it starts the nodes as separate processes
+with one merged parameter file, prefixes and streams their logs (and keeps a log file per
+node), watches them, and shuts everything down cleanly on Ctrl-C, when a required node
+dies, or when the mission node finishes. Then it summarises the recorded run (bag +
+summary.json + plot under runs/<run name>/).
 
     python -m vbs_bringup.launcher --mission default_dive --sim-time
     python -m vbs_bringup.launcher --nodes plant,driver --real-time      # a subset
@@ -11,6 +15,7 @@ Then it summarises the recorded run (bag + summary.json + plot under runs/<run n
 from __future__ import annotations
 
 import argparse
+import ctypes
 import datetime as _dt
 import os
 import signal
@@ -22,8 +27,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
+from vbs_control.nodes import depth_controller_params
+from vbs_drivers.nodes import driver_params, hil_plant_params
 from vbs_sim.mappings import deep_merge
+from vbs_sim.nodes import plant_params
+from vbs_sim.parameters import Check, ParameterError, ParamSpec
+from vbs_sim.profile import load_profile
 
+from vbs_bringup.graph_parameters import NodeTable, check_graph_parameters, node_values
+from vbs_bringup.mission import load_mission
+from vbs_bringup.nodes import mission_params, recorder_params
+from vbs_bringup.summary import summarize_run
 from vbs_sim import topics
 
 CONFIG_DIR = Path(__file__).parent / "config"
@@ -37,8 +51,6 @@ def _die_with_parent():
     """In the child before exec: get SIGTERM if the launcher dies (Linux prctl), so a
     killed launcher never leaves nodes running."""
     try:
-        import ctypes
-
         PR_SET_PDEATHSIG = 1
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except (OSError, AttributeError):
@@ -51,8 +63,13 @@ class NodeSpec:
     name: str
     package: str
     executable: str
+    parameters: tuple[ParamSpec, ...] = ()   # its table (checked before anything starts)
+    checks: tuple[Check, ...] = ()
     required: bool = True      # its death stops the run
     extra_args: list[str] = field(default_factory=list)
+
+    def table(self) -> NodeTable:
+        return NodeTable(self.name, self.parameters, self.checks)
 
     def command(self, namespace: str, params_file: Path) -> list[str]:
         script = Path(sys.prefix) / "lib" / self.package / self.executable
@@ -70,15 +87,21 @@ class NodeSpec:
 
 # hardware in the loop: the plant drives the compiled firmware in simavr, whose pty the
 # driver's serial backend opens (node name stays "plant" so parameters and topics match)
-HIL_PLANT = NodeSpec("plant", "vbs_drivers", "hil_plant")
+HIL_PLANT = NodeSpec("plant", "vbs_drivers", "hil_plant", hil_plant_params.PARAMETERS,
+                     hil_plant_params.CHECKS)
 HIL_PTY_LINK = "uno.pty"    # in the run folder: symlink to the emulator's pty
 
 NODE_SPECS = {
-    "recorder": NodeSpec("recorder", "vbs_bringup", "recorder"),
-    "plant": NodeSpec("plant", "vbs_sim", "plant"),
-    "driver": NodeSpec("driver", "vbs_drivers", "driver"),
-    "depth_controller": NodeSpec("depth_controller", "vbs_control", "depth_controller"),
-    "mission": NodeSpec("mission", "vbs_bringup", "mission"),
+    "recorder": NodeSpec("recorder", "vbs_bringup", "recorder", recorder_params.PARAMETERS,
+                         recorder_params.CHECKS),
+    "plant": NodeSpec("plant", "vbs_sim", "plant", plant_params.PARAMETERS, plant_params.CHECKS),
+    "driver": NodeSpec("driver", "vbs_drivers", "driver", driver_params.PARAMETERS,
+                       driver_params.CHECKS),
+    "depth_controller": NodeSpec("depth_controller", "vbs_control", "depth_controller",
+                                 depth_controller_params.PARAMETERS,
+                                 depth_controller_params.CHECKS),
+    "mission": NodeSpec("mission", "vbs_bringup", "mission", mission_params.PARAMETERS,
+                        mission_params.CHECKS),
 }
 
 
@@ -115,7 +138,9 @@ def build_parameters(args, run_dir: Path) -> dict:
     params = deep_merge(params, mode)
     for item in args.param or []:   # node.name:=value or name:=value (all nodes)
         key, _, value = item.partition(":=")
-        node, _, name = key.rpartition(".")
+        node, _, name = key.partition(".")
+        if node not in NODE_SPECS:     # a graph-wide name (which may contain dots itself)
+            node, name = "", key
         scope = f"/**/{node}" if node else "/**"
         params = deep_merge(params, {scope: {"ros__parameters": {name: parse_value(value)}}})
     return params
@@ -258,6 +283,36 @@ def parse_args(argv=None):
     return args
 
 
+def node_specs(args, names: list[str]) -> list[NodeSpec]:
+    """The processes to start, in start order (the HIL plant for ``--backend hil``)."""
+    return [HIL_PLANT if (n == "plant" and args.backend == "hil") else NODE_SPECS[n]
+            for n in ALL_NODES if n in names]
+
+
+def checked_parameters(args, specs: list[NodeSpec], run_dir: Path) -> dict:
+    """The merged parameters, every value checked and converted for the nodes about to
+    start, and the profiles and the mission they name loaded; ParameterError (a
+    ValueError, one line) otherwise. Creates nothing."""
+    try:
+        params = build_parameters(args, run_dir)
+    except (OSError, yaml.YAMLError) as exc:
+        raise ParameterError(f"params file: {' '.join(str(exc).split())}") from None
+    graph = node_specs(args, list(ALL_NODES))
+    params = check_graph_parameters(params, [s.table() for s in specs], args.namespace,
+                                    [s.table() for s in graph])
+    profiles = set()
+    for spec in specs:
+        values = node_values(params, spec.name, args.namespace)
+        table = {p.name: p for p in spec.parameters}
+        if "profile" in table:
+            profiles.add(values.get("profile", table["profile"].default))
+        if spec.name == "mission":
+            load_mission(values.get("mission", table["mission"].default))
+    for profile in sorted(profiles):
+        load_profile(profile)
+    return params
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     names = [n.strip() for n in args.nodes.split(",") if n.strip()]
@@ -273,15 +328,19 @@ def main(argv=None) -> int:
     mission_name = Path(str(args.mission)).stem
     run_name = args.run_name or f"{mission_name}-{_dt.datetime.now():%Y%m%d-%H%M%S}"
     run_dir = Path(args.runs_dir) / run_name
+    specs = node_specs(args, names)
+    try:
+        params = checked_parameters(args, specs, run_dir)
+    except ValueError as exc:   # ParameterError, ProfileError, MissionError: one line
+        print(f"[launch] configuration error: {exc}", file=sys.stderr, flush=True)
+        return 2
     run_dir.mkdir(parents=True, exist_ok=True)
     params_file = run_dir / "params.yaml"
-    params_file.write_text(yaml.safe_dump(build_parameters(args, run_dir), sort_keys=False))
+    params_file.write_text(yaml.safe_dump(params, sort_keys=False))
 
     env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
     if args.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(args.domain_id)
-    specs = [HIL_PLANT if (n == "plant" and args.backend == "hil") else NODE_SPECS[n]
-             for n in ALL_NODES if n in names]
     launcher = Launcher(specs, args.namespace, params_file, run_dir / "logs", env)
     print(f"[launch] run '{run_name}' in {run_dir} ({args.time_mode} time, nodes: "
           f"{', '.join(s.name for s in specs)}, ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')})",
@@ -294,8 +353,6 @@ def main(argv=None) -> int:
     wall_s = time.monotonic() - wall_start
     print(f"[launch] graph stopped after {wall_s:.1f} s wall: {launcher.stop_reason}", flush=True)
     if "recorder" in names and not args.no_summary and (run_dir / "bag").exists():
-        from vbs_bringup.summary import summarize_run
-
         summary_ok = summarize_run(run_dir, wall_time_s=wall_s)
         if code == 0 and not summary_ok:
             code = 1

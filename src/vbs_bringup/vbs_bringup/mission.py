@@ -1,16 +1,41 @@
-"""Missions: a named sequence of depth goals with hold times, loaded from a small YAML file."""
+"""Missions: a named sequence of depth goals with hold times, loaded from a small YAML file.
+
+Every key is a ``vbs_sim.parameters.ParamSpec`` (unit, range, default): a bad file is refused
+in one line naming the file, the leg, the key and what is allowed (``MissionError``), and
+unknown keys are refused with the known ones. The launcher loads the mission before it
+starts anything; the mission node loads it again when it starts.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import yaml
+from vbs_sim.parameters import REQUIRED, ParameterError, ParamSpec, validate
 
 MISSIONS_DIR = Path(__file__).parent / "missions"
+RATED_DEPTH_M = 60.0   # [m] the standalone VBS's rated depth (Table 2): the deepest leg
 
 
-class MissionError(ValueError):
+class MissionError(ParameterError):
     """A mission file that cannot be run; the message names the file and the field."""
+
+
+def leg_specs(rated_depth_m: float = RATED_DEPTH_M) -> tuple[ParamSpec, ...]:
+    return (ParamSpec("depth_m", REQUIRED, "m", 0.0, rated_depth_m,
+                      doc="goal depth, + down; 0 = surface"),
+            ParamSpec("hold_s", REQUIRED, "s", 0.0, 86400.0,
+                      doc="hold time within tolerance once arrived"))
+
+
+MISSION_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("name", "", doc="mission name; '' = the file's name"),
+    ParamSpec("description", ""),
+    ParamSpec("tolerance_m", 0.5, "m", 0.01, 10.0, doc="arrival band around each goal depth"),
+    ParamSpec("leg_timeout_s", 900.0, "s", 1.0, 1e6, doc="time allowed per leg"),
+)
+LEGS_KEY = "legs"
 
 
 @dataclass(frozen=True)
@@ -32,40 +57,50 @@ class Mission:
         return sum(leg.hold_s for leg in self.legs)
 
 
-def load_mission(path_or_name: str | Path, rated_depth_m: float = 60.0) -> Mission:
-    """Load a mission by file path or by the name of a bundled mission (``default_dive``)."""
+def mission_path(path_or_name: str | Path) -> Path:
+    """A mission file by path, or by the name of a bundled mission (``default_dive``)."""
     path = Path(path_or_name)
     if not path.exists():
         path = MISSIONS_DIR / f"{path_or_name}.yaml"
     if not path.exists():
         known = sorted(p.stem for p in MISSIONS_DIR.glob("*.yaml"))
         raise MissionError(f"mission {path_or_name!r} not found (bundled: {', '.join(known)})")
-    data = yaml.safe_load(path.read_text()) or {}
+    return path
 
-    def number(where: dict, key: str, low: float, high: float, context: str) -> float:
-        if key not in where:
-            raise MissionError(f"{path}: {context}: missing '{key}'")
-        try:
-            value = float(where[key])
-        except (TypeError, ValueError):
-            raise MissionError(f"{path}: {context}: '{key}' must be a number") from None
-        if not low <= value <= high:
-            raise MissionError(f"{path}: {context}: '{key}' = {value} outside [{low}, {high}]")
-        return value
 
-    raw_legs = data.get("legs")
+def load_mission(path_or_name: str | Path, rated_depth_m: float = RATED_DEPTH_M) -> Mission:
+    """Load and check a mission (MissionError, one line, on anything wrong)."""
+    path = mission_path(path_or_name)
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise MissionError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
+    if not isinstance(data, dict):
+        raise MissionError(f"{path}: expected a mapping of mission keys")
+    raw_legs = data.get(LEGS_KEY)
     if not isinstance(raw_legs, list) or not raw_legs:
         raise MissionError(f"{path}: 'legs' must be a non-empty list of {{depth_m, hold_s}}")
-    legs = tuple(
-        Leg(depth_m=number(leg, "depth_m", 0.0, rated_depth_m, f"leg {i + 1}"),
-            hold_s=number(leg, "hold_s", 0.0, 86400.0, f"leg {i + 1}"))
-        for i, leg in enumerate(raw_legs)
-    )
-    return Mission(
-        name=str(data.get("name", path.stem)),
-        description=str(data.get("description", "")),
-        legs=legs,
-        tolerance_m=number({"tolerance_m": 0.5, **data}, "tolerance_m", 0.01, 10.0, "mission"),
-        leg_timeout_s=number({"leg_timeout_s": 900.0, **data}, "leg_timeout_s", 1.0, 1e6,
-                             "mission"),
-    )
+    top = {k: _text(v) if k in ("name", "description") else v
+           for k, v in data.items() if k != LEGS_KEY}
+    values = _checked(path, "mission", MISSION_SPECS, top)
+    specs = leg_specs(rated_depth_m)
+    legs = []
+    for i, leg in enumerate(raw_legs):
+        if not isinstance(leg, dict):
+            raise MissionError(f"{path}: leg {i + 1}: expected a mapping {{depth_m, hold_s}}")
+        legs.append(Leg(**_checked(path, f"leg {i + 1}", specs, leg)))
+    return Mission(name=values["name"] or path.stem, description=values["description"],
+                   legs=tuple(legs), tolerance_m=values["tolerance_m"],
+                   leg_timeout_s=values["leg_timeout_s"])
+
+
+def _text(value: Any) -> Any:
+    return value if value is None else str(value)
+
+
+def _checked(path: Path, context: str, specs: tuple[ParamSpec, ...],
+             values: dict[str, Any]) -> dict[str, Any]:
+    try:
+        return validate(specs, values)
+    except ParameterError as exc:
+        raise MissionError(f"{path}: {context}: {exc}") from None

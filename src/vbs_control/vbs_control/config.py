@@ -1,76 +1,70 @@
-"""The controller's configuration: the shared ``ControllerConfig`` and its file.
+"""The controller's configuration: the shared ``ControllerConfig`` and how flat parameters
+become it.
 
-``vbs_control/config/controller.yaml`` holds every parameter (units, defaults, ranges) for
-the node and the library alike: ``load_controller_config()`` reads it flat (dotted names),
-``build_config(values)`` splits such a flat set into the ``ControllerConfig`` shared by all
-strategies (with its ``reference.*`` and ``hold.*`` sections) and the strategy's own values.
+Every parameter is a ``vbs_sim.parameters.param()`` field (default, unit, range, meaning,
+stated once): ``ControllerConfig`` here (with the ``reference.*`` section of
+``reference.ReferenceConfig`` and the ``hold.*`` section of ``hold.HoldConfig``), each
+strategy's ``Params`` (``<strategy>.*``) and the estimator's ``EstimatorConfig``
+(``estimator.*``). The depth_controller node declares exactly these
+(``vbs_control.nodes.depth_controller_params``); ``build_config`` turns such a flat set
+into the config and the strategy's own parameters.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
-from importlib import resources
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
-import yaml
+from vbs_sim.parameters import check_fields, from_flat, param, specs_of, validate
 
 from .hold import HoldConfig
 from .reference import ReferenceConfig
 
-CONFIG_FILE = "controller.yaml"
-
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Parameters shared by all strategies (units in the names; ranges in controller.yaml)."""
+    """Parameters shared by all strategies (units in the names)."""
 
-    period_s: float = 0.1                 # nominal control period (first step) [s]
-    linear_distance_m: float = 1.0        # depth error that saturates the pump [m]
-    min_depth_m: float = 0.0              # shallowest setpoint [m]
-    floor_depth_m: float = 0.0            # sea floor [m]; 0 = none
-    floor_margin_m: float = 2.0           # deepest setpoint above the floor [m]
-    on_fraction: float = 0.6              # pump on above this fraction of the 9 V flow [-]
-    off_fraction: float = 0.3             # pump off below it [-]
-    min_dwell_s: float = 1.0              # minimum off time before a small pulse [s]
-    resync_error_m: float = 3.0           # reference re-synced when tracking error exceeds [m]
-    hold_band_m: float = 0.5              # phase "hold" when the reference is this close [m]
-    tank_margin_kg: float = 0.05          # stay this far from the tank limits [kg]
-    fill_margin_counts: float = 0.0       # no fill request this many depth counts above rated [-]
+    period_s: float = param(0.1, "s", 0.01, 2.0, doc="nominal control period (first step)")
+    linear_distance_m: float = param(1.0, "m", 0.05, 20.0,
+                                     doc="depth error that saturates the pump: sets the "
+                                         "bandwidth")
+    min_depth_m: float = param(0.0, "m", 0.0, 100.0, doc="shallowest setpoint")
+    floor_depth_m: float = param(0.0, "m", 0.0, 12000.0,
+                                 doc="sea floor; 0 = none (profile sea.floor_depth_m also used)")
+    floor_margin_m: float = param(2.0, "m", 0.0, 100.0,
+                                  doc="deepest setpoint this far above the floor")
+    on_fraction: float = param(0.6, "-", 0.0, 1.0,
+                               doc="pump on above this fraction of the 9 V flow")
+    off_fraction: float = param(0.3, "-", 0.0, 1.0,
+                                doc="pump off below this fraction (hysteresis)")
+    min_dwell_s: float = param(1.0, "s", 0.0, 60.0,
+                               doc="minimum pump-off time before a small (< 9 V flow) pulse")
+    resync_error_m: float = param(3.0, "m", 0.5, 100.0,
+                                  doc="reference re-synced to the estimate beyond this error")
+    hold_band_m: float = param(0.5, "m", 0.01, 10.0,
+                               doc='phase "hold" when the reference is this close to the '
+                                   "setpoint")
+    tank_margin_kg: float = param(0.05, "kg", 0.0, 1.0,
+                                  doc="stay this far from the tank empty/full limits")
+    fill_margin_counts: float = param(0.0, "-", 0.0, 5.0,
+                                      doc="no fill request within this many depth ADC counts "
+                                          "of the rated depth")
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     hold: HoldConfig = field(default_factory=HoldConfig)
 
-
-def load_controller_config(path: str | None = None) -> dict[str, Any]:
-    """The ``vbs_control/config/controller.yaml`` parameters (node and library share it)."""
-    if path is None:
-        text = resources.files("vbs_control").joinpath("config", CONFIG_FILE).read_text()
-    else:
-        with open(path) as fh:
-            text = fh.read()
-    doc = yaml.safe_load(text)
-    try:
-        return dict(doc["depth_controller"]["ros__parameters"])
-    except (KeyError, TypeError) as exc:
-        raise ValueError(f"{CONFIG_FILE}: no depth_controller.ros__parameters section") from exc
+    def __post_init__(self):
+        check_fields(self)
 
 
-def _split_config(cls, values: dict[str, Any]) -> tuple[dict, dict]:
-    names = {f.name for f in fields(cls)}
-    mine = {k: v for k, v in values.items() if k in names}
-    rest = {k: v for k, v in values.items() if k not in names}
-    return mine, rest
-
-
-def build_config(values: dict[str, Any]) -> tuple[ControllerConfig, dict[str, Any]]:
-    """Split flat parameters (``reference.x`` / ``hold.x`` dotted) into the shared
-    ControllerConfig and the strategy's own parameters."""
-    sections = {}
-    for prefix, cls in (("reference", ReferenceConfig), ("hold", HoldConfig)):
-        sub = {k.split(".", 1)[1]: v for k, v in values.items()
-               if k.startswith(prefix + ".")}
-        unknown = set(sub) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"controller: unknown {prefix} parameter(s) {sorted(unknown)}")
-        sections[prefix] = cls(**sub)
-    flat = {k: v for k, v in values.items() if "." not in k}
-    mine, rest = _split_config(ControllerConfig, flat)
-    return ControllerConfig(**sections, **mine), rest
+def build_config(strategy_params: type, values: Mapping[str, Any]
+                 ) -> tuple[ControllerConfig, Any]:
+    """Flat parameters (``reference.x`` / ``hold.x`` dotted, the strategy's own
+    unprefixed) -> the shared ControllerConfig and an instance of ``strategy_params`` (the
+    strategy's ``Params`` dataclass). Unknown names are refused with the known ones."""
+    shared, own = specs_of(ControllerConfig), specs_of(strategy_params)
+    names = {s.name for s in shared}
+    checked = validate(shared + own, values)
+    config = from_flat(ControllerConfig, {k: v for k, v in checked.items() if k in names})
+    return config, from_flat(strategy_params, {k: v for k, v in checked.items()
+                                               if k not in names})

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from vbs_sim.parameters import ParameterError, check_fields, param
 
 from .model import VehicleModel
 
@@ -32,24 +33,31 @@ _MIN_WATER_VAR_KG2 = 1.0e-8   # [kg^2] floor of a water-mass reading's variance 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """Noise levels of the filter (SI; standard deviations unless named var)."""
+    """Noise levels of the filter (SI; standard deviations unless named var). The ``param()``
+    fields are the node's ``estimator.*`` parameters; the initial variances of depth,
+    velocity and water and the surface depth are fixed here."""
 
-    accel_noise_mps2: float = 2.0e-4        # unmodelled heave acceleration (white) [m/s^2]
-    rate_noise_frac: float = 0.05           # flow-rate error as a fraction of the rate [-]
-    rate_noise_kgps: float = 5.0e-4         # flow-rate error floor [kg/s]
-    bias_walk_kg_per_sqrt_s: float = 2.0e-4  # random walk of delta [kg/sqrt(s)]
+    accel_noise_mps2: float = param(2.0e-4, "m/s^2", 0.0, 1.0, lo_open=True,
+                                    doc="unmodelled heave acceleration (white)")
+    rate_noise_frac: float = param(0.05, "-", 0.0, 1.0, lo_open=True,
+                                   doc="flow-rate error as a fraction of the rate")
+    rate_noise_kgps: float = param(5.0e-4, "kg/s", 0.0, 0.1, lo_open=True,
+                                   doc="flow-rate error floor")
+    bias_walk_kg_per_sqrt_s: float = param(2.0e-4, "kg/sqrt(s)", 0.0, 1.0, lo_open=True,
+                                           doc="random walk of the buoyancy bias")
     initial_depth_var_m2: float = 0.05
     initial_velocity_var_m2ps2: float = 1.0e-3
     initial_water_var_kg2: float = 1.0e-4
-    initial_bias_var_kg2: float = 0.25
+    initial_bias_var_kg2: float = param(0.25, "kg^2", 0.0, 10.0, lo_open=True,
+                                        doc="prior variance of the buoyancy bias")
     surface_depth_m: float = 0.0             # depth at which the body floats [m]
 
     def __post_init__(self):
-        for name, value in self.__dict__.items():
-            if name == "surface_depth_m":
-                continue
-            if not value > 0.0:
-                raise ValueError(f"estimator: '{name}' must be > 0, got {value}")
+        check_fields(self, "estimator.")
+        for name in ("initial_depth_var_m2", "initial_velocity_var_m2ps2",
+                     "initial_water_var_kg2"):
+            if not getattr(self, name) > 0.0:
+                raise ParameterError(f"estimator.{name} = {getattr(self, name)!r} must be > 0")
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from vbs_sim.parameters import check_fields, param
+
 from .model import VehicleModel
 
 # periods after a valve closes before the flow count is final: one period of flow while the
@@ -40,29 +42,31 @@ SETTLE_PERIODS = 2
 
 @dataclass(frozen=True)
 class HoldConfig:
-    """Parameters of the hold regulator (units in the names; ranges in controller.yaml)."""
+    """Parameters of the hold regulator (the node's ``hold.*``)."""
 
-    band_m: float = 0.1                 # [m] turnaround depth error of the limit cycle
-    start_fraction: float = 0.5         # [-] resolution: this x the drain quantum + 1 pulse
-    min_room_fraction: float = 0.5      # [-] stop within at least this x band_m from here
-    return_fraction: float = 0.5        # [-] |dB| of the return leg / the resolution
-    slow_down_steps: float = 2.0        # [-] slow a return whose |dB| exceeds it by this many steps
-    servo_time_s: float = 1.0           # [s] a mass error is pumped in about this time
-    dwell_s: float = 2.0                # [s] no new manoeuvre this soon after the last one
-    exit_error_m: float = 1.0           # [m] back to transit beyond this depth error
-    max_speed_factor: float = 2.0       # [-] back to transit beyond this x stoppable speed
+    band_m: float = param(0.1, "m", 1e-3, 10.0,
+                          doc="turnaround depth error of the hold's limit cycle (RMS ~0.73 x)")
+    start_fraction: float = param(0.5, "-", 0.0, 5.0,
+                                  doc="hold resolution = this x drain quantum + 1 flow pulse")
+    min_room_fraction: float = param(0.5, "-", 0.01, 1.0,
+                                     doc="a stop is planned within at least this x band_m")
+    return_fraction: float = param(0.5, "-", 0.0, 5.0,
+                                   doc="|dB| of the return leg / the resolution")
+    slow_down_steps: float = param(2.0, "-", 0.5, 20.0,
+                                   doc="a return is slowed when its |dB| exceeds that by this "
+                                       "many steps")
+    servo_time_s: float = param(1.0, "s", 0.01, 60.0,
+                                doc="a manoeuvre's mass error is pumped in about this time")
+    dwell_s: float = param(2.0, "s", 0.0, 600.0,
+                           doc="valves closed at least this long between manoeuvres")
+    exit_error_m: float = param(1.0, "m", 0.05, 100.0,
+                                doc="back to transit beyond this depth error")
+    max_speed_factor: float = param(2.0, "-", 1.0, 20.0,
+                                    doc="hold only below this x the speed one step stops in "
+                                        "band_m")
 
     def __post_init__(self):
-        checks = (("band_m", 1e-3, 10.0), ("start_fraction", 0.0, 5.0),
-                  ("min_room_fraction", 0.01, 1.0), ("return_fraction", 0.0, 5.0),
-                  ("slow_down_steps", 0.5, 20.0),
-                  ("servo_time_s", 0.01, 60.0),
-                  ("dwell_s", 0.0, 600.0), ("exit_error_m", 0.05, 100.0),
-                  ("max_speed_factor", 1.0, 20.0))
-        for name, lo, hi in checks:
-            v = getattr(self, name)
-            if not lo <= v <= hi:
-                raise ValueError(f"hold: '{name}' = {v} outside [{lo}, {hi}]")
+        check_fields(self, "hold.")
 
 
 @dataclass(frozen=True)

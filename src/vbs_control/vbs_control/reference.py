@@ -20,32 +20,30 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from vbs_sim.parameters import check_fields, param
+
 from .model import VehicleModel
 
 
 @dataclass(frozen=True)
 class ReferenceConfig:
-    rate_fraction: float = 0.9          # [-] share of the pump's max rate the reference uses
-    braking_fraction: float = 0.85      # [-] share of that rate the braking curve assumes
-    buoyancy_fraction: float = 0.9      # [-] share of the tank's dB range it may use
-    linear_distance_m: float = 0.3      # [m] d_lin: depth error that saturates the pump
-    max_speed_mps: float = 0.0          # [m/s] speed cap; 0 = only the dB limit caps speed
-    substeps: int = 2                   # integration substeps per call [-]
-    braking_steps: int = 12             # steps of the braking-distance integration [-]
+    """Parameters of the reference trajectory (the node's ``reference.*``)."""
+
+    rate_fraction: float = param(0.9, "-", 0.0, 1.0, lo_open=True,
+                                 doc="share of the pump's max rate the reference uses")
+    braking_fraction: float = param(0.8, "-", 0.0, 1.0, lo_open=True,
+                                    doc="share of that rate the braking curve assumes")
+    buoyancy_fraction: float = param(0.9, "-", 0.0, 1.0, lo_open=True,
+                                     doc="share of the tank's dB range the reference uses")
+    linear_distance_m: float = param(0.3, "m", 0.01, 20.0,
+                                     doc="d_lin: depth error that saturates the reference's "
+                                         "own loop")
+    max_speed_mps: float = param(0.0, "m/s", 0.0, 5.0, doc="speed cap; 0 = only the dB limit")
+    substeps: int = param(1, "-", 1, 50, doc="integration substeps per period")
+    braking_steps: int = param(8, "-", 2, 200, doc="steps of the braking-distance integral")
 
     def __post_init__(self):
-        for name in ("rate_fraction", "braking_fraction", "buoyancy_fraction"):
-            v = getattr(self, name)
-            if not 0.0 < v <= 1.0:
-                raise ValueError(f"reference: '{name}' must be in (0, 1], got {v}")
-        if not self.linear_distance_m > 0.0:
-            raise ValueError(f"reference: 'linear_distance_m' must be > 0 m, "
-                             f"got {self.linear_distance_m}")
-        if self.max_speed_mps < 0.0:
-            raise ValueError(f"reference: 'max_speed_mps' must be >= 0 m/s, "
-                             f"got {self.max_speed_mps}")
-        if int(self.substeps) < 1:
-            raise ValueError(f"reference: 'substeps' must be >= 1, got {self.substeps}")
+        check_fields(self, "reference.")
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ from vbs_drivers import calibration_procedures as procedures
 from vbs_drivers.allocator import REJECTED, BallastAllocator, BallastRequest, Mode
 from vbs_drivers.backends.base import LinkHealth
 from vbs_drivers.interlocks import TankReading, pump_head_pa
-from vbs_drivers.limits import DriverLimits, default_driver_limits
+from vbs_drivers.limits import DriverLimits, default_tuning
 from vbs_drivers.telemetry import (
     FlowIntegrator,
     PressureEstimate,
@@ -88,9 +88,9 @@ class TelemetryOutput:
 
 
 def limits_overrides(params: dict[str, Any]) -> dict[str, float]:
-    """limits.* parameters that differ from driver.yaml's defaults (so a profile's driver
+    """limits.* parameters that differ from AllocatorTuning's defaults (so a profile's driver
     section is not silently overridden by untouched defaults)."""
-    defaults = default_driver_limits()
+    defaults = default_tuning()
     out = {}
     for key, value in params.items():
         if key.startswith("limits."):

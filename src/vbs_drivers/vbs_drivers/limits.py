@@ -6,61 +6,67 @@ Where the numbers come from (no number is invented here):
   density, g, atmospheric pressure): ``vbs_sim.limits.VehicleLimits`` from the vehicle profile
   (paper section 4.2, Table 2), with their ranges;
 - the driver's own choices (max rate command, valve settle time, deadband, target-mass
-  tracking) from the profile's ``driver`` section, whose defaults are the ``limits.*`` entries
-  of ``vbs_drivers/config/driver.yaml`` (one source of truth, documented there with ranges).
-A profile's ``driver`` section may also override a physics field.
+  tracking): ``AllocatorTuning``, whose fields state default, unit and range once (the driver
+  node's ``limits.*`` parameters are these fields), overridden by the profile's ``driver``
+  section. A profile's ``driver`` section may also override a physics field.
 """
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
-from importlib import resources
 from typing import Any, ClassVar
 
-import yaml
 from vbs_sim.limits import LimitsError, VehicleLimits, vehicle_limit_values
+from vbs_sim.parameters import defaults, param, specs_of
 from vbs_sim.profile import VehicleProfile
 
-DRIVER_CONFIG = "driver.yaml"
+
+@dataclass(frozen=True, kw_only=True)
+class AllocatorTuning:
+    """The allocator's own choices (SI units); the driver node's ``limits.*`` parameters."""
+
+    max_rate_command_kg_s: float = param(0.5, "kg/s", 1.0e-6, 100.0,
+                                         doc="|rate| above this is refused as malformed")
+    valve_settle_s: float = param(0.05, "s", 0.0, 10.0,
+                                  doc="valve open -> pump start and pump stop -> valve close")
+    min_flow_deadband_fraction: float = param(0.5, "-", 0.0, 1.0,
+                                              doc="under this fraction of the 9 V flow the "
+                                                  "pump stays off")
+    target_mass_tolerance_kg: float = param(0.01, "kg", 0.0, 10.0,
+                                            doc="TARGET_MASS holds within this of the target")
+    target_mass_time_constant_s: float = param(2.0, "s", 1.0e-3, 1000.0,
+                                               doc="TARGET_MASS rate = error / this, then "
+                                                   "clipped")
 
 
 @dataclass(frozen=True)
-class DriverLimits(VehicleLimits):
-    """VehicleLimits + the allocator's tuning (SI units); the allocator and interlocks use it."""
+class DriverLimits(VehicleLimits, AllocatorTuning):
+    """VehicleLimits + AllocatorTuning (SI units); the allocator and interlocks use it. Every
+    field is checked against its range (``VehicleLimits.__post_init__``)."""
 
-    max_rate_command_kg_s: float       # [kg/s] |rate| above this is a malformed command
-    valve_settle_s: float              # [s] valve open -> pump start, pump stop -> valve close
-    min_flow_deadband_fraction: float  # [-] below this fraction of the 9 V flow: pump off
-    target_mass_tolerance_kg: float    # [kg] TARGET_MASS holds within this of the target
-    target_mass_time_constant_s: float  # [s] TARGET_MASS rate = error / this (then clipped)
-
-    # the tuning's (unit, low, high); the physics ranges are VehicleLimits'
-    RANGES: ClassVar[dict[str, tuple[str, float, float]]] = {
-        **VehicleLimits.RANGES,
-        "max_rate_command_kg_s": ("kg/s", 1.0e-6, 100.0),
-        "valve_settle_s": ("s", 0.0, 10.0),
-        "min_flow_deadband_fraction": ("-", 0.0, 1.0),
-        "target_mass_tolerance_kg": ("kg", 0.0, 10.0),
-        "target_mass_time_constant_s": ("s", 1.0e-3, 1000.0),
-    }
     KIND: ClassVar[str] = "driver limit"
 
+    @classmethod
+    def names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
+
     def with_overrides(self, overrides: Mapping[str, float]) -> DriverLimits:
-        unknown = set(overrides) - set(self.RANGES)
+        unknown = set(overrides) - set(self.names())
         if unknown:
             raise LimitsError(f"unknown driver limit(s) {sorted(unknown)}; "
-                              f"known: {sorted(self.RANGES)}")
+                              f"known: {sorted(self.names())}")
         return replace(self, **{k: float(v) for k, v in overrides.items()})
 
     @classmethod
     def from_profile(cls, profile: VehicleProfile, overrides: Mapping[str, float] | None = None
                      ) -> DriverLimits:
         """Physics limits from a vbs_sim profile, driver choices from its ``driver`` section
-        (falling back to driver.yaml's ``limits.*`` defaults), then ``overrides``."""
-        known = cls.RANGES
-        values: dict[str, float] = dict(default_driver_limits())  # driver choices
-        values.update(vehicle_limit_values(profile))               # the unit's physics
-        section = profile_driver_section(profile)                  # profile may override
+        (falling back to AllocatorTuning's defaults), then ``overrides``."""
+        known = cls.names()
+        values: dict[str, float] = dict(default_tuning())           # driver choices
+        values.update(vehicle_limit_values(profile))                # the unit's physics
+        section = profile_driver_section(profile)                   # profile may override
         for key, value in section.items():
             if key not in known:
                 raise LimitsError(f"profile driver.{key} is not a driver limit; "
@@ -68,14 +74,15 @@ class DriverLimits(VehicleLimits):
             values[key] = float(value)
         if overrides:
             values.update({k: float(v) for k, v in overrides.items()})
-        missing = set(known) - set(values)
-        if missing:
-            raise LimitsError(f"driver limit(s) {sorted(missing)} not given by the profile "
-                              "or driver.yaml")
         unknown = set(values) - set(known)
         if unknown:
             raise LimitsError(f"unknown driver limit(s) {sorted(unknown)}")
         return cls(**values)
+
+
+def default_tuning() -> dict[str, float]:
+    """AllocatorTuning's defaults (driver choices, not physics), by field name."""
+    return defaults(specs_of(AllocatorTuning))
 
 
 def profile_driver_section(profile: Any) -> Mapping[str, float]:
@@ -91,33 +98,5 @@ def profile_driver_section(profile: Any) -> Mapping[str, float]:
     if section is None:
         return {}
     if not isinstance(section, Mapping):
-        section = {f.name: getattr(section, f.name) for f in fields(section)}
+        section = {f.name: getattr(section, f.name) for f in dataclasses.fields(section)}
     return dict(section)
-
-
-def load_driver_config() -> dict[str, Any]:
-    """The ros__parameters of the packaged driver.yaml as a flat dict (dotted names)."""
-    text = resources.files("vbs_drivers").joinpath("config", DRIVER_CONFIG).read_text()
-    doc = yaml.safe_load(text)
-    try:
-        params = doc["driver"]["ros__parameters"]
-    except (KeyError, TypeError) as exc:
-        raise LimitsError(f"{DRIVER_CONFIG} has no driver.ros__parameters section") from exc
-    flat: dict[str, Any] = {}
-
-    def _flatten(prefix: str, node: Mapping[str, Any]) -> None:
-        for k, v in node.items():
-            name = f"{prefix}{k}"
-            if isinstance(v, Mapping):
-                _flatten(name + ".", v)
-            else:
-                flat[name] = v
-
-    _flatten("", params)
-    return flat
-
-
-def default_driver_limits() -> dict[str, float]:
-    """The ``limits.*`` defaults of driver.yaml (driver choices, not physics)."""
-    return {k.removeprefix("limits."): float(v) for k, v in load_driver_config().items()
-            if k.startswith("limits.")}

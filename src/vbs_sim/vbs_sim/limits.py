@@ -8,57 +8,49 @@ the controller's model (``vbs_control.model.VehicleModel``) both take them from 
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import ClassVar
 
+from vbs_sim.parameters import REQUIRED, ParameterError, check_fields, param
 from vbs_sim.profile import VehicleProfile
 
 
-class LimitsError(ValueError):
+class LimitsError(ParameterError):
     """A limit is missing or outside its allowed range; the message names it."""
 
 
 @dataclass(frozen=True)
 class VehicleLimits:
-    """The vehicle's operating limits (SI units)."""
+    """The vehicle's operating limits (SI units); each field's range stated once, here."""
 
-    pump_min_voltage_v: float          # [V] lowest voltage the pump runs at (paper: 9 V)
-    pump_max_voltage_v: float          # [V] highest voltage (paper: 14 V)
-    pump_max_pressure_pa: float        # [Pa] head the pump may work against (paper: 6.8 bar)
-    rated_depth_m: float               # [m] no filling (getting heavier) below this (paper: 60 m)
-    tank_capacity_kg: float            # [kg] water mass of a completely full tank, rho*V_inner
-    tank_empty_fill_fraction: float    # [-] draining stops at or below this fill fraction
-    tank_full_fill_fraction: float     # [-] filling stops at or above (volumetric efficiency)
-    water_density_kgpm3: float         # [kg/m^3] sea water density for mass <-> volume
-    gravity_mps2: float                # [m/s^2]
-    atmospheric_pressure_pa: float     # [Pa] absolute pressure at the surface
+    pump_min_voltage_v: float = param(REQUIRED, "V", 0.0, 24.0,
+                                      doc="lowest voltage the pump runs at (paper: 9 V)")
+    pump_max_voltage_v: float = param(REQUIRED, "V", 0.0, 24.0,
+                                      doc="highest voltage (paper: 14 V)")
+    pump_max_pressure_pa: float = param(REQUIRED, "Pa", 1.0e4, 1.0e7,
+                                        doc="head the pump may work against (paper: 6.8 bar)")
+    rated_depth_m: float = param(REQUIRED, "m", 0.1, 11000.0,
+                                 doc="no filling (getting heavier) below this (paper: 60 m)")
+    tank_capacity_kg: float = param(REQUIRED, "kg", 1.0e-3, 1.0e4,
+                                    doc="water mass of a completely full tank, rho*V_inner")
+    tank_empty_fill_fraction: float = param(REQUIRED, "-", 0.0, 1.0,
+                                            doc="draining stops at or below this fill fraction")
+    tank_full_fill_fraction: float = param(REQUIRED, "-", 0.0, 1.0,
+                                           doc="filling stops at or above (volumetric "
+                                               "efficiency)")
+    water_density_kgpm3: float = param(REQUIRED, "kg/m^3", 900.0, 1100.0,
+                                       doc="sea water density for mass <-> volume")
+    gravity_mps2: float = param(REQUIRED, "m/s^2", 9.7, 9.9)
+    atmospheric_pressure_pa: float = param(REQUIRED, "Pa", 5.0e4, 1.5e5,
+                                           doc="absolute pressure at the surface")
 
-    # name -> (unit, low, high): inclusive bounds of each field, stated once
-    RANGES: ClassVar[dict[str, tuple[str, float, float]]] = {
-        "pump_min_voltage_v": ("V", 0.0, 24.0),
-        "pump_max_voltage_v": ("V", 0.0, 24.0),
-        "pump_max_pressure_pa": ("Pa", 1.0e4, 1.0e7),
-        "rated_depth_m": ("m", 0.1, 11000.0),
-        "tank_capacity_kg": ("kg", 1.0e-3, 1.0e4),
-        "tank_empty_fill_fraction": ("-", 0.0, 1.0),
-        "tank_full_fill_fraction": ("-", 0.0, 1.0),
-        "water_density_kgpm3": ("kg/m^3", 900.0, 1100.0),
-        "gravity_mps2": ("m/s^2", 9.7, 9.9),
-        "atmospheric_pressure_pa": ("Pa", 5.0e4, 1.5e5),
-    }
     KIND: ClassVar[str] = "vehicle limit"   # how error messages name a field
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            unit, lo, hi = self.RANGES[f.name]
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise LimitsError(f"{self.KIND} {f.name} [{unit}] must be a finite number, "
-                                  f"got {value!r}")
-            if not lo <= value <= hi:
-                raise LimitsError(f"{self.KIND} {f.name} = {value} {unit} is outside "
-                                  f"[{lo}, {hi}] {unit}")
+        try:
+            check_fields(self)
+        except ParameterError as exc:
+            raise LimitsError(f"{self.KIND} {exc}") from None
         if self.pump_min_voltage_v >= self.pump_max_voltage_v:
             raise LimitsError(f"{self.KIND} pump_min_voltage_v ({self.pump_min_voltage_v} V) "
                               f"must be below pump_max_voltage_v ({self.pump_max_voltage_v} V)")

@@ -16,8 +16,6 @@ to validate.
 from __future__ import annotations
 
 import copy
-import dataclasses
-import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +24,7 @@ import yaml
 
 from vbs_sim.added_mass import heave_added_mass_kg
 from vbs_sim.mappings import deep_merge
+from vbs_sim.parameters import specs_of
 from vbs_sim.profile_schema import (
     SECTIONS,
     DesignParams,
@@ -39,7 +38,7 @@ from vbs_sim.profile_schema import (
     TankParams,
     ValveParams,
 )
-from vbs_sim.profile_validation import build_section, format_range, strip_optional
+from vbs_sim.profile_validation import build_section
 from vbs_sim.seawater import SeaWater
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
@@ -233,20 +232,7 @@ def load_profile(name_or_path: str | Path = DEFAULT_PROFILE,
 
 def parameter_table() -> list[dict[str, Any]]:
     """Every declared parameter with its unit and range (for docs and the report)."""
-    rows = []
-
-    def walk(cls: type, prefix: str) -> None:
-        hints = typing.get_type_hints(cls)
-        for f in dataclasses.fields(cls):
-            tp, _ = strip_optional(hints[f.name])
-            if dataclasses.is_dataclass(tp):
-                walk(tp, f"{prefix}{f.name}.")
-                continue
-            rows.append({"key": prefix + f.name, "unit": f.metadata.get("unit", "-"),
-                         "allowed": format_range(dict(f.metadata)),
-                         "doc": f.metadata.get("doc", "")})
-
-    for key, cls in SECTIONS.items():
-        if key != "design":            # inputs of the report, not parameters of the vehicle
-            walk(cls, key + ".")
-    return rows
+    return [{"key": spec.name, "unit": spec.unit, "allowed": spec.allowed(), "doc": spec.doc}
+            for key, cls in SECTIONS.items()
+            if key != "design"            # inputs of the report, not parameters of the vehicle
+            for spec in specs_of(cls, key + ".")]

@@ -5,20 +5,20 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
+from vbs_sim.parameters import check_fields, param
+
 from .reader import BagMessage
 
 
 @dataclass(frozen=True)
 class PlaybackOptions:
-    rate: float = 1.0            # bag seconds per wall second; 0 = as fast as possible
-    start_offset_s: float = 0.0  # [s] of bag time skipped from the first message
-    loop: bool = False
+    rate: float = param(1.0, "-", 0.0,
+                        doc="bag seconds per wall second; 0 = as fast as possible")
+    start_offset_s: float = param(0.0, "s", 0.0, doc="bag time skipped at the start")
+    loop: bool = param(False, doc="start again at the end")
 
     def __post_init__(self) -> None:
-        if self.rate < 0:
-            raise ValueError(f"rate must be >= 0 (0 = as fast as possible), got {self.rate}")
-        if self.start_offset_s < 0:
-            raise ValueError(f"start_offset_s must be >= 0 [s], got {self.start_offset_s}")
+        check_fields(self)
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from typing import BinaryIO
 import yaml
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
+from vbs_sim.parameters import check_fields, param
 
 from .qos import QosProfile, profiles_to_yaml
 from .schema import MessageDefinition, message_definition, normalize_type_name, type_hash
@@ -49,24 +50,20 @@ def _library_name() -> str:
 class WriterOptions:
     """How the bag is written. Sizes in bytes, times in seconds."""
 
-    chunk_size_bytes: int = 64 * 1024      # close a chunk beyond this (rosbag2 default: 768 KiB)
-    flush_period_s: float = 1.0            # and at least this often (wall time), 0 = size only
-    max_file_size_bytes: int = 0           # split into a new .mcap beyond this, 0 = never
-    compression: str = ""                  # chunk compression: "" (none), "lz4" or "zstd"
+    chunk_size_bytes: int = param(64 * 1024, "bytes", 0, lo_open=True,
+                                  doc="MCAP chunk size (rosbag2: 768 KiB): a killed recorder "
+                                      "loses at most one chunk")
+    flush_period_s: float = param(1.0, "s, wall", 0.0,
+                                  doc="close the open chunk at least this often; 0 = by size "
+                                      "only")
+    max_file_size_bytes: int = param(0, "bytes", 0,
+                                     doc="split into a new .mcap beyond this; 0 = never")
+    compression: str = param("", choices=tuple(_COMPRESSION), doc="chunk compression")
     ros_distro: str = "jazzy"
     custom_data: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.chunk_size_bytes <= 0:
-            raise ValueError(f"chunk_size_bytes must be > 0 [bytes], got {self.chunk_size_bytes}")
-        if self.flush_period_s < 0:
-            raise ValueError(f"flush_period_s must be >= 0 [s], got {self.flush_period_s}")
-        if self.max_file_size_bytes < 0:
-            raise ValueError("max_file_size_bytes must be >= 0 [bytes] (0 = no split), got "
-                             f"{self.max_file_size_bytes}")
-        if self.compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, "
-                             f"got {self.compression!r}")
+        check_fields(self)
 
 
 @dataclass

@@ -7,13 +7,13 @@ import json
 import sys
 from pathlib import Path
 
-import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from vbs_sim.nodes.common import declare_parameters, run_node
 
 from vbs_bringup.mission import load_mission
+from vbs_bringup.nodes import mission_params
 from vbs_interfaces.action import GoToDepth
 from vbs_sim import topics
 
@@ -21,24 +21,29 @@ PROGRESS_PERIOD_S = 5.0  # [s, node clock] between progress lines
 
 
 class MissionNode(Node):
+    NODE_NAME = "mission"
+
     def __init__(self):
-        super().__init__("mission")
-        self.declare_parameter("mission", "default_dive", ParameterDescriptor(
-            description="mission YAML path or bundled mission name"))
-        self.declare_parameter("result_file", "", ParameterDescriptor(
-            description="where to write the per-leg results as JSON ('' = do not write)"))
-        self.declare_parameter("server_timeout_s", 60.0, ParameterDescriptor(
-            description="[s, wall] how long to wait for the go_to_depth action server"))
-        self.mission = load_mission(self.get_parameter("mission").value)
-        self.result_file = self.get_parameter("result_file").value
-        self.server_timeout_s = self.get_parameter("server_timeout_s").value
+        super().__init__(self.NODE_NAME)
+        p = declare_parameters(self, mission_params.PARAMETERS, mission_params.CHECKS)
+        self.mission = load_mission(p["mission"])     # MissionError: one line, exit 2
+        self.result_file = p["result_file"]
+        self.server_timeout_s = p["server_timeout_s"]
         self.client = ActionClient(self, GoToDepth, topics.GO_TO_DEPTH)
         self.results: list[dict] = []
         self._last_progress_s = -PROGRESS_PERIOD_S
         self._leg_index = 0
 
-    def run(self) -> bool:
-        """Run every leg in order; returns True when all succeeded."""
+    def run(self, executor) -> int:
+        """Run every leg in order; exit status 0 when all succeeded, else (also when
+        interrupted) 1."""
+        executor.add_node(self)
+        try:
+            return 0 if self._run_legs() else 1
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return 1
+
+    def _run_legs(self) -> bool:
         if not self.client.wait_for_server(timeout_sec=self.server_timeout_s):
             self.get_logger().error(f"no '{topics.GO_TO_DEPTH}' action server")
             return False
@@ -63,16 +68,16 @@ class MissionNode(Node):
         # take the pending /clock messages first: in simulated time the clock only moves
         # when its subscription is served, and nothing spun it while we waited
         for _ in range(200):
-            rclpy.spin_once(self, timeout_sec=0.0)
+            self.executor.spin_once(timeout_sec=0.0)
         started = self.get_clock().now()
         send = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
-        rclpy.spin_until_future_complete(self, send)
+        self.executor.spin_until_future_complete(send)
         handle = send.result()
         if handle is None or not handle.accepted:
             return {"leg": self._leg_index + 1, "target_depth_m": leg.depth_m,
                     "success": False, "message": "goal rejected"}
         done = handle.get_result_async()
-        rclpy.spin_until_future_complete(self, done)
+        self.executor.spin_until_future_complete(done)
         r = done.result().result
         return {
             "leg": self._leg_index + 1, "target_depth_m": leg.depth_m, "hold_s": leg.hold_s,
@@ -101,21 +106,9 @@ class MissionNode(Node):
                 {"mission": self.mission.name, "legs": self.results}, indent=2))
 
 
-def main(args=None):
-    rclpy.init(args=args if args is not None else sys.argv)
-    ok = False
-    node = None
-    try:
-        node = MissionNode()
-        ok = node.run()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(0 if ok else 1)
+def main() -> int:
+    return run_node(MissionNode)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

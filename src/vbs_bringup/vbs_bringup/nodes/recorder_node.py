@@ -19,19 +19,17 @@ import time
 from functools import partial
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
+from vbs_sim.nodes.common import declare_parameters, run_node
 
 from vbs_bringup.bag.msgtypes import message_class
 from vbs_bringup.bag.qos import QosProfile, adapt_offers
 from vbs_bringup.bag.schema import SchemaError
 from vbs_bringup.bag.selection import TopicFilter, resolve_topic
 from vbs_bringup.bag.writer import BagWriteError, BagWriter, WriterOptions
-from vbs_sim import topics as graph_topics
+from vbs_bringup.nodes import recorder_params
 
 
 def qos_from_rclpy(q: QoSProfile) -> QosProfile:
@@ -55,56 +53,26 @@ def qos_to_rclpy(q: QosProfile) -> QoSProfile:
 
 
 class RecorderNode(Node):
+    NODE_NAME = "recorder"
+
     def __init__(self) -> None:
-        super().__init__("recorder")
-
-        def param(name, default, description):
-            return self.declare_parameter(
-                name, default, ParameterDescriptor(description=description)).value
-
-        output = param("output", "", "bag folder to create (must not exist or be empty)")
-        namespace = param("namespace", "", "record only topics under this namespace (and "
-                          "global_topics); empty = the whole graph")
-        global_topics = param("global_topics", [graph_topics.CLOCK, graph_topics.DIAGNOSTICS],
-                              "absolute topics recorded besides the namespace")
-        topic_list = param("topics", [""], "explicit topic list (relative names resolve in "
-                           "namespace); empty = all")
-        include_regex = param("include_regex", ".*", "record topics that fully match this")
-        exclude_regex = param("exclude_regex", "", "skip topics that fully match this")
-        include_hidden = param("include_hidden", False, "record hidden topics (any '_' token)")
-        include_actions = param("include_action_topics", True,
-                                "record <action>/_action/feedback and status")
-        chunk_size = param("chunk_size_bytes", WriterOptions.chunk_size_bytes,
-                           "[bytes] MCAP chunk size (small: little is lost on a crash)")
-        flush_period = param("flush_period_s", WriterOptions.flush_period_s,
-                             "[s] close the open chunk at least this often (wall time)")
-        max_size = param("max_bag_size_bytes", 0, "[bytes] split into a new .mcap beyond "
-                         "this; 0 = never")
-        compression = param("compression", "", "chunk compression: '', 'lz4' or 'zstd'")
-        self._discovery_period_s = param("discovery_period_s", 0.2,
-                                         "[s] how often the graph is polled for new topics")
-        self.drain_quiet_s = param("drain_quiet_s", 0.3, "[s] on shutdown, keep taking queued "
-                                   "messages until none arrived for this long")
-        self.drain_timeout_s = param("drain_timeout_s", 5.0, "[s] upper bound of that drain")
-        self._queue_depth = param("queue_depth", 1000, "subscription history depth [messages]; "
-                                  "deep, so bursts wait in the queue instead of being dropped")
-
-        if not output:
-            raise ValueError("parameter 'output' (the bag folder to write) is required")
-        if self._discovery_period_s <= 0:
-            raise ValueError(f"parameter 'discovery_period_s' must be > 0 [s], got "
-                             f"{self._discovery_period_s}")
-        if self._queue_depth < 1:
-            raise ValueError(f"parameter 'queue_depth' must be >= 1, got {self._queue_depth}")
-        explicit = tuple(resolve_topic(t, namespace) for t in topic_list if t)
+        super().__init__(self.NODE_NAME)
+        p = declare_parameters(self, recorder_params.PARAMETERS, recorder_params.CHECKS)
+        output, namespace = p["output"], p["namespace"]
+        self._discovery_period_s = p["discovery_period_s"]
+        self.drain_quiet_s, self.drain_timeout_s = p["drain_quiet_s"], p["drain_timeout_s"]
+        self._queue_depth = p["queue_depth"]
+        flush_period = p["flush_period_s"]
+        explicit = tuple(resolve_topic(t, namespace) for t in p["topics"] if t)
         self._namespace = namespace.rstrip("/")
-        self._global_topics = set(global_topics)
-        self._filter = TopicFilter(include_regex=include_regex, exclude_regex=exclude_regex,
-                                   topics=explicit, include_hidden=include_hidden,
-                                   include_action_topics=include_actions)
+        self._global_topics = set(p["global_topics"])
+        self._filter = TopicFilter(include_regex=p["include_regex"],
+                                   exclude_regex=p["exclude_regex"], topics=explicit,
+                                   include_hidden=p["include_hidden"],
+                                   include_action_topics=p["include_action_topics"])
         self._writer = BagWriter(output, WriterOptions(
-            chunk_size_bytes=chunk_size, flush_period_s=flush_period,
-            max_file_size_bytes=max_size, compression=compression))
+            chunk_size_bytes=p["chunk_size_bytes"], flush_period_s=flush_period,
+            max_file_size_bytes=p["max_bag_size_bytes"], compression=p["compression"]))
         self._topic_subs: dict[str, object] = {}
         self._skipped: set[str] = set()
         self.received: dict[str, int] = {}
@@ -193,46 +161,41 @@ class RecorderNode(Node):
         return summary
 
 
-def drain(node: RecorderNode, executor) -> None:
-    """Take what is still queued in the subscriptions before the bag is closed."""
-    quiet_since = time.monotonic()
-    deadline = quiet_since + node.drain_timeout_s
-    last = sum(node.received.values())
-    while time.monotonic() < deadline and time.monotonic() - quiet_since < node.drain_quiet_s:
-        executor.spin_once(timeout_sec=0.02)
-        now = sum(node.received.values())
-        if now != last:
-            last, quiet_since = now, time.monotonic()
-
-
-def main(args: list[str] | None = None) -> None:
-    # Our own SIGINT/SIGTERM handling: rclpy's would shut the context down at once and the
-    # messages still queued in the subscriptions would be lost; here they are drained first.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    node = None
-    executor = SingleThreadedExecutor()
-    try:
-        node = RecorderNode()
-        executor.add_node(node)
+    # -- run until SIGINT/SIGTERM ----------------------------------------------------------
+    def run(self, executor) -> int:
+        """Record until SIGINT/SIGTERM, then take what is still queued before the bag is
+        closed (rclpy's own handlers would shut the context down at once and lose it)."""
+        stop = threading.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+        executor.add_node(self)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-        drain(node, executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, BagWriteError) as exc:  # bad parameters: say which, no traceback
-        print(f"recorder: {exc}", file=sys.stderr)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            print(node.close(), flush=True)
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+        self.drain(executor)
+        return 0
+
+    def drain(self, executor) -> None:
+        """Take what is still queued in the subscriptions before the bag is closed."""
+        quiet_since = time.monotonic()
+        deadline = quiet_since + self.drain_timeout_s
+        last = sum(self.received.values())
+        while (time.monotonic() < deadline
+               and time.monotonic() - quiet_since < self.drain_quiet_s):
+            executor.spin_once(timeout_sec=0.02)
+            now = sum(self.received.values())
+            if now != last:
+                last, quiet_since = now, time.monotonic()
+
+    def destroy_node(self) -> None:
+        summary = self.close()
+        if summary:
+            print(summary, flush=True)
+        super().destroy_node()
+
+
+def main() -> int:
+    return run_node(RecorderNode, errors=(BagWriteError,), rclpy_signal_handlers=False)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -11,12 +11,10 @@ import sys
 import time
 
 import rclpy
-from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from vbs_sim.nodes.common import declare_parameters, ns_to_stamp, run_node
 
 from vbs_bringup.bag.msgtypes import message_class
 from vbs_bringup.bag.playback import PlaybackOptions, schedule
@@ -24,45 +22,30 @@ from vbs_bringup.bag.qos import adapt_offers
 from vbs_bringup.bag.reader import BagError, open_bag
 from vbs_bringup.bag.schema import SchemaError
 from vbs_bringup.bag.selection import TopicFilter, parse_remaps
+from vbs_bringup.nodes import replay_params
 from vbs_bringup.nodes.recorder_node import qos_to_rclpy
 
 CLOCK_TOPIC = "/clock"
 
 
 class ReplayNode(Node):
+    NODE_NAME = "replay"
+
     def __init__(self) -> None:
-        super().__init__("replay")
-
-        def param(name, default, description):
-            return self.declare_parameter(
-                name, default, ParameterDescriptor(description=description)).value
-
-        bag_path = param("bag", "", "bag folder, .mcap file or run folder to replay")
-        rate = param("rate", 1.0, "playback speed factor; 0 = as fast as possible")
-        start_offset = param("start_offset_s", 0.0, "[s] of bag time to skip at the start")
-        loop = param("loop", False, "start again at the end")
-        topic_list = param("topics", [""], "replay only these topics; empty = all")
-        include_regex = param("include_regex", ".*", "replay topics that fully match this")
-        exclude_regex = param("exclude_regex", "", "skip topics that fully match this")
-        remaps = param("remap", [""], "renames 'from:=to' applied on publishing")
-        self.clock_enabled = param("publish_clock", False, "publish /clock from the bag time "
-                                   "(the recorded /clock topic is then not replayed)")
-        self.clock_period_s = 1.0 / param("clock_rate_hz", 100.0,
-                                          "[Hz] /clock publish rate between messages")
-        self.wait_for_subscribers_s = param(
-            "wait_for_subscribers_s", 0.0,
-            "[s] wait up to this long for every publisher to match a subscriber first")
-        depth = param("queue_depth", 1000, "publisher history depth [messages]")
-        self.linger_s = param("linger_s", 0.5, "[s] keep the publishers after the last "
-                              "message so reliable deliveries complete")
-
-        if not bag_path:
-            raise ValueError("parameter 'bag' (the bag to replay) is required")
-        self.options = PlaybackOptions(rate=rate, start_offset_s=start_offset, loop=loop)
-        self.remap = parse_remaps(remaps)
-        self.bag = open_bag(bag_path)
-        topic_filter = TopicFilter(include_regex=include_regex, exclude_regex=exclude_regex,
-                                   topics=tuple(t for t in topic_list if t),
+        super().__init__(self.NODE_NAME)
+        p = declare_parameters(self, replay_params.PARAMETERS, replay_params.CHECKS)
+        self.clock_enabled = p["publish_clock"]
+        self.clock_period_s = 1.0 / p["clock_rate_hz"]
+        self.wait_for_subscribers_s = p["wait_for_subscribers_s"]
+        self.linger_s = p["linger_s"]
+        rate, depth = p["rate"], p["queue_depth"]
+        self.options = PlaybackOptions(rate=rate, start_offset_s=p["start_offset_s"],
+                                       loop=p["loop"])
+        self.remap = parse_remaps(p["remap"])
+        self.bag = open_bag(p["bag"])
+        topic_filter = TopicFilter(include_regex=p["include_regex"],
+                                   exclude_regex=p["exclude_regex"],
+                                   topics=tuple(t for t in p["topics"] if t),
                                    include_hidden=True, include_action_topics=True)
         self.selected = [t for t in sorted(self.bag.topics) if topic_filter.matches(t)
                          and not (self.clock_enabled and t == CLOCK_TOPIC)]
@@ -98,8 +81,23 @@ class ReplayNode(Node):
 
     def _publish_clock_time(self, t_ns: int) -> None:
         if self.clock_pub is not None:
-            sec, nanosec = divmod(t_ns, 1_000_000_000)
-            self.clock_pub.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+            self.clock_pub.publish(Clock(clock=ns_to_stamp(t_ns)))
+
+    def run(self, executor) -> int:
+        """Play the bag, keep the publishers ``linger_s`` longer; 2 if the bag breaks."""
+        try:
+            self.play()
+        except (BagError, SchemaError) as exc:
+            print(f"[{self.NODE_NAME}] {exc}", file=sys.stderr, flush=True)
+            return 2
+        time.sleep(self.linger_s)
+        return 0
+
+    def destroy_node(self) -> None:
+        bag = getattr(self, "bag", None)
+        if bag is not None:
+            bag.close()
+        super().destroy_node()
 
     def play(self) -> int:
         """Publish the selected messages on schedule; returns how many were published."""
@@ -136,24 +134,9 @@ class ReplayNode(Node):
         return self.published
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ReplayNode()
-        node.play()
-        time.sleep(node.linger_s)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, BagError, SchemaError) as exc:
-        print(f"replay: {exc}", file=sys.stderr)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.bag.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main() -> int:
+    return run_node(ReplayNode, errors=(BagError, SchemaError))
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,16 +1,19 @@
 """Depth-control strategies behind one interface (``base.DepthController``): the registry.
 
-Each strategy is a sibling module here implementing the base's ``_feedback``; add one by
-writing it and listing it in ``STRATEGIES``. ``make_controller(name, profile)`` builds one
-with the parameters of ``vbs_control/config/controller.yaml`` (``vbs_control.config``).
+Each strategy is a sibling module here implementing the base's ``_feedback``, with its own
+parameters as a ``Params`` dataclass of ``vbs_sim.parameters.param()`` fields; add one by
+writing it and listing it in ``STRATEGIES`` (the depth_controller node then declares its
+``<name>.*`` parameters). ``make_controller(name, profile)`` builds one; every default comes
+from the dataclasses' fields (``vbs_control.config``).
 """
 from __future__ import annotations
 
 from typing import Any
 
+from vbs_sim.parameters import ParameterError
 from vbs_sim.profile import VehicleProfile
 
-from ..config import build_config, load_controller_config
+from ..config import build_config
 from ..model import VehicleModel
 from .base import DepthController
 from .cascaded_pid import CascadedPID
@@ -24,38 +27,34 @@ DEFAULT_CONTROLLER = CascadedPID.name
 
 
 def make_controller(name: str, profile: VehicleProfile | None = None, *,
-                    model: VehicleModel | None = None, config_path: str | None = None,
-                    **overrides) -> DepthController:
+                    model: VehicleModel | None = None, **overrides) -> DepthController:
     """A controller by name ("cascaded_pid" or "sliding_mode") for a vbs_sim profile.
 
-    Parameters: controller.yaml's common section, then its section for ``name``, then the
-    profile's ``controller`` section, then ``overrides`` (flat names; ``reference.*``,
-    ``hold.*``).
+    Parameters: the dataclasses' defaults, then the profile's ``controller`` section, then
+    ``overrides``; flat names as the node has them (``period_s``, ``reference.*``,
+    ``hold.*``, ``<strategy>.*``; the parameters of the other strategies are ignored).
     ``model`` replaces the profile's model (e.g. a deliberately wrong one).
     """
     if name not in STRATEGIES:
-        raise ValueError(f"make_controller: unknown controller {name!r}; "
-                         f"known: {sorted(STRATEGIES)}")
+        raise ParameterError(f"strategy = {name!r}: allowed one of {', '.join(STRATEGIES)}")
     if model is None:
         if profile is None:
             raise ValueError("make_controller: give a profile or a model")
         model = VehicleModel.from_profile(profile)
-    params = load_controller_config(config_path)
     values: dict[str, Any] = {}
-    for key, value in params.items():
-        head = key.split(".", 1)[0]
-        if head in STRATEGIES:
-            if head == name:
-                values[key.split(".", 1)[1]] = value
-        else:
-            values[key] = value
     if profile is not None:
         try:
             values.update(dict(profile["controller"] or {}))
         except (KeyError, TypeError):
             pass
     values.update(overrides)
-    values.pop("controller", None)
-    values.pop("strategy", None)
-    cfg, strategy_params = build_config(values)
-    return STRATEGIES[name](model, cfg, **strategy_params)
+    own: dict[str, Any] = {}
+    for key in list(values):
+        head, dot, rest = key.partition(".")
+        if dot and head in STRATEGIES:
+            value = values.pop(key)
+            if head == name:
+                own[rest] = value
+    cls = STRATEGIES[name]
+    config, params = build_config(cls.Params, {**values, **own})
+    return cls(model, config, params)

@@ -2,7 +2,8 @@
 
 ``vbs_control.controllers.make_controller(name, profile, **overrides)`` -> a DepthController;
 ``ctrl.update(t_s, estimate, setpoint_m)`` -> ControlOutput. A strategy (a sibling module in
-``controllers/``, registered in ``controllers.STRATEGIES``) only implements ``_feedback``:
+``controllers/``, registered in ``controllers.STRATEGIES``, its own parameters a ``Params``
+dataclass) only implements ``_feedback``:
 the ballast rate from the estimate and the reference point. This base class does the rest,
 the same for every strategy:
 - setpoint limits: the surface and min(rated depth, sea floor - margin);
@@ -24,6 +25,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 from ..config import ControllerConfig
 from ..hold import HoldRegulator
@@ -51,6 +53,9 @@ class DepthController(ABC):
     """Base of every strategy; see the module docstring."""
 
     name = "base"
+    # the strategy's own parameters: a dataclass of vbs_sim.parameters.param() fields, its
+    # instance the constructor's third argument (the node's ``<name>.*`` parameters)
+    Params: ClassVar[type]
 
     def __init__(self, model: VehicleModel, config: ControllerConfig):
         self.model = model

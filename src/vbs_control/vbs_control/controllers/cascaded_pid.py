@@ -14,27 +14,42 @@ the direction that the integral pushes) and a clamp of the integral's velocity s
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+from vbs_sim.parameters import check_fields, param
+
 from ..config import ControllerConfig
 from ..model import VehicleModel
 from ..reference import loop_bandwidth_radps
 from .base import DepthController
 
 
+@dataclass(frozen=True)
+class CascadedPIDParams:
+    """The strategy's own parameters (the node's ``cascaded_pid.*``)."""
+
+    integral_velocity_limit_mps: float = param(0.05, "m/s", 0.0, 1.0,
+                                               doc="clamp of the integral's share of w_cmd")
+    bandwidth_scale: float = param(1.0, "-", 0.05, 5.0,
+                                   doc="multiplies the model-derived bandwidth")
+
+    def __post_init__(self):
+        check_fields(self, "cascaded_pid.")
+
+
 class CascadedPID(DepthController):
     name = "cascaded_pid"
+    Params = CascadedPIDParams
 
-    def __init__(self, model: VehicleModel, config: ControllerConfig, *,
-                 integral_velocity_limit_mps: float = 0.05, bandwidth_scale: float = 1.0):
-        if not integral_velocity_limit_mps >= 0.0:
-            raise ValueError("cascaded_pid: 'integral_velocity_limit_mps' must be >= 0 m/s")
-        if not 0.05 <= bandwidth_scale <= 5.0:
-            raise ValueError("cascaded_pid: 'bandwidth_scale' must be in [0.05, 5]")
-        self.integral_velocity_limit_mps = integral_velocity_limit_mps
-        self.bandwidth_scale = bandwidth_scale
+    def __init__(self, model: VehicleModel, config: ControllerConfig,
+                 params: CascadedPIDParams | None = None):
+        params = params or CascadedPIDParams()
+        self.integral_velocity_limit_mps = params.integral_velocity_limit_mps
+        self.bandwidth_scale = params.bandwidth_scale
         super().__init__(model, config)
         u_nom = model.max_rate_kgps(+1, 0.0, model.neutral_water_mass_kg)
-        self._set_gains(bandwidth_scale * loop_bandwidth_radps(model, u_nom,
-                                                               config.linear_distance_m))
+        self._set_gains(self.bandwidth_scale * loop_bandwidth_radps(
+            model, u_nom, config.linear_distance_m))
 
     def _set_gains(self, omega: float) -> None:
         """Four poles at -omega (module docstring)."""

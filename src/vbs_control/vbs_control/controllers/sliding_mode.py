@@ -17,23 +17,38 @@ the steady-state correction, so there is nothing to wind up.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+from vbs_sim.parameters import check_fields, param
+
 from ..config import ControllerConfig
 from ..model import VehicleModel
 from ..reference import loop_bandwidth_radps
 from .base import DepthController
 
 
+@dataclass(frozen=True)
+class SlidingModeParams:
+    """The strategy's own parameters (the node's ``sliding_mode.*``)."""
+
+    robust_fraction: float = param(0.5, "-", 0.0, 2.0, lo_open=True,
+                                   doc="reaching jerk / pump jerk g u_max/(m+m_a)")
+    bandwidth_scale: float = param(1.0, "-", 0.05, 5.0,
+                                   doc="multiplies the model-derived bandwidth")
+
+    def __post_init__(self):
+        check_fields(self, "sliding_mode.")
+
+
 class SlidingMode(DepthController):
     name = "sliding_mode"
+    Params = SlidingModeParams
 
-    def __init__(self, model: VehicleModel, config: ControllerConfig, *,
-                 robust_fraction: float = 0.5, bandwidth_scale: float = 1.0):
-        if not 0.0 < robust_fraction <= 2.0:
-            raise ValueError("sliding_mode: 'robust_fraction' must be in (0, 2]")
-        if not 0.05 <= bandwidth_scale <= 5.0:
-            raise ValueError("sliding_mode: 'bandwidth_scale' must be in [0.05, 5]")
-        self.robust_fraction = robust_fraction
-        self.bandwidth_scale = bandwidth_scale
+    def __init__(self, model: VehicleModel, config: ControllerConfig,
+                 params: SlidingModeParams | None = None):
+        params = params or SlidingModeParams()
+        self.robust_fraction = params.robust_fraction
+        self.bandwidth_scale = params.bandwidth_scale
         super().__init__(model, config)
         u_nom = model.max_rate_kgps(+1, 0.0, model.neutral_water_mass_kg)
         self._set_gains(u_nom)

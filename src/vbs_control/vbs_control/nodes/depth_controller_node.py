@@ -8,26 +8,22 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
+from vbs_sim.nodes.common import declare_parameters, diagnostic_status, run_node, stamp_to_s
 from vbs_sim.profile import load_profile
-from vbs_sim.profile_schema import ProfileError
 
-from vbs_control.config import load_controller_config
 from vbs_control.controllers import make_controller
 from vbs_control.controllers.base import PHASE_SAFE
 from vbs_control.estimator import DepthEstimator
 from vbs_control.goal_tracker import GoalOutcome, GoalTracker
+from vbs_control.nodes import depth_controller_params as spec
 from vbs_interfaces.action import GoToDepth
 from vbs_interfaces.msg import ActuatorState, BallastCommand, ControllerStatus, TankState
 from vbs_interfaces.srv import SetMode
@@ -38,44 +34,20 @@ MODE_NAMES = {SetMode.Request.MODE_IDLE: "idle", SetMode.Request.MODE_DEPTH: "de
 FEEDBACK_PERIOD_S = 0.5   # [s, sim or wall] between action feedback messages
 
 
-def _stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def _positive(description: str, low: float, high: float) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, floating_point_range=[
-        FloatingPointRange(from_value=low, to_value=high)])
-
-
 class DepthControllerNode(Node):
+    NODE_NAME = "depth_controller"
+
     def __init__(self):
-        super().__init__("depth_controller")
-        self.declare_parameter("profile", "standalone_vbs", ParameterDescriptor(
-            description="vbs_sim vehicle profile name or YAML path"))
-        self.declare_parameter("strategy", "cascaded_pid", ParameterDescriptor(
-            description="controller strategy (vbs_control.controllers.make_controller)"))
-        self.declare_parameter("default_tolerance_m", 0.5, _positive(
-            "[m] arrival band of a goal that gives none", 0.01, 10.0))
-        self.declare_parameter("default_timeout_s", 900.0, _positive(
-            "[s] timeout of a goal that gives none", 1.0, 1e6))
-        self.declare_parameter("diagnostics_period_s", 1.0, _positive(
-            "[s] between /diagnostics messages", 0.1, 60.0))
-        # Every key of vbs_control/config/controller.yaml is a parameter of this node too
-        # (e.g. -p reference.rate_fraction:=0.8); make_controller validates them.
-        tuning = {}
-        for key, default in load_controller_config().items():
-            if key != "strategy":
-                tuning[key] = self.declare_parameter(key, default).value
-        try:
-            self.profile = load_profile(self.get_parameter("profile").value)
-            self.strategy = self.get_parameter("strategy").value
-            estimator_cfg = {k.split(".", 1)[1]: v for k, v in tuning.items()
-                             if k.startswith("estimator.")}
-            control_cfg = {k: v for k, v in tuning.items() if not k.startswith("estimator.")}
-            self.controller = make_controller(self.strategy, self.profile, **control_cfg)
-            self.estimator = DepthEstimator(self.profile, **estimator_cfg)
-        except (ProfileError, ValueError, KeyError, TypeError) as exc:
-            raise SystemExit(f"depth_controller: invalid parameter: {exc}") from None
+        super().__init__(self.NODE_NAME)
+        # every tuning parameter (units, ranges: depth_controller_params), e.g.
+        # -p reference.rate_fraction:=0.8; the gains follow from the model
+        self.cfg = p = declare_parameters(self, spec.PARAMETERS, spec.CHECKS)
+        self.profile = load_profile(p["profile"])
+        self.strategy = p["strategy"]
+        self.controller = make_controller(self.strategy, self.profile,
+                                          **{s.name: p[s.name] for s in spec.CONTROL})
+        self.estimator = DepthEstimator(self.profile, **{
+            s.name.removeprefix(spec.ESTIMATOR_PREFIX): p[s.name] for s in spec.ESTIMATOR})
         self.rated_depth_m = float(self.profile.limits.rated_depth_m)
 
         self.mode = SetMode.Request.MODE_IDLE
@@ -108,7 +80,7 @@ class DepthControllerNode(Node):
 
     # --- sensor path: one control step per depth sample -------------------------------
     def on_depth(self, msg: PoseWithCovarianceStamped):
-        t_s = _stamp_s(msg.header.stamp)
+        t_s = stamp_to_s(msg.header.stamp)
         depth_m = -msg.pose.pose.position.z           # REP-103 ENU: z = -depth
         if self.last_t_s is not None and t_s > self.last_t_s:
             self.estimator.predict(t_s - self.last_t_s, self.last_rate_kg_s)
@@ -133,7 +105,7 @@ class DepthControllerNode(Node):
         self.ballast_pub.publish(command)
         self.status_pub.publish(self._status(msg.header, est, out))
         self._track_goal(t_s, est)
-        if t_s - self._last_diag_s >= self.get_parameter("diagnostics_period_s").value:
+        if t_s - self._last_diag_s >= self.cfg["diagnostics_period_s"]:
             self._last_diag_s = t_s
             self._publish_diagnostics(msg.header)
 
@@ -197,8 +169,8 @@ class DepthControllerNode(Node):
         """Runs as a task of the single-threaded executor: it waits on a future that the
         depth callback completes, so no thread blocks while the goal is active."""
         g = goal_handle.request
-        tolerance = g.tolerance_m or self.get_parameter("default_tolerance_m").value
-        timeout = g.timeout_s or self.get_parameter("default_timeout_s").value
+        tolerance = g.tolerance_m or self.cfg["default_tolerance_m"]
+        timeout = g.timeout_s or self.cfg["default_timeout_s"]
         if self.goal is not None and not self.goal_future.done():
             self.goal_future.set_result(GoalOutcome(True, False, "preempted by a newer goal"))
         # no depth sample yet (real time, sensors still starting): the clock starts at the first
@@ -263,39 +235,22 @@ class DepthControllerNode(Node):
         return s
 
     def _publish_diagnostics(self, header):
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="vbs: depth_controller",
-                                  hardware_id="vbs", message=MODE_NAMES[self.mode])
+        level, message = DiagnosticStatus.OK, MODE_NAMES[self.mode]
         if self.mode == SetMode.Request.MODE_EMERGENCY_SURFACE:
-            status.level, status.message = DiagnosticStatus.WARN, "emergency surface latched"
+            level, message = DiagnosticStatus.WARN, "emergency surface latched"
         est = self.estimator.state
-        status.values = [KeyValue(key=k, value=v) for k, v in (
+        status = diagnostic_status("vbs: depth_controller", level, message, (
             ("strategy", self.strategy), ("setpoint_m", f"{self.setpoint_m:.3f}"),
             ("estimated_depth_m", f"{est.depth_m:.3f}"),
             ("estimated_velocity_mps", f"{est.velocity_mps:.4f}"),
-            ("estimated_net_buoyancy_kg", f"{est.net_buoyancy_kg:.4f}"))]
+            ("estimated_net_buoyancy_kg", f"{est.net_buoyancy_kg:.4f}")), hardware_id="vbs")
         self.diag_pub.publish(DiagnosticArray(header=header, status=[status]))
 
 
-def main(args=None):
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
-    try:
-        node = DepthControllerNode()
-        executor = SingleThreadedExecutor()   # ~3x the message rate of the multi-threaded one
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SystemExit as exc:
-        print(exc, file=sys.stderr)
-        rclpy.try_shutdown()
-        time.sleep(0.1)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main() -> int:
+    # single-threaded: ~3x the message rate of the multi-threaded executor
+    return run_node(DepthControllerNode)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,8 +1,7 @@
 """ROS 2 driver node of the VBS: a thin adapter around vbs_drivers.driver_core.DriverCore.
 
-Run alone:
-    .venv/bin/python -m vbs_drivers.nodes.driver_node --ros-args \\
-        --params-file src/vbs_drivers/vbs_drivers/config/driver.yaml -p backend:=sim
+Run alone (parameters: vbs_drivers.nodes.driver_params, defaults included):
+    .venv/bin/python -m vbs_drivers.nodes.driver_node --ros-args -p backend:=sim
 Interface (names in vbs_sim.topics; relative names, launched under a namespace):
   sub  ballast/command  vbs_interfaces/BallastCommand
   sub  uno/telemetry    vbs_interfaces/UnoTelemetry        (backend sim)
@@ -20,33 +19,28 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
-from rclpy.time import Time
 from sensor_msgs.msg import FluidPressure
 from vbs_sim.calibration import CalibrationError, load_calibration, resolve_calibration_path
-from vbs_sim.limits import LimitsError
+from vbs_sim.nodes.common import (
+    declare_parameters,
+    diagnostic_status,
+    ns_to_stamp,
+    run_node,
+    stamp_to_ns,
+)
 from vbs_sim.profile import load_profile
-from vbs_sim.profile_schema import ProfileError
 
 from vbs_drivers.allocator import BallastRequest
 from vbs_drivers.backends.serial_backend import SerialBackend, SerialConfig
 from vbs_drivers.backends.sim_backend import SimBackend
 from vbs_drivers.driver_core import DriverCore, StampedCommand, TelemetryOutput
-from vbs_drivers.driver_params import (
-    SPECS,
-    ParameterError,
-    default_driver_params,
-    describe,
-    validate_driver_params,
-)
+from vbs_drivers.nodes import driver_params
 from vbs_drivers.telemetry import RawTelemetry
 from vbs_interfaces.msg import (
     ActuatorState,
@@ -63,18 +57,12 @@ QOS_DEPTH = 10   # reliable, keep last 10 (lockstep needs every command delivere
 HARDWARE_ID = "vbs_uno"
 
 
-def _stamp_msg(stamp_ns: int):
-    return Time(nanoseconds=stamp_ns).to_msg()
-
-
-def _stamp_ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 class DriverNode(Node):
+    NODE_NAME = "driver"
+
     def __init__(self) -> None:
-        super().__init__("driver")
-        params = self._declare_parameters()
+        super().__init__(self.NODE_NAME)
+        params = declare_parameters(self, driver_params.PARAMETERS, driver_params.CHECKS)
         profile = load_profile(params["profile"])
         self.calibration_path = str(resolve_calibration_path(params["calibration_file"]))
         self.core = DriverCore(profile, params, load_calibration(self.calibration_path))
@@ -114,46 +102,21 @@ class DriverNode(Node):
             f"driver ready: backend {params['backend']}, profile {profile.name}, calibration "
             f"{self.core.calibration.path} ({'loaded' if self.core.calibration.loaded else 'absent'})")
 
-    # -- parameters ------------------------------------------------------------------------
-    def _declare_parameters(self) -> dict:
-        defaults = default_driver_params()
-        values = {}
-        for spec in SPECS:
-            desc = ParameterDescriptor(description=describe(spec))
-            if spec.kind is float and spec.lo is not None:
-                desc.floating_point_range = [FloatingPointRange(
-                    from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
-            elif spec.kind is int and spec.lo is not None:
-                desc.integer_range = [IntegerRange(from_value=int(spec.lo),
-                                                   to_value=int(spec.hi), step=1)]
-            default = defaults[spec.name]
-            if spec.kind is float:
-                default = float(default)
-            elif spec.kind is list:
-                default = [float(x) for x in default]
-            try:
-                values[spec.name] = self.declare_parameter(spec.name, default,
-                                                           desc).value
-            except Exception as exc:  # rclpy's range/type refusals, named for the user
-                raise ParameterError(f"parameter {spec.name!r}: {exc} "
-                                     f"({describe(spec)})") from None
-        return validate_driver_params(values)
-
     # -- inputs ----------------------------------------------------------------------------
     def _on_ballast(self, msg: BallastCommand) -> None:
         request = BallastRequest(int(msg.mode), float(msg.rate_kg_s),
                                  float(msg.target_water_mass_kg))
-        self._send(self.core.on_ballast(request, _stamp_ns(msg.header.stamp)))
+        self._send(self.core.on_ballast(request, stamp_to_ns(msg.header.stamp)))
 
     def _on_uno_msg(self, msg: UnoTelemetry) -> None:
         self.backend.feed(RawTelemetry(
-            stamp_s=_stamp_ns(msg.header.stamp) * 1e-9, seq=msg.seq,
+            stamp_s=stamp_to_ns(msg.header.stamp) * 1e-9, seq=msg.seq,
             uno_time_ms=msg.uno_time_ms, pressure_adc=msg.pressure_adc,
             pressure_adc_samples=msg.pressure_adc_samples, flow_pulses=msg.flow_pulses,
             pump_pwm=msg.pump_pwm, pump_direction=msg.pump_direction,
             fill_valve_open=msg.fill_valve_open, drain_valve_open=msg.drain_valve_open,
             failsafe_active=msg.failsafe_active, rejected_commands=msg.rejected_commands,
-            stamp_ns=_stamp_ns(msg.header.stamp)))
+            stamp_ns=stamp_to_ns(msg.header.stamp)))
 
     def _on_frame(self, frame: RawTelemetry) -> None:
         """A telemetry frame from the backend (executor thread or the serial thread)."""
@@ -216,7 +179,7 @@ class DriverNode(Node):
 
     # -- outputs ---------------------------------------------------------------------------
     def _send(self, sc: StampedCommand) -> None:
-        stamp = _stamp_msg(sc.stamp_ns)
+        stamp = ns_to_stamp(sc.stamp_ns)
         cmd = sc.command
         pump = PumpCommand()
         pump.header.stamp = stamp
@@ -233,7 +196,7 @@ class DriverNode(Node):
         self.pump_pub.publish(pump)
 
     def _publish_estimates(self, out: TelemetryOutput) -> None:
-        stamp = _stamp_msg(out.stamp_ns)
+        stamp = ns_to_stamp(out.stamp_ns)
         p, t = out.pressure, out.tank
         fp = FluidPressure()
         fp.header.stamp, fp.header.frame_id = stamp, self.frame_id
@@ -276,7 +239,7 @@ class DriverNode(Node):
 
     def _uno_msg(self, f: RawTelemetry, stamp_ns: int) -> UnoTelemetry:
         m = UnoTelemetry()
-        m.header.stamp = _stamp_msg(stamp_ns)
+        m.header.stamp = ns_to_stamp(stamp_ns)
         m.seq, m.uno_time_ms = int(f.seq), int(f.uno_time_ms)
         m.pressure_adc, m.pressure_adc_samples = float(f.pressure_adc), int(f.pressure_adc_samples)
         m.flow_pulses, m.pump_pwm = int(f.flow_pulses), int(f.pump_pwm)
@@ -287,39 +250,21 @@ class DriverNode(Node):
 
     def _publish_diagnostics(self, stamp_ns: int) -> None:
         arr = DiagnosticArray()
-        arr.header.stamp = _stamp_msg(stamp_ns)
-        for s in self.core.diagnostics(self.backend.health()):
-            st = DiagnosticStatus()
-            st.level = bytes([s.level])
-            st.name, st.message, st.hardware_id = s.name, s.message, HARDWARE_ID
-            st.values = [KeyValue(key=k, value=v) for k, v in s.values.items()]
-            arr.status.append(st)
+        arr.header.stamp = ns_to_stamp(stamp_ns)
+        arr.status = [diagnostic_status(s.name, s.level, s.message, s.values, HARDWARE_ID)
+                      for s in self.core.diagnostics(self.backend.health())]
         self.diag_pub.publish(arr)
 
-    def close(self) -> None:
-        self.backend.close()
+    def destroy_node(self) -> None:
+        backend = getattr(self, "backend", None)
+        if backend is not None:
+            backend.close()
+        super().destroy_node()
 
 
-def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    rc = 0
-    try:
-        node = DriverNode()
-        executor = SingleThreadedExecutor()   # faster than the multi-threaded one (lockstep)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ParameterError, ProfileError, LimitsError, CalibrationError) as exc:
-        print(f"[driver] configuration error: {exc}", file=sys.stderr, flush=True)
-        rc = 2
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+def main() -> int:
+    # single-threaded: faster than the multi-threaded executor (lockstep)
+    return run_node(DriverNode)
 
 
 if __name__ == "__main__":

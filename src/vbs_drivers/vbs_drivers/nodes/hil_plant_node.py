@@ -16,80 +16,53 @@ the emulator's simulated/wall time ratio.
 from __future__ import annotations
 
 import os
+import sys
 import time
 from pathlib import Path
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from std_msgs.msg import Header
-from vbs_sim.nodes import plant_node
+from vbs_sim.nodes.common import diagnostic_status, run_node
 from vbs_sim.nodes.plant_node import PlantNode
+from vbs_sim.parameters import ParameterError
 from vbs_uno.simavr import EmulatorError, SimavrBoard
 
 from vbs_drivers.hil_uno import BridgeConfig, HilUno
+from vbs_drivers.nodes import hil_plant_params
 from vbs_sim import topics
 
 BOOT_POLL_S = 0.05   # [s, wall] how often to look for the driver before booting
 
 
-def _descriptor(description: str, low: float | None = None, high: float | None = None,
-                integer: bool = False) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=description)
-    if integer:
-        d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high))]
-    elif low is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
-    return d
-
-
 class HilPlantNode(PlantNode):
+    PARAMETERS = hil_plant_params.PARAMETERS
+    CHECKS = hil_plant_params.CHECKS
     board: SimavrBoard | None = None
     pty_link: Path | None = None
 
     def __init__(self):
         try:
             super().__init__()
-        except EmulatorError as exc:
-            self.release_board()
-            raise SystemExit(f"hil_plant: {exc}") from None
         except BaseException:
             self.release_board()
             raise
 
     def make_uno(self, profile):
-        p = self.declare_parameter
-        p("pty_link", "", _descriptor(
-            "path of a symlink to create to the emulator's pty (the driver's port); '' = none"))
-        p("emulator_build", True, _descriptor(
-            "run make for the firmware and the harness first (incremental)"))
-        p("emulator_report_ms", 100, _descriptor(
-            "[ms, simulated] periodic pin-state lines of the harness (also sent on change)",
-            0, 10000, integer=True))
-        p("emulator_log", "", _descriptor("file for the harness's stderr; '' = discard"))
-        p("boot_delay_s", 0.5, _descriptor(
-            "[s, wall] boot the firmware this long after the driver's command publishers "
-            "appear; < 0: boot at start", -1.0, 60.0))
-        p("boot_timeout_s", 30.0, _descriptor(
-            "[s, wall] boot anyway if no driver appeared by then", 0.0, 600.0))
-        p("realtime_warn_ratio", 0.9, _descriptor(
-            "emulator simulated/wall time ratio over its window below which diagnostics warn",
-            0.0, 1.0))
-        for name in ("publish_clock", "lockstep", "use_sim_time"):
-            if self.get_parameter(name).value:
-                raise ValueError(
+        flags = {"publish_clock": self.cfg["publish_clock"], "lockstep": self.cfg["lockstep"],
+                 "use_sim_time": self.get_parameter("use_sim_time").value}
+        for name, value in flags.items():
+            if value:
+                raise ParameterError(
                     f"{name} = true: hil_plant runs in real time only (the emulated Uno keeps "
                     "wall time and the driver times its serial link in wall time); set "
                     "publish_clock, lockstep and use_sim_time false (the launcher's "
                     "--backend hil does)")
-        v = {name: self.get_parameter(name).value for name in (
-            "pty_link", "emulator_build", "emulator_report_ms", "emulator_log",
-            "boot_delay_s", "boot_timeout_s", "realtime_warn_ratio")}
-        self.hil = v
+        self.hil = v = self.cfg
         link = Path(v["pty_link"]) if v["pty_link"] else None
         if link is not None and link.exists() and not link.is_symlink():
-            raise ValueError(f"pty_link = {link}: exists and is not a symlink; refusing to "
-                             "replace it")
+            raise ParameterError(f"pty_link = {link}: exists and is not a symlink; refusing "
+                                 "to replace it")
         config = BridgeConfig.from_profile(profile)   # ValueError names the profile key
 
         self.board = SimavrBoard(speed=1.0, report_ms=v["emulator_report_ms"],
@@ -103,7 +76,8 @@ class HilPlantNode(PlantNode):
                 os.symlink(self.board.pty_path, tmp)
                 os.replace(tmp, link)              # atomic: never a missing or half link
             except OSError as exc:
-                raise ValueError(f"pty_link = {link}: cannot create the link ({exc})") from None
+                raise ParameterError(f"pty_link = {link}: cannot create the link ({exc})"
+                                     ) from None
             self.pty_link = link
         self.uno = HilUno(self.board, config, time.monotonic)
         self.uno.sample(self.plant, 0.0)            # A0 right before the firmware's first read
@@ -146,13 +120,11 @@ class HilPlantNode(PlantNode):
     def publish_diagnostics(self, header: Header):
         super().publish_diagnostics(header)
         timing, pins = self.uno.timing, self.uno.pins
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="vbs: uno emulator",
-                                  hardware_id="simavr atmega328p",
-                                  message="firmware running" if self.booted else "not booted")
+        level = DiagnosticStatus.OK
+        message = "firmware running" if self.booted else "not booted"
         window = timing.window_ratio
         if self.booted and window < self.hil["realtime_warn_ratio"]:
-            status.level = DiagnosticStatus.WARN
-            status.message = f"emulator behind wall time (x{window:.3f})"
+            level, message = DiagnosticStatus.WARN, f"emulator behind wall time (x{window:.3f})"
         values = [("sim_wall_ratio", f"{timing.ratio:.4f}"),
                   ("sim_wall_ratio_window", f"{window:.4f}"),
                   ("sim_wall_ratio_min_window", f"{timing.min_window_ratio:.4f}"),
@@ -163,7 +135,8 @@ class HilPlantNode(PlantNode):
             values += [("emulator_t_ms", f"{pins.t_ms:.1f}"), ("pump_duty", f"{pins.pump_duty:.5f}"),
                        ("resets", pins.resets), ("rx_dropped", pins.rx_dropped),
                        ("tx_lost", pins.tx_lost), ("pulses_sent", pins.pulses_sent)]
-        status.values = [KeyValue(key=k, value=str(val)) for k, val in values]
+        status = diagnostic_status("vbs: uno emulator", level, message, values,
+                                   hardware_id="simavr atmega328p")
         self.diag_pub.publish(DiagnosticArray(header=header, status=[status]))
 
     # --- shutdown -------------------------------------------------------------------------
@@ -188,9 +161,9 @@ class HilPlantNode(PlantNode):
             link.unlink()
 
 
-def main(args=None):
-    plant_node.main(args, node_class=HilPlantNode)
+def main() -> int:
+    return run_node(HilPlantNode, errors=(EmulatorError,))
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

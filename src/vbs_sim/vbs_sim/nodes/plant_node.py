@@ -15,92 +15,46 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure
 from std_msgs.msg import Header
-from vbs_uno.protocol import SAMPLE_COUNT_MAX, SAMPLE_COUNT_MIN, WATCHDOG_MS_MAX, WATCHDOG_MS_MIN
 
 from vbs_interfaces.msg import PumpCommand, TankState, UnoTelemetry, ValveCommand, VehicleState
 from vbs_sim import topics
+from vbs_sim.nodes import plant_params
+from vbs_sim.nodes.common import (
+    declare_parameters,
+    diagnostic_status,
+    run_node,
+    s_to_stamp,
+    stamp_to_s,
+)
 from vbs_sim.plant import Plant
 from vbs_sim.profile import load_profile
-from vbs_sim.profile_schema import ProfileError
-from vbs_sim.simulated_uno import MS_PER_S, SimulatedUno, UnoConfig
+from vbs_sim.simulated_uno import SimulatedUno, UnoConfig
 from vbs_sim.uno_stage import UnoStage
 
 FRAME_ID = "vbs"
 
 
-def _float_range(description: str, low: float, high: float) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, floating_point_range=[
-        FloatingPointRange(from_value=low, to_value=high)])
-
-
-def _stamp(t_s: float) -> Time:
-    sec, nanosec = divmod(round(t_s * 1e9), 1_000_000_000)
-    return Time(sec=int(sec), nanosec=int(nanosec))
-
-
-def _stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
 class PlantNode(Node):
-    def __init__(self):
-        super().__init__("plant")
-        p = self.declare_parameter
-        p("profile", "standalone_vbs", ParameterDescriptor(
-            description="vbs_sim vehicle profile name or YAML path"))
-        p("telemetry_rate_hz", 10.0, _float_range("[Hz] Uno telemetry frames", 1.0, 100.0))
-        p("physics_dt_s", 0.01, _float_range("[s] RK4 step (divides the telemetry period)",
-                                             1e-4, 0.1))
-        p("initial_depth_m", 0.0, _float_range("[m] start depth, + down", -0.5, 200.0))
-        p("initial_water_mass_kg", -1.0, _float_range(
-            "[kg] start tank water; < 0: the profile's (neutral)", -1.0, 100.0))
-        p("seed", -1, ParameterDescriptor(description="sensor noise seed; < 0: random",
-                                          integer_range=[IntegerRange(from_value=-1,
-                                                                      to_value=2**31 - 1)]))
-        p("publish_clock", False, ParameterDescriptor(
-            description="drive simulated time on /clock (else wall-clock real time)"))
-        p("lockstep", False, ParameterDescriptor(
-            description="with publish_clock: wait for the driver's answer to each frame"))
-        p("lockstep_timeout_s", 2.0, _float_range(
-            "[s, wall] max wait for the answer before stepping on", 0.01, 60.0))
-        p("startup_timeout_s", 60.0, _float_range(
-            "[s, wall] lockstep: wait this long for the driver to appear", 0.0, 600.0))
-        p("real_time_factor", 0.0, _float_range(
-            "sim time without lockstep: sim/wall speed; 0 = as fast as possible", 0.0, 1000.0))
-        p("diagnostics_period_s", 1.0, _float_range("[s] /diagnostics period", 0.1, 60.0))
-        uno_defaults = UnoConfig()   # the firmware's numbers, from vbs_uno.board and .protocol
-        p("uno_oversample", uno_defaults.oversample, ParameterDescriptor(
-            description="analogRead samples averaged per frame (firmware OVERSAMPLE)",
-            integer_range=[IntegerRange(from_value=SAMPLE_COUNT_MIN, to_value=SAMPLE_COUNT_MAX)]))
-        p("uno_pump_supply_v", uno_defaults.pump_supply_v, _float_range(
-            "[V] battery behind the pump PWM driver", 9.0, 30.0))
-        p("uno_watchdog_s", uno_defaults.watchdog_s, _float_range(
-            "[s] firmware failsafe after silent commands", WATCHDOG_MS_MIN / MS_PER_S,
-            WATCHDOG_MS_MAX / MS_PER_S))
+    NODE_NAME = "plant"
+    PARAMETERS = plant_params.PARAMETERS   # a subclass (the HIL plant) extends the table
+    CHECKS = plant_params.CHECKS
 
-        v = {name: self.get_parameter(name).value for name in (
-            "telemetry_rate_hz", "physics_dt_s", "initial_depth_m", "initial_water_mass_kg",
-            "seed", "publish_clock", "lockstep", "lockstep_timeout_s", "startup_timeout_s",
-            "real_time_factor", "diagnostics_period_s")}
-        self.cfg = v
+    def __init__(self):
+        super().__init__(self.NODE_NAME)
+        self.cfg = v = declare_parameters(self, self.PARAMETERS, self.CHECKS)
         self.frame_dt_s = 1.0 / v["telemetry_rate_hz"]
         self.substeps = max(1, round(self.frame_dt_s / v["physics_dt_s"]))
-        try:
-            profile = load_profile(self.get_parameter("profile").value)
-            self.plant = Plant(profile, initial_depth_m=v["initial_depth_m"],
-                               initial_water_mass_kg=(None if v["initial_water_mass_kg"] < 0
-                                                      else v["initial_water_mass_kg"]),
-                               seed=None if v["seed"] < 0 else v["seed"])
-            self.uno = self.make_uno(profile)
-        except (ProfileError, ValueError) as exc:
-            raise SystemExit(f"plant: invalid parameter: {exc}") from None
+        profile = load_profile(v["profile"])
+        self.plant = Plant(profile, initial_depth_m=v["initial_depth_m"],
+                           initial_water_mass_kg=(None if v["initial_water_mass_kg"] < 0
+                                                  else v["initial_water_mass_kg"]),
+                           seed=None if v["seed"] < 0 else v["seed"])
+        self.uno = self.make_uno(profile)
 
         # only what this plant really publishes, so other nodes see the true graph
         if v["publish_clock"]:
@@ -138,22 +92,21 @@ class PlantNode(Node):
         """What stands between the plant and the driver. Here the simulated Uno of the sim
         backend; vbs_drivers' hil_plant node puts the real firmware (simavr) there."""
         return SimulatedUno(UnoConfig(
-            oversample=self.get_parameter("uno_oversample").value,
-            pump_supply_v=self.get_parameter("uno_pump_supply_v").value,
-            watchdog_s=self.get_parameter("uno_watchdog_s").value,
+            oversample=self.cfg["uno_oversample"], pump_supply_v=self.cfg["uno_pump_supply_v"],
+            watchdog_s=self.cfg["uno_watchdog_s"],
             pump_min_v=profile.pump.min_voltage_v, pump_max_v=profile.pump.max_voltage_v))
 
     # --- commands from the driver ---------------------------------------------------
     def on_pump(self, msg: PumpCommand):
         self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s)
         with self.answered:
-            self.pump_stamp_s = max(self.pump_stamp_s, _stamp_s(msg.header.stamp))
+            self.pump_stamp_s = max(self.pump_stamp_s, stamp_to_s(msg.header.stamp))
             self.answered.notify_all()
 
     def on_valves(self, msg: ValveCommand):
         self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s)
         with self.answered:
-            self.valve_stamp_s = max(self.valve_stamp_s, _stamp_s(msg.header.stamp))
+            self.valve_stamp_s = max(self.valve_stamp_s, stamp_to_s(msg.header.stamp))
             self.answered.notify_all()
 
     # --- time ---------------------------------------------------------------------------
@@ -177,7 +130,7 @@ class PlantNode(Node):
     def wait_for_driver(self):
         deadline = time.monotonic() + self.cfg["startup_timeout_s"]
         while self.running and rclpy.ok() and time.monotonic() < deadline:
-            self.clock_pub.publish(Clock(clock=_stamp(self.t_s)))
+            self.clock_pub.publish(Clock(clock=s_to_stamp(self.t_s)))
             if (self.count_subscribers(topics.UNO_TELEMETRY) > 0
                     and self.count_publishers(topics.PUMP_COMMAND) > 0
                     and self.count_publishers(topics.VALVE_COMMAND) > 0):
@@ -213,7 +166,7 @@ class PlantNode(Node):
     # --- outputs ----------------------------------------------------------------------
     def stamp_now(self) -> Time:
         if self.cfg["publish_clock"]:
-            return _stamp(self.t_s)
+            return s_to_stamp(self.t_s)
         return self.get_clock().now().to_msg()
 
     def publish_frame(self):
@@ -240,23 +193,22 @@ class PlantNode(Node):
             air_pressure_pa=s.tank_air_pressure_pa, relief_valve_open=s.relief_valve_open,
             at_empty_limit=s.water_mass_kg <= 1e-6,
             at_full_limit=s.water_volume_m3 >= self.plant.tank.max_water_volume_m3 - 1e-9))
-        t_s = _stamp_s(stamp)
+        t_s = stamp_to_s(stamp)
         if t_s - self.last_diag_s >= self.cfg["diagnostics_period_s"]:
             self.last_diag_s = t_s
             self.publish_diagnostics(header)
 
     def publish_diagnostics(self, header: Header):
         wall = time.monotonic() - self.wall_start
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="vbs: plant",
-                                  hardware_id="vbs_sim", message="simulating")
+        level, message = DiagnosticStatus.OK, "simulating"
         if self.uno.failsafe_active:
-            status.level, status.message = DiagnosticStatus.WARN, "Uno watchdog failsafe"
-        status.values = [KeyValue(key=k, value=str(val)) for k, val in (
+            level, message = DiagnosticStatus.WARN, "Uno watchdog failsafe"
+        status = diagnostic_status("vbs: plant", level, message, (
             ("sim_time_s", f"{self.t_s:.2f}"),
             ("real_time_factor", f"{self.t_s / wall:.2f}" if wall > 0 else "nan"),
             ("lockstep_timeouts", self.lockstep_timeouts),
             ("rejected_commands", self.uno.rejected_commands),
-            ("depth_m", f"{self.plant.state.depth_m:.3f}"))]
+            ("depth_m", f"{self.plant.state.depth_m:.3f}")), hardware_id="vbs_sim")
         self.diag_pub.publish(DiagnosticArray(header=header, status=[status]))
 
     def stop(self):
@@ -264,26 +216,16 @@ class PlantNode(Node):
         with self.answered:
             self.answered.notify_all()
 
+    def destroy_node(self):
+        if hasattr(self, "answered"):   # constructed far enough to have started anything
+            self.stop()
+        super().destroy_node()
 
-def main(args=None, node_class=PlantNode):
-    """Run the plant (or a subclass of it, e.g. vbs_drivers' HIL plant) until Ctrl-C."""
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
-    try:
-        node = node_class()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SystemExit as exc:
-        print(exc, file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
+
+def main() -> int:
+    """Run the plant until Ctrl-C (vbs_drivers' HIL plant runs its subclass the same way)."""
+    return run_node(PlantNode)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,0 +1,26 @@
+"""The HIL plant node's parameters: the plant's table (vbs_sim.nodes.plant_params) and the
+emulator's own. No ROS (the launcher checks a graph's values against it)."""
+from __future__ import annotations
+
+from vbs_sim.nodes import plant_params
+from vbs_sim.parameters import ParamSpec
+
+PARAMETERS: tuple[ParamSpec, ...] = plant_params.PARAMETERS + (
+    ParamSpec("pty_link", "",
+              doc="path of a symlink to create to the emulator's pty (the driver's port); "
+                  "'' = none"),
+    ParamSpec("emulator_build", True,
+              doc="run make for the firmware and the harness first (incremental)"),
+    ParamSpec("emulator_report_ms", 100, "ms, simulated", 0, 10000,
+              doc="periodic pin-state lines of the harness (also sent on change)"),
+    ParamSpec("emulator_log", "", doc="file for the harness's stderr; '' = discard"),
+    ParamSpec("boot_delay_s", 0.5, "s, wall", -1.0, 60.0,
+              doc="boot the firmware this long after the driver's command publishers appear; "
+                  "< 0: boot at start"),
+    ParamSpec("boot_timeout_s", 30.0, "s, wall", 0.0, 600.0,
+              doc="boot anyway if no driver appeared by then"),
+    ParamSpec("realtime_warn_ratio", 0.9, "-", 0.0, 1.0,
+              doc="emulator simulated/wall time ratio over its window below which "
+                  "diagnostics warn"),
+)
+CHECKS = plant_params.CHECKS
