@@ -1,4 +1,5 @@
-"""The launcher starts, watches and always stops its node processes (issue 4)."""
+"""The launcher starts, watches and always stops its node processes (issue 4), and starts
+nothing when its input is bad (issue 10): parameters, keys and the mission are checked first."""
 import os
 import signal
 import sys
@@ -6,7 +7,7 @@ import time
 from pathlib import Path
 
 import pytest
-from vbs_bringup.launcher import build_parameters, parse_args
+from vbs_bringup.launcher import build_parameters, checked_parameters, node_specs, parse_args
 
 pytestmark = pytest.mark.ros
 
@@ -65,3 +66,50 @@ def test_overrides_and_modes_reach_the_params_file(tmp_path):
     driver = params["/**/driver"]["ros__parameters"]
     assert driver["backend"] == "serial" and driver["port"] == str(tmp_path / "uno.pty")
     assert driver["calibration_file"] == str(tmp_path / "calibration.yaml")
+
+
+BAD_MISSION = """name: too_deep
+tolerance_m: 0.5
+legs:
+  - {depth_m: 30.0, hold_s: 10.0}
+  - {depth_m: 75.0, hold_s: 10.0}
+"""
+
+
+@pytest.mark.parametrize("case", ["out_of_range", "unknown_key", "bad_mission"])
+def test_bad_input_is_one_line_exit_2_and_no_run_folder(start_process, tmp_path, case):
+    mission = tmp_path / "too_deep.yaml"
+    mission.write_text(BAD_MISSION)
+    extra, words = {
+        "out_of_range": (["-p", "plant.initial_depth_m:=900"], ["plant", "initial_depth_m",
+                                                                "900", "[m]", "200.0"]),
+        "unknown_key": (["-p", "driver.valve_settle_s:=0.1"], ["driver", "valve_settle_s",
+                                                               "known:", "limits.valve_settle_s"]),
+        "bad_mission": (["--mission", str(mission)], [str(mission), "leg 2", "depth_m", "75.0",
+                                                      "[m]", "[0.0, 60.0]"]),
+    }[case]
+    runs = tmp_path / "runs"
+    p = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--runs-dir", str(runs),
+                       "--no-summary", *extra], name=f"bad-{case}")
+    assert p.proc.wait(timeout=60) == 2, p.output()
+    out = p.output()
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in out, out
+    assert "configuration error" in lines[0] and all(w in lines[0] for w in words), out
+    assert not runs.exists(), "no run folder for a refused run"
+
+
+def test_checked_parameters_convert_integers_and_flatten_params_files(tmp_path):
+    extra = tmp_path / "extra.yaml"
+    extra.write_text("/**/driver:\n  ros__parameters:\n    limits:\n      valve_settle_s: 0\n")
+    args = parse_args(["--params-file", str(extra), "-p", "plant.initial_water_mass_kg:=-1",
+                       "-p", "depth_controller.hold.band_m:=1", "-p", "seed:=3"])
+    params = checked_parameters(args, node_specs(args, ["plant", "driver", "depth_controller"]),
+                                tmp_path)
+    plant = params["/**/plant"]["ros__parameters"]
+    assert plant["initial_water_mass_kg"] == -1.0 and type(plant["initial_water_mass_kg"]) is float
+    driver = params["/**/driver"]["ros__parameters"]
+    assert driver["limits.valve_settle_s"] == 0.0 and type(driver["limits.valve_settle_s"]) is float
+    assert params["/**/depth_controller"]["ros__parameters"]["hold.band_m"] == 1.0
+    assert params["/**"]["ros__parameters"]["seed"] == 3
+    assert not (tmp_path / "params.yaml").exists(), "checking creates nothing"

@@ -23,9 +23,9 @@ class MissionError(ParameterError):
 
 
 def leg_specs(rated_depth_m: float = RATED_DEPTH_M) -> tuple[ParamSpec, ...]:
-    return (ParamSpec("depth_m", REQUIRED, "m", 0.0, rated_depth_m,
+    return (ParamSpec("depth_m", REQUIRED, "m", 0.0, rated_depth_m, kind="double",
                       doc="goal depth, + down; 0 = surface"),
-            ParamSpec("hold_s", REQUIRED, "s", 0.0, 86400.0,
+            ParamSpec("hold_s", REQUIRED, "s", 0.0, 86400.0, kind="double",
                       doc="hold time within tolerance once arrived"))
 
 

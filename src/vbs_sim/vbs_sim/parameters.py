@@ -95,7 +95,11 @@ class ParamSpec:
 
     def __post_init__(self) -> None:
         if self.kind is None:
-            object.__setattr__(self, "kind", _kind_of_value(self.default))
+            kind = _kind_of_value(self.default)
+            if kind is None and self.default is REQUIRED:   # no default to tell: the limits
+                kind = "string" if self.choices else (
+                    "double" if self.lo is not None or self.hi is not None else None)
+            object.__setattr__(self, "kind", kind)
         if self.kind is not None and self.kind not in KINDS:
             raise TypeError(f"parameter {self.name}: kind {self.kind!r} is not one of {KINDS}")
         object.__setattr__(self, "choices", tuple(self.choices))
@@ -304,7 +308,7 @@ def _format_default(spec: ParamSpec) -> str:
         return "true" if value else "false"
     if isinstance(value, list | tuple):
         return "`[" + ", ".join(str(v) if not isinstance(v, str) else v for v in value) + "]`"
-    return f"{value:g}" if isinstance(value, float) else str(value)
+    return repr(value) if isinstance(value, float) else str(value)
 
 
 def markdown_table(specs: Iterable[ParamSpec]) -> str:

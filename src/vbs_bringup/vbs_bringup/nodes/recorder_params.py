@@ -24,7 +24,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("exclude_regex", "", doc="skip topics that fully match this"),
     ParamSpec("include_hidden", False, doc="record hidden topics (a name token starting with _)"),
     ParamSpec("include_action_topics", True,
-              doc="record <action>/_action/feedback and status even when hidden topics are not"),
+              doc="record the actions' feedback and status topics even when hidden topics "
+                  "are not"),
     WRITER["chunk_size_bytes"],
     WRITER["flush_period_s"],
     dataclasses.replace(WRITER["max_file_size_bytes"], name="max_bag_size_bytes"),

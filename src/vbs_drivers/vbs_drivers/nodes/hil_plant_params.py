@@ -5,7 +5,7 @@ from __future__ import annotations
 from vbs_sim.nodes import plant_params
 from vbs_sim.parameters import ParamSpec
 
-PARAMETERS: tuple[ParamSpec, ...] = plant_params.PARAMETERS + (
+OWN: tuple[ParamSpec, ...] = (
     ParamSpec("pty_link", "",
               doc="path of a symlink to create to the emulator's pty (the driver's port); "
                   "'' = none"),
@@ -23,4 +23,5 @@ PARAMETERS: tuple[ParamSpec, ...] = plant_params.PARAMETERS + (
               doc="emulator simulated/wall time ratio over its window below which "
                   "diagnostics warn"),
 )
+PARAMETERS: tuple[ParamSpec, ...] = plant_params.PARAMETERS + OWN
 CHECKS = plant_params.CHECKS
