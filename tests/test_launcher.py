@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 from vbs_bringup.launcher import build_parameters, checked_parameters, node_specs, parse_args
+from vbs_bringup.mission import MissionError, load_mission
 
 pytestmark = pytest.mark.ros
 
@@ -113,3 +114,20 @@ def test_checked_parameters_convert_integers_and_flatten_params_files(tmp_path):
     assert params["/**/depth_controller"]["ros__parameters"]["hold.band_m"] == 1.0
     assert params["/**"]["ros__parameters"]["seed"] == 3
     assert not (tmp_path / "params.yaml").exists(), "checking creates nothing"
+
+
+@pytest.mark.parametrize("legs, words", [
+    ("  - {depth_m: 3.0}", ["leg 1", "hold_s is missing", "[s]"]),
+    ("  - {depth_m: 3.0, hold: 2.0}", ["leg 1", "unknown parameter(s) hold", "hold_s"]),
+    ("  - {depth_m: 3.0, hold_s: 2.0}\n  - {depth_m: -1, hold_s: 0}",
+     ["leg 2", "depth_m = -1 [m] is out of range", "[0.0, 60.0]"]),
+    ("  - {depth_m: deep, hold_s: 2.0}", ["leg 1", "depth_m = 'deep': expected a number [m]"]),
+])
+def test_a_bad_mission_file_is_refused_naming_file_leg_key_and_range(tmp_path, legs, words):
+    path = tmp_path / "m.yaml"
+    path.write_text(f"name: m\nlegs:\n{legs}\n")
+    with pytest.raises(MissionError) as err:
+        load_mission(path)
+    message = str(err.value)
+    assert "\n" not in message and message.startswith(f"{path}: ")
+    assert all(w in message for w in words), message

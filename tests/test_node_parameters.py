@@ -101,8 +101,8 @@ def test_declare_parameters_converts_integers_and_refuses_in_one_line():
 @pytest.mark.parametrize("node", sorted(NODES))
 def test_every_default_passes_its_own_check(node):
     table = TABLES[node]
-    values = validate(table.PARAMETERS, {}, () if node in ("recorder", "replay")
-                      else table.CHECKS)   # their required path has no default
+    required = {s.name: "/tmp/x" for s in table.PARAMETERS if s.required}   # output, bag
+    values = validate(table.PARAMETERS, required, table.CHECKS)
     assert set(values) == {s.name for s in table.PARAMETERS}
     names = [s.name for s in table.PARAMETERS]
     assert len(names) == len(set(names)), "a parameter is declared twice"

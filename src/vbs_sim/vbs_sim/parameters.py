@@ -207,8 +207,10 @@ def validate(specs: Iterable[ParamSpec], values: Mapping[str, Any],
         if spec.name in values:
             out[spec.name] = spec.check(values[spec.name])
         elif spec.required:
-            raise ParameterError(f"{spec.name} is missing [{spec.unit}], "
-                                 f"allowed {spec.allowed()}")
+            constrained = spec.choices or spec.lo is not None or spec.hi is not None
+            raise ParameterError(f"{spec.name} is missing: a required parameter "
+                                 f"[{spec.unit}]" + (f", allowed {spec.allowed()}"
+                                                     if constrained else ""))
         else:
             out[spec.name] = spec.default
     for check in checks:

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
-from vbs_sim.parameters import ParameterError, ParamSpec, specs_of
+from vbs_sim.parameters import REQUIRED, ParamSpec, specs_of
 
 from vbs_bringup.bag.writer import WriterOptions
 from vbs_sim import topics
@@ -13,7 +12,8 @@ from vbs_sim import topics
 WRITER = {s.name: s for s in specs_of(WriterOptions)}
 
 PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec("output", "", doc="bag folder to create (must not exist or be empty); required"),
+    ParamSpec("output", REQUIRED, kind="string",
+              doc="bag folder to create (must not exist or be empty)"),
     ParamSpec("namespace", "", doc="record only topics under this namespace (and "
                                    "global_topics); empty = the whole graph"),
     ParamSpec("global_topics", [topics.CLOCK, topics.DIAGNOSTICS],
@@ -39,11 +39,4 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               doc="subscription history depth: bursts wait in the queue instead of being "
                   "dropped"),
 )
-
-
-def _output_given(values: dict[str, Any]) -> None:
-    if not values["output"]:
-        raise ParameterError("output = '': the bag folder to write is required")
-
-
-CHECKS = (_output_given,)
+CHECKS = ()

@@ -2,16 +2,14 @@
 ``bag.playback.PlaybackOptions``' fields, their ranges stated there)."""
 from __future__ import annotations
 
-from typing import Any
-
-from vbs_sim.parameters import ParameterError, ParamSpec, specs_of
+from vbs_sim.parameters import REQUIRED, ParamSpec, specs_of
 
 from vbs_bringup.bag.playback import PlaybackOptions
 
 PLAYBACK = {s.name: s for s in specs_of(PlaybackOptions)}
 
 PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec("bag", "", doc="bag folder, .mcap file or run folder to replay; required"),
+    ParamSpec("bag", REQUIRED, kind="string", doc="bag folder, .mcap file or run folder to replay"),
     PLAYBACK["rate"],
     PLAYBACK["start_offset_s"],
     PLAYBACK["loop"],
@@ -29,11 +27,4 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("linger_s", 0.5, "s", 0.0,
               doc="keep the publishers after the last message so reliable deliveries complete"),
 )
-
-
-def _bag_given(values: dict[str, Any]) -> None:
-    if not values["bag"]:
-        raise ParameterError("bag = '': the bag to replay is required")
-
-
-CHECKS = (_bag_given,)
+CHECKS = ()

@@ -59,17 +59,19 @@ def declare_parameters(node: Node, specs: Iterable[ParamSpec],
     specs = tuple(specs)
     raw = {}
     for spec in specs:
+        default = None if spec.required else spec.default   # NOT_SET unless given
         try:
-            raw[spec.name] = node.declare_parameter(spec.name, spec.default,
-                                                    descriptor(spec)).value
+            value = node.declare_parameter(spec.name, default, descriptor(spec)).value
         except ParameterException:
             # rclpy's own range check refused the override: take the raw value without the
             # range (still read-only) so that spec.check says why, in one line
-            raw[spec.name] = node.declare_parameter(spec.name, spec.default, ParameterDescriptor(
+            value = node.declare_parameter(spec.name, default, ParameterDescriptor(
                 description=spec.describe(), read_only=True, dynamic_typing=True)).value
-            spec.check(raw[spec.name])
-            raise ParameterError(f"{spec.name} = {raw[spec.name]!r} [{spec.unit}]: refused, "
+            spec.check(value)
+            raise ParameterError(f"{spec.name} = {value!r} [{spec.unit}]: refused, "
                                  f"allowed {spec.allowed()}") from None
+        if value is not None:           # a required parameter not given stays missing
+            raw[spec.name] = value
     return validate(specs, raw, checks)
 
 
