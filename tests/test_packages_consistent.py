@@ -56,8 +56,9 @@ def test_entry_points_resolve_and_are_installed(name):
 @pytest.mark.parametrize("name", PYTHON_PACKAGES)
 def test_declared_dependencies_cover_imported_ros_packages(name):
     declared = {e.text for e in _package_xml(name) if e.tag.endswith("depend")}
-    ros_packages = {"rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_msgs",
-                    "std_srvs", "rosgraph_msgs", "action_msgs", "builtin_interfaces",
+    ros_packages = {"rclpy", "rcl_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs",
+                    "diagnostic_msgs", "std_srvs", "rosgraph_msgs", "action_msgs",
+                    "builtin_interfaces",
                     "vbs_interfaces", "vbs_uno", "vbs_sim", "vbs_drivers", "vbs_control"}
     imported = set()
     for source in (ROOT / "src" / name / name).rglob("*.py"):
