@@ -57,14 +57,15 @@ def _write_run_bag(path, run):
                     header, run.water_mass_kg[i], run.water_mass_kg[i] / 1025.0, 0.5, 2e-3,
                     run.tank_pressure_pa[i], 0.0, False, False, False),
                 "valves/command": T["vbs_interfaces/msg/ValveCommand"](
-                    header, bool(run.fill_valve[i] > 0.5), bool(run.drain_valve[i] > 0.5)),
+                    header, bool(run.fill_valve[i] > 0.5), bool(run.drain_valve[i] > 0.5), 0),
                 "pump/command": T["vbs_interfaces/msg/PumpCommand"](
                     header, 1 if run.pump_power_w[i] > 0 else 0,
-                    12.0 if run.pump_power_w[i] > 0 else 0.0),
+                    12.0 if run.pump_power_w[i] > 0 else 0.0, 0),
                 "controller/status": T["vbs_interfaces/msg/ControllerStatus"](
                     header, "cascaded_pid", 1, run.setpoint_m[i], run.reference_m[i], 0.0,
                     run.est_depth_m[i], run.est_velocity_mps[i], 0.0,
-                    run.est_depth_m[i] - run.setpoint_m[i], run.rate_cmd_kg_s[i], False),
+                    run.est_depth_m[i] - run.setpoint_m[i], run.rate_cmd_kg_s[i], False,
+                    "", 0, 0.0, 0.0),   # interfaces v2: phase, energy mode, no-return depth
             }
             for rel, msg in msgs.items():
                 w.write(f"{NS}/{rel}", bytes(store.serialize_cdr(msg, TYPES[rel])), t_ns)
