@@ -65,7 +65,7 @@ def _write_run_bag(path, run):
                     header, "cascaded_pid", 1, run.setpoint_m[i], run.reference_m[i], 0.0,
                     run.est_depth_m[i], run.est_velocity_mps[i], 0.0,
                     run.est_depth_m[i] - run.setpoint_m[i], run.rate_cmd_kg_s[i], False,
-                    "transit", 0, float("inf"), float("inf")),
+                    "", 0, 0.0, 0.0),   # interfaces v2: phase, energy mode, no-return depth
             }
             for rel, msg in msgs.items():
                 w.write(f"{NS}/{rel}", bytes(store.serialize_cdr(msg, TYPES[rel])), t_ns)
