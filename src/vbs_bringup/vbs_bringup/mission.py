@@ -2,8 +2,11 @@
 
 Every key is a ``vbs_sim.parameters.ParamSpec`` (unit, range, default): a bad file is refused
 in one line naming the file, the leg, the key and what is allowed (``MissionError``), and
-unknown keys are refused with the known ones. The launcher loads the mission before it
-starts anything; the mission node loads it again when it starts.
+unknown keys are refused with the known ones. A ``faults:`` list is a hardware fault
+schedule for the plant (vbs_sim.faults: kind, value, duration_s, at_s or at_depth_m with
+direction and delay_s), checked with the rest. The launcher loads the mission before it
+starts anything (and gives a plant it starts the file as its ``faults_file``); the mission
+node loads it again when it starts.
 """
 from __future__ import annotations
 
@@ -12,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from vbs_sim.faults import ScheduledFault, schedule_from_list
 from vbs_sim.parameters import REQUIRED, ParameterError, ParamSpec, validate
 
 MISSIONS_DIR = Path(__file__).parent / "missions"
@@ -36,6 +40,7 @@ MISSION_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("leg_timeout_s", 900.0, "s", 1.0, 1e6, doc="time allowed per leg"),
 )
 LEGS_KEY = "legs"
+FAULTS_KEY = "faults"
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,8 @@ class Mission:
     legs: tuple[Leg, ...]
     tolerance_m: float
     leg_timeout_s: float
+    path: Path | None = None
+    faults: tuple[ScheduledFault, ...] = ()   # the plant's hardware fault schedule
 
     @property
     def planned_hold_s(self) -> float:
@@ -81,7 +88,7 @@ def load_mission(path_or_name: str | Path, rated_depth_m: float = RATED_DEPTH_M)
     if not isinstance(raw_legs, list) or not raw_legs:
         raise MissionError(f"{path}: 'legs' must be a non-empty list of {{depth_m, hold_s}}")
     top = {k: _text(v) if k in ("name", "description") else v
-           for k, v in data.items() if k != LEGS_KEY}
+           for k, v in data.items() if k not in (LEGS_KEY, FAULTS_KEY)}
     values = _checked(path, "mission", MISSION_SPECS, top)
     specs = leg_specs(rated_depth_m)
     legs = []
@@ -89,9 +96,13 @@ def load_mission(path_or_name: str | Path, rated_depth_m: float = RATED_DEPTH_M)
         if not isinstance(leg, dict):
             raise MissionError(f"{path}: leg {i + 1}: expected a mapping {{depth_m, hold_s}}")
         legs.append(Leg(**_checked(path, f"leg {i + 1}", specs, leg)))
+    try:
+        faults = schedule_from_list(data.get(FAULTS_KEY))
+    except ParameterError as exc:
+        raise MissionError(f"{path}: {exc}") from None
     return Mission(name=values["name"] or path.stem, description=values["description"],
                    legs=tuple(legs), tolerance_m=values["tolerance_m"],
-                   leg_timeout_s=values["leg_timeout_s"])
+                   leg_timeout_s=values["leg_timeout_s"], path=path.resolve(), faults=faults)
 
 
 def _text(value: Any) -> Any:

@@ -15,6 +15,9 @@ costs. Keep the two in step.
 
 Disturbances (vbs_sim.disturbance): ``Plant(..., disturbance=d)`` takes the sea density and an
 external vertical force from ``d`` in every evaluation of the derivatives.
+Hardware faults (vbs_sim.faults): ``Plant(..., faults=PlantFaults(schedule))`` is the one hook
+for what breaks in the vehicle (pump, valves, transducer, a leak into the tank); the plant asks
+it at the start of every step and applies it where the hardware fails.
 
 Sign conventions (docs/contracts.md): z, w positive down; dB = m_total - rho V_sub > 0 sinks;
 water flow positive INTO the tank; pressures absolute [Pa].
@@ -26,12 +29,13 @@ import random
 from dataclasses import dataclass
 
 from vbs_sim.disturbance import Disturbance
+from vbs_sim.faults import PlantFaults
 from vbs_sim.heave import cap_fraction, waterplane_fraction
 from vbs_sim.profile import VehicleProfile, load_profile
 from vbs_sim.profile_schema import ProfileError
 from vbs_sim.pump import pump_model
 from vbs_sim.seawater import SeaWater
-from vbs_sim.sensors import FlowSensor, PressureTransducer
+from vbs_sim.sensors import FlowSensor, PressureTransducer, voltage_to_adc_counts
 from vbs_sim.tank import BallastTank
 from vbs_sim.valves import HydraulicCircuit
 
@@ -81,12 +85,14 @@ class PlantState:
 
 class Plant:
     """``Plant(profile, initial_depth_m=0.0, initial_water_mass_kg=None, seed=None,
-    disturbance=None, initial_heave_velocity_mps=0.0)``.
+    disturbance=None, initial_heave_velocity_mps=0.0, faults=None)``.
 
     ``initial_water_mass_kg`` None takes the profile's ``tank.initial_water_mass_kg``, or
     the neutral water mass when that is null too. ``seed`` seeds the sensor noise.
     ``disturbance`` (a vbs_sim.disturbance.Disturbance) changes the sea density and adds an
     external vertical force; None: the calm sea of the profile.
+    ``faults`` (a vbs_sim.faults.PlantFaults): hardware faults, scheduled or injected at run
+    time; None: the hardware works.
     ``step(dt)`` integrates in equal RK4 substeps no longer than ``max_substep_s`` (numerical:
     the floating hull's heave period is ~1.2 s, so coarse steps would be unstable there).
     """
@@ -94,7 +100,7 @@ class Plant:
     def __init__(self, profile: VehicleProfile | str | None = None, initial_depth_m: float = 0.0,
                  initial_water_mass_kg: float | None = None, seed: int | None = None,
                  max_substep_s: float = 0.05, disturbance: Disturbance | None = None,
-                 initial_heave_velocity_mps: float = 0.0):
+                 initial_heave_velocity_mps: float = 0.0, faults: PlantFaults | None = None):
         if profile is None or isinstance(profile, str):
             profile = load_profile(profile or "standalone_vbs")
         self.profile = profile
@@ -102,6 +108,9 @@ class Plant:
         self.tank = BallastTank.from_params(profile.tank)
         self.pump = pump_model(profile)
         self.disturbance = disturbance
+        self.faults = faults
+        self._pump_failed = False        # the faults' state over the present step
+        self._leak_kgps = 0.0
         self.circuit = HydraulicCircuit(profile.valves, self.pump)
         self.transducer = PressureTransducer.from_profile(profile)
         self.flow_sensor = FlowSensor.from_profile(profile)
@@ -179,7 +188,8 @@ class Plant:
         rho = self._density(z)
         p_sea = self._sea_pressure(z)
         p_tank = self.tank.air_pressure_pa(v_w, self._air)
-        q, pump_q, pump_dp = self.circuit.flows(cmd.pump_voltage_v, cmd.pump_direction,
+        direction = 0 if self._pump_failed else cmd.pump_direction   # fault: no water moved
+        q, pump_q, pump_dp = self.circuit.flows(cmd.pump_voltage_v, direction,
                                                 cmd.fill_valve_open, cmd.drain_valve_open,
                                                 p_sea, p_tank, rho)
         if (q < 0.0 and v_w <= 0.0) or (q > 0.0 and v_w >= self._v_w_max):
@@ -189,6 +199,9 @@ class Plant:
             dm = rho * q                                   # sea water enters at rho(z)
         else:
             dm = (m_w / v_w if v_w > 0.0 else rho) * q     # tank water leaves
+        if self._leak_kgps and v_w < self._v_w_max:        # fault: a leak into the tank
+            q += self._leak_kgps / rho
+            dm += self._leak_kgps
         d_b = self._net_buoyancy(z, m_w, rho)
         inertia = self._m_dry + m_w + self._m_a
         force = d_b * self._g - self._drag * rho * abs(w) * w   # eq. 15
@@ -198,7 +211,9 @@ class Plant:
         a = force / inertia                  # eq. 16-17 (heave.heave_acceleration_mps2 inline)
         if self.disturbance is not None:                   # external force, + down
             a += self.disturbance.force_n(self._t, z, w) / inertia
-        if cmd.pump_direction != 0:
+        if cmd.pump_direction != 0 and self._pump_failed:
+            power = self.pump.electrical_power_w(cmd.pump_voltage_v, 0.0, 0.0)   # no-load
+        elif cmd.pump_direction != 0:
             power = self.pump.electrical_power_w(cmd.pump_voltage_v, pump_q, pump_dp)
         else:
             power = 0.0
@@ -208,6 +223,11 @@ class Plant:
         """Advance by dt_s [s] with ``cmd`` held; returns (and stores) the new PlantState."""
         if not dt_s > 0.0:
             raise ValueError(f"dt_s = {dt_s!r} [s]: must be > 0")
+        if self.faults is not None:
+            f = self.faults
+            f.observe(self._t, self._z)
+            cmd = f.command(cmd)
+            self._pump_failed, self._leak_kgps = f.pump_failed, f.leak_kgps
         n = 1 if dt_s <= self.max_substep_s else math.ceil(dt_s / self.max_substep_s)
         if n == 1:
             self.state = self._substep(dt_s, cmd)
@@ -257,8 +277,11 @@ class Plant:
                 w_new = 0.0
             on_floor = True
 
-        # flow sensor (sees the volume that passed the common line) and energies
-        self.flow_sensor.update(v_new - v, h)
+        # flow sensor (sees the volume that passed the common line, not a leak) and energies
+        if self._leak_kgps and v < self._v_w_max:
+            self.flow_sensor.update(v_new - v - self._leak_kgps / self._density(z) * h, h)
+        else:
+            self.flow_sensor.update(v_new - v, h)
         self._pump_energy += pump_power * h
         self._valve_energy += self.circuit.valve_power_w(cmd.fill_valve_open,
                                                          cmd.drain_valve_open) * h
@@ -294,11 +317,30 @@ class Plant:
 
     # ------------------------------------------------------------------ sensors
     def sensor_voltage_v(self) -> float:
-        """Pressure transducer output [V] at the present depth, noise included."""
-        return self.transducer.voltage_v(self._sea_pressure(self._z), self.rng)
+        """Pressure transducer output [V] at the present depth, noise (and faults) included."""
+        p = self._sea_pressure(self._z)
+        if self.faults is not None and self.faults.sensor_faulty:
+            return self.faults.transducer_voltage_v(self.transducer, p, self._density(self._z),
+                                                    self._g, self.rng)
+        return self.transducer.voltage_v(p, self.rng)
+
+    def sensor_ideal_voltage_v(self) -> float:
+        """Noise-free transducer output [V] (faults included: a frozen, biased sensor) for
+        a stage that adds its own per-conversion noise (the HIL bridge)."""
+        p = self._sea_pressure(self._z)
+        if self.faults is not None and self.faults.sensor_faulty:
+            return self.faults.transducer_voltage_v(self.transducer, p, self._density(self._z),
+                                                    self._g, None, noise=False)
+        return self.transducer.ideal_voltage_v(p)
 
     def sensor_adc_counts(self) -> float:
         """analogRead of the transducer (eq. 8), oversampled as the profile says."""
+        if self.faults is not None and self.faults.sensor_faulty:
+            t = self.transducer
+            total = 0
+            for _ in range(t.oversample):
+                total += voltage_to_adc_counts(self.sensor_voltage_v(), t.adc_vref_v, t.adc_bits)
+            return total / t.oversample if t.oversample > 1 else total
         return self.transducer.adc_counts(self._sea_pressure(self._z), self.rng)
 
     @property

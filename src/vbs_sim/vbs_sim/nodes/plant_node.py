@@ -5,6 +5,9 @@ takes pump and valve commands, and publishes what the Uno would report (raw ADC 
 flow pulses, actuator states) plus the ground truth for analysis. With ``publish_clock`` it
 drives simulated time on /clock; with ``lockstep`` it waits after each telemetry frame for
 the driver's answer to it (docs/contracts.md), so the graph runs as fast as it keeps up.
+Hardware faults (vbs_sim.faults) come from the ``faults_file`` schedule and the
+``inject_fault`` service (nodes/fault_injection.py); a link loss cuts the Uno's serial link
+here: no command reaches it, no telemetry leaves it (and lockstep stops waiting).
 """
 from __future__ import annotations
 
@@ -23,6 +26,7 @@ from std_msgs.msg import Header
 
 from vbs_interfaces.msg import PumpCommand, TankState, UnoTelemetry, ValveCommand, VehicleState
 from vbs_sim import topics
+from vbs_sim.faults import PlantFaults, load_schedule
 from vbs_sim.nodes import plant_params
 from vbs_sim.nodes.common import (
     declare_parameters,
@@ -31,6 +35,7 @@ from vbs_sim.nodes.common import (
     s_to_stamp,
     stamp_to_s,
 )
+from vbs_sim.nodes.fault_injection import FaultInjection
 from vbs_sim.plant import Plant
 from vbs_sim.profile import load_profile
 from vbs_sim.simulated_uno import SimulatedUno, UnoConfig
@@ -50,10 +55,11 @@ class PlantNode(Node):
         self.frame_dt_s = 1.0 / v["telemetry_rate_hz"]
         self.substeps = max(1, round(self.frame_dt_s / v["physics_dt_s"]))
         profile = load_profile(v["profile"])
+        self.faults = PlantFaults(load_schedule(v["faults_file"]) if v["faults_file"] else ())
         self.plant = Plant(profile, initial_depth_m=v["initial_depth_m"],
                            initial_water_mass_kg=(None if v["initial_water_mass_kg"] < 0
                                                   else v["initial_water_mass_kg"]),
-                           seed=None if v["seed"] < 0 else v["seed"])
+                           seed=None if v["seed"] < 0 else v["seed"], faults=self.faults)
         self.uno = self.make_uno(profile)
 
         # only what this plant really publishes, so other nodes see the true graph
@@ -67,6 +73,7 @@ class PlantNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.create_subscription(PumpCommand, topics.PUMP_COMMAND, self.on_pump, 10)
         self.create_subscription(ValveCommand, topics.VALVE_COMMAND, self.on_valves, 10)
+        self.fault_injection = FaultInjection(self, self.faults)
 
         self.answered = threading.Condition()
         self.pump_stamp_s = -math.inf
@@ -98,13 +105,15 @@ class PlantNode(Node):
 
     # --- commands from the driver ---------------------------------------------------
     def on_pump(self, msg: PumpCommand):
-        self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s)
+        if not self.faults.link_lost:
+            self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s)
         with self.answered:
             self.pump_stamp_s = max(self.pump_stamp_s, stamp_to_s(msg.header.stamp))
             self.answered.notify_all()
 
     def on_valves(self, msg: ValveCommand):
-        self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s)
+        if not self.faults.link_lost:
+            self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s)
         with self.answered:
             self.valve_stamp_s = max(self.valve_stamp_s, stamp_to_s(msg.header.stamp))
             self.answered.notify_all()
@@ -117,7 +126,7 @@ class PlantNode(Node):
         rtf = self.cfg["real_time_factor"]
         while self.running and rclpy.ok():
             self.publish_frame()
-            if lockstep:
+            if lockstep and not self.faults.link_lost:
                 self.wait_for_answer(self.t_s)
             elif rtf > 0.0:
                 ahead = self.t_s / rtf - (time.monotonic() - self.wall_start)
@@ -175,7 +184,8 @@ class PlantNode(Node):
             self.clock_pub.publish(Clock(clock=stamp))
         header = Header(stamp=stamp, frame_id=FRAME_ID)
         s = self.plant.state
-        if self.uno.publishes_telemetry:
+        self.fault_injection.log_events()
+        if self.uno.publishes_telemetry and not self.faults.link_lost:
             self.telemetry_pub.publish(UnoTelemetry(header=header,
                                                     **self.uno.telemetry_fields(self.plant)))
         self.pressure_pub.publish(FluidPressure(header=header, fluid_pressure=s.sea_pressure_pa,
@@ -203,7 +213,10 @@ class PlantNode(Node):
         level, message = DiagnosticStatus.OK, "simulating"
         if self.uno.failsafe_active:
             level, message = DiagnosticStatus.WARN, "Uno watchdog failsafe"
+        if self.faults.active:
+            level, message = DiagnosticStatus.WARN, f"faults: {self.faults.describe_active()}"
         status = diagnostic_status("vbs: plant", level, message, (
+            ("faults", self.faults.describe_active()),
             ("sim_time_s", f"{self.t_s:.2f}"),
             ("real_time_factor", f"{self.t_s / wall:.2f}" if wall > 0 else "nan"),
             ("lockstep_timeouts", self.lockstep_timeouts),

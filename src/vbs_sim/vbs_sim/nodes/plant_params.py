@@ -37,5 +37,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               doc="battery behind the pump PWM driver"),
     ParamSpec("uno_watchdog_s", UNO.watchdog_s, "s", WATCHDOG_MS_MIN / MS_PER_S,
               WATCHDOG_MS_MAX / MS_PER_S, doc="firmware failsafe after silent commands"),
+    ParamSpec("faults_file", "", doc="YAML file whose 'faults:' list is the hardware fault "
+                                     "schedule (a mission file; vbs_sim.faults); '' = none"),
 )
 CHECKS = ()
