@@ -6,7 +6,7 @@ import time
 
 import pytest
 from rosbags.highlevel import AnyReader
-from vbs_bringup.bag.reader import open_bag
+from vbs_bringup.bag.reader import BagDamagedError, check_mcap_file, open_bag
 from vbs_bringup.bag.schema import message_definition
 
 pytestmark = pytest.mark.ros
@@ -67,8 +67,8 @@ def test_no_message_lost_at_100hz_and_bag_is_complete(start_python, tmp_path):
     assert (times[-1] - times[0]) / 1e9 == pytest.approx((COUNT - 1) / RATE_HZ, rel=0.2)
     # a transient_local publisher that published before the recorder subscribed is caught
     assert [m.data for _, m in by_topic["/vbs/latched"]] == ["latched before any subscriber"]
-    # action feedback (hidden) is recorded by default, other hidden topics are not
-    assert by_topic["/vbs/go_to_depth/_action/feedback"][0][1].feedback.phase == "travel"
+    # hidden topics (an action's feedback among them) stay out by default, as in rosbag2
+    assert "/vbs/go_to_depth/_action/feedback" not in by_topic
     assert "/vbs/_hidden" not in by_topic
     # schema text of a nested type is what rosbag2 writes; QoS and hash metadata are present
     fp = conns["/vbs/pressure"]
@@ -123,3 +123,74 @@ def test_bad_output_parameter_is_reported_without_traceback(start_python, tmp_pa
     rec.proc.wait(timeout=30)
     assert rec.proc.returncode == 2
     assert "not empty" in rec.output() and "Traceback" not in rec.output()
+
+
+def test_hidden_topics_are_an_opt_in(start_python, tmp_path):
+    """include_hidden records the action's feedback (rosbags decodes it; mcap-ros2-support
+    refuses its type name, which is why it is off by default: README)."""
+    out = tmp_path / "bag"
+    rec = _recorder(start_python, out, "include_hidden:=true")
+    pub = start_python("tests/peers/bag_publisher.py", "--count", "20", "--rate-hz", "100",
+                       "--wait-hidden", name="bag_publisher")
+    assert pub.wait_for_output("publisher done", 60), pub.output()
+    time.sleep(0.5)
+    rc, log = _stop(rec)
+    assert rc == 0, log
+    with AnyReader([out]) as reader:
+        msgs = {c.topic: reader.deserialize(raw, c.msgtype)
+                for c, _, raw in reader.messages()}
+    assert msgs["/vbs/go_to_depth/_action/feedback"].feedback.phase == "travel"
+    assert msgs["/vbs/_hidden"].data == -1.0
+
+
+def _indices(bag_dir):
+    """The message index the publisher encodes in /vbs/depth_setpoint, file by file, read
+    with mcap-ros2-support (the schema text alone, as Foxglove does)."""
+    import yaml
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    meta = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    per_file = []
+    for name in meta["relative_file_paths"]:
+        with open(bag_dir / name, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            per_file.append([round(m.data / 0.25) for _, ch, _, m
+                             in reader.iter_decoded_messages()
+                             if ch.topic == "/vbs/depth_setpoint"])
+    return meta, per_file
+
+
+def test_a_killed_recorder_resumes_into_the_next_split_file(start_python, tmp_path):
+    """SIGKILL leaves bag_0.mcap without its footer; a recorder started with resume:=true
+    repairs it and goes on in bag_1.mcap; then every reader (open_bag without recover,
+    rosbags on the folder, mcap-ros2-support file by file in the listed order) reads the
+    whole bag as one sequence, up to the last chunk the killed recorder completed."""
+    out = tmp_path / "bag"
+    rec = _recorder(start_python, out, "flush_period_s:=0.2")
+    pub = start_python("tests/peers/bag_publisher.py", "--count", "1500", "--rate-hz", "100",
+                       name="bag_publisher")
+    assert rec.wait_for_output("recording /vbs/tank", 30), rec.output()
+    time.sleep(3.0)
+    os.killpg(rec.proc.pid, signal.SIGKILL)
+    rec.proc.wait(timeout=10)
+    with pytest.raises(BagDamagedError, match="did not close"):
+        open_bag(out).close()
+    assert "no MCAP footer" in check_mcap_file(out / "bag_0.mcap")
+    again = _recorder(start_python, out, "resume:=true", "flush_period_s:=0.2")
+    assert "resumed bag: bag_0.mcap: repaired" in again.output()
+    assert pub.wait_for_output("publisher done", 60), pub.output()
+    rc, log = _stop(again)
+    assert rc == 0 and "Traceback" not in log, log
+    meta, per_file = _indices(out)
+    assert meta["relative_file_paths"] == ["bag_0.mcap", "bag_1.mcap"]
+    first, second = per_file
+    # at 100 Hz for 3 s: the killed recorder's completed chunks (0.2 s flush) hold >= 2 s
+    assert len(first) >= 200 and first == list(range(first[0], first[0] + len(first)))
+    assert second and second[0] > first[-1] and second == sorted(second)
+    assert second[-1] == 1499, "the resumed recorder took the rest of the stream"
+    with open_bag(out) as bag:                          # complete: no recover needed
+        assert bag.topics["/vbs/depth_setpoint"].message_count == len(first) + len(second)
+    with AnyReader([out]) as reader:
+        times = [t for _, t, _ in reader.messages()]
+    assert times == sorted(times)

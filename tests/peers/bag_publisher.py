@@ -45,6 +45,9 @@ def main() -> None:
     ap.add_argument("--subscribers", type=int, default=1)
     ap.add_argument("--reliable", type=int, default=1)
     ap.add_argument("--linger-s", type=float, default=30.0)
+    ap.add_argument("--wait-hidden", action="store_true",
+                    help="also wait for the hidden topics to match (a recorder with "
+                         "include_hidden)")
     ap.add_argument("--clock", action="store_true",
                     help="publish /clock = index / rate before each message set")
     a = ap.parse_args()
@@ -62,7 +65,7 @@ def main() -> None:
     hidden = node.create_publisher(Float64, f"{ns}/_hidden", 10)
     clock = node.create_publisher(Clock, "/clock", 10) if a.clock else None
     print("publisher started", flush=True)
-    everyone = list(pubs.values()) + [feedback]
+    everyone = list(pubs.values()) + ([feedback, hidden] if a.wait_hidden else [])
     while rclpy.ok() and min(p.get_subscription_count() for p in everyone) < a.subscribers:
         rclpy.spin_once(node, timeout_sec=0.05)
     time.sleep(0.3)  # let the last matched reader finish its handshake

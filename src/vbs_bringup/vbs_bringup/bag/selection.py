@@ -5,30 +5,23 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-ACTION_TOPIC_SUFFIXES = ("/_action/feedback", "/_action/status")
-
 
 def is_hidden(topic: str) -> bool:
     """A ROS hidden name: some token starts with ``_`` (rosbag2 skips these by default)."""
     return any(token.startswith("_") for token in topic.split("/") if token)
 
 
-def is_action_topic(topic: str) -> bool:
-    """The feedback/status topic of an action (``<action>/_action/feedback``)."""
-    return topic.endswith(ACTION_TOPIC_SUFFIXES)
-
-
 @dataclass(frozen=True)
 class TopicFilter:
     """Topic selection. A topic is taken when it is listed in ``topics`` (if any are), matches
     ``include_regex`` (full match), does not match ``exclude_regex``, and is not hidden (unless
-    ``include_hidden``; action feedback/status are taken when ``include_action_topics``)."""
+    ``include_hidden``, as rosbag2: an action's ``_action/feedback`` and ``_action/status``
+    are hidden topics)."""
 
     include_regex: str = ".*"
     exclude_regex: str = ""
     topics: tuple[str, ...] = ()
     include_hidden: bool = False
-    include_action_topics: bool = True
 
     def __post_init__(self) -> None:
         for name in ("include_regex", "exclude_regex"):
@@ -45,9 +38,7 @@ class TopicFilter:
             return False
         if self.exclude_regex and re.fullmatch(self.exclude_regex, topic):
             return False
-        if is_hidden(topic) and not self.include_hidden:
-            return self.include_action_topics and is_action_topic(topic)
-        return True
+        return self.include_hidden or not is_hidden(topic)
 
 
 def resolve_topic(name: str, namespace: str) -> str:

@@ -9,6 +9,9 @@ with the serialized bag metadata, like rosbag2's MCAP storage plugin.
 
 Chunks are kept small and closed at least every ``flush_period_s`` so that a writer killed
 hard (SIGKILL, power loss) leaves every completed chunk recoverable by the reader.
+``BagWriter(folder, resume=True)`` continues a bag a killed writer left: it repairs the
+damaged file (:mod:`.repair`), takes over the files and topic counts, and writes on into the
+next split file; ``repair_bag(folder)`` repairs a bag without writing more.
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ from mcap.writer import Writer as McapWriter
 from vbs_sim.parameters import check_fields, param
 
 from .qos import QosProfile, profiles_to_yaml
+from .repair import BagScan, RepairReport, scan_bag
 from .schema import MessageDefinition, message_definition, normalize_type_name, type_hash
 
 METADATA_VERSION = 9
@@ -98,10 +102,11 @@ class BagWriter:
     ...     bag.write("/vbs/depth_setpoint", cdr_bytes, log_time_ns=t_ns)
     """
 
-    def __init__(self, bag_dir: str | Path, options: WriterOptions | None = None):
+    def __init__(self, bag_dir: str | Path, options: WriterOptions | None = None, *,
+                 resume: bool = False):
         self.path = Path(bag_dir)
         self.options = options or WriterOptions()
-        if self.path.exists() and any(self.path.iterdir()):
+        if self.path.exists() and any(self.path.iterdir()) and not resume:
             raise BagWriteError(f"bag folder {self.path} exists and is not empty: "
                                 "choose a new output folder")
         self.path.mkdir(parents=True, exist_ok=True)
@@ -113,6 +118,9 @@ class BagWriter:
         self._lock = threading.Lock()
         self._last_flush = time.monotonic()
         self._closed = False
+        self.repairs: list[RepairReport] = []   # what resuming had to repair
+        if resume and self.path.exists():
+            self._resume(scan_bag(self.path))
         self._open_file()
 
     # -- public API -------------------------------------------------------------------------
@@ -201,6 +209,29 @@ class BagWriter:
         self.close()
 
     # -- internals --------------------------------------------------------------------------
+    @staticmethod
+    def rewrite_metadata(bag_dir: str | Path, options: WriterOptions | None = None) -> BagScan:
+        """Repair a bag folder's damaged files and write its metadata.yaml anew."""
+        scan = scan_bag(bag_dir)
+        files = [_file_dict(f.path.name, f.start_ns, f.end_ns, f.message_count)
+                 for f in scan.files]
+        _write_metadata(Path(bag_dir), bag_metadata(files, scan.topics.values(),
+                                                    options or WriterOptions()))
+        return scan
+
+    def _resume(self, scan: BagScan) -> None:
+        self.repairs = scan.repairs
+        for f in scan.files:
+            self._closed_files.append(_file_dict(f.path.name, f.start_ns, f.end_ns,
+                                                 f.message_count))
+        for t in scan.topics.values():
+            self.topics[t.name] = TopicRecord(
+                name=t.name, type_name=t.type_name, definition=t.definition,
+                type_hash=t.type_hash, qos_profiles=t.qos_profiles,
+                serialization_format=t.serialization_format, message_count=t.message_count)
+        self._file_index = scan.next_index
+        self._write_metadata_yaml()   # the repaired files are listed from now on
+
     def _check_open(self) -> None:
         if self._closed:
             raise BagWriteError(f"bag {self.path} is closed")
@@ -260,44 +291,61 @@ class BagWriter:
         self._file = None
 
     def _file_info(self, f: _FileRecord) -> dict:
-        start = f.start_ns or 0
-        return {"path": f.path.name,
-                "starting_time": {"nanoseconds_since_epoch": start},
-                "duration": {"nanoseconds": (f.end_ns or start) - start},
-                "message_count": f.message_count}
+        return _file_dict(f.path.name, f.start_ns, f.end_ns, f.message_count)
 
     def _metadata(self) -> dict:
-        """The rosbag2 BagMetadata mapping (version 9), keys in rosbag2's order."""
-        starts = [f["starting_time"]["nanoseconds_since_epoch"] for f in self._closed_files
-                  if f["message_count"]]
-        ends = [f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
-                for f in self._closed_files if f["message_count"]]
-        start = min(starts) if starts else 0
-        return {
-            "version": METADATA_VERSION,
-            "storage_identifier": STORAGE_IDENTIFIER,
-            "duration": {"nanoseconds": (max(ends) - start) if ends else 0},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": sum(f["message_count"] for f in self._closed_files),
-            "topics_with_message_count": [
-                {"topic_metadata": {
-                    "name": t.name, "type": t.type_name,
-                    "serialization_format": t.serialization_format,
-                    "offered_qos_profiles": [q.to_dict() for q in t.qos_profiles],
-                    "type_description_hash": t.type_hash},
-                 "message_count": t.message_count}
-                for t in self.topics.values()],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [f["path"] for f in self._closed_files],
-            "files": list(self._closed_files),
-            "custom_data": dict(self.options.custom_data) or None,
-            "ros_distro": self.options.ros_distro,
-        }
+        return bag_metadata(self._closed_files, self.topics.values(), self.options)
 
     def _write_metadata_yaml(self) -> None:
-        text = yaml.safe_dump({"rosbag2_bagfile_information": self._metadata()},
-                              sort_keys=False, default_flow_style=False)
-        tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(text)
-        tmp.replace(self.path / "metadata.yaml")
+        _write_metadata(self.path, self._metadata())
+
+
+def _file_dict(name: str, start_ns: int | None, end_ns: int | None, count: int) -> dict:
+    start = start_ns or 0
+    return {"path": name, "starting_time": {"nanoseconds_since_epoch": start},
+            "duration": {"nanoseconds": (end_ns or start) - start}, "message_count": count}
+
+
+def bag_metadata(files: list[dict], topics, options: WriterOptions) -> dict:
+    """The rosbag2 BagMetadata mapping (version 9), keys in rosbag2's order; ``topics``:
+    records with name, type_name, serialization_format, qos_profiles, type_hash and
+    message_count."""
+    starts = [f["starting_time"]["nanoseconds_since_epoch"] for f in files if f["message_count"]]
+    ends = [f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
+            for f in files if f["message_count"]]
+    start = min(starts) if starts else 0
+    return {
+        "version": METADATA_VERSION,
+        "storage_identifier": STORAGE_IDENTIFIER,
+        "duration": {"nanoseconds": (max(ends) - start) if ends else 0},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": sum(f["message_count"] for f in files),
+        "topics_with_message_count": [
+            {"topic_metadata": {
+                "name": t.name, "type": t.type_name,
+                "serialization_format": t.serialization_format,
+                "offered_qos_profiles": [q.to_dict() for q in t.qos_profiles],
+                "type_description_hash": t.type_hash},
+             "message_count": t.message_count}
+            for t in topics],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [f["path"] for f in files],
+        "files": list(files),
+        "custom_data": dict(options.custom_data) or None,
+        "ros_distro": options.ros_distro,
+    }
+
+
+def _write_metadata(bag_dir: Path, metadata: dict) -> None:
+    text = yaml.safe_dump({"rosbag2_bagfile_information": metadata},
+                          sort_keys=False, default_flow_style=False)
+    tmp = bag_dir / "metadata.yaml.tmp"
+    tmp.write_text(text)
+    tmp.replace(bag_dir / "metadata.yaml")
+
+
+def repair_bag(bag_dir: str | Path) -> BagScan:
+    """Repair every damaged file of a bag a killed writer left and write a metadata.yaml
+    listing all its files; ``.repairs`` of the result says what was repaired."""
+    return BagWriter.rewrite_metadata(bag_dir)

@@ -5,4 +5,4 @@
 # merged file into the run folder (runs/<run>/params.yaml).
 /**/recorder:
   ros__parameters:
-    include_hidden: true           # also record action feedback/status topics
+    flush_period_s: 0.5            # a killed recorder loses at most half a second

@@ -68,11 +68,13 @@ class RecorderNode(Node):
         self._global_topics = set(p["global_topics"])
         self._filter = TopicFilter(include_regex=p["include_regex"],
                                    exclude_regex=p["exclude_regex"], topics=explicit,
-                                   include_hidden=p["include_hidden"],
-                                   include_action_topics=p["include_action_topics"])
+                                   include_hidden=p["include_hidden"])
         self._writer = BagWriter(output, WriterOptions(
             chunk_size_bytes=p["chunk_size_bytes"], flush_period_s=flush_period,
-            max_file_size_bytes=p["max_bag_size_bytes"], compression=p["compression"]))
+            max_file_size_bytes=p["max_bag_size_bytes"], compression=p["compression"]),
+            resume=p["resume"])
+        for report in self._writer.repairs:
+            self.get_logger().warning(f"resumed bag: {report.describe()}")
         self._topic_subs: dict[str, object] = {}
         self._skipped: set[str] = set()
         self.received: dict[str, int] = {}
@@ -85,7 +87,7 @@ class RecorderNode(Node):
         if flush_period > 0:
             self.create_timer(flush_period, self._writer.flush_if_due, clock=steady)
         self._discover()
-        self.get_logger().info(f"recorder ready: writing {self._writer.path}")
+        self.get_logger().info(f"recorder ready: writing {self._writer.files[-1]}")
 
     # -- discovery ---------------------------------------------------------------------------
     def _wanted(self, topic: str) -> bool:

@@ -22,10 +22,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
                                   "empty = all"),
     ParamSpec("include_regex", ".*", doc="record topics that fully match this"),
     ParamSpec("exclude_regex", "", doc="skip topics that fully match this"),
-    ParamSpec("include_hidden", False, doc="record hidden topics (a name token starting with _)"),
-    ParamSpec("include_action_topics", True,
-              doc="record the actions' feedback and status topics even when hidden topics "
-                  "are not"),
+    ParamSpec("include_hidden", False,
+              doc="record hidden topics (a name token starting with _), the actions' "
+                  "_action/feedback and _action/status among them: rosbags reads them, "
+                  "mcap-ros2-support refuses their type names (README)"),
+    ParamSpec("resume", False,
+              doc="continue the bag in output (a killed recorder's: its damaged file is "
+                  "repaired first) in the next split file; the launcher sets it on a respawn"),
     WRITER["chunk_size_bytes"],
     WRITER["flush_period_s"],
     dataclasses.replace(WRITER["max_file_size_bytes"], name="max_bag_size_bytes"),

@@ -46,7 +46,7 @@ class ReplayNode(Node):
         topic_filter = TopicFilter(include_regex=p["include_regex"],
                                    exclude_regex=p["exclude_regex"],
                                    topics=tuple(t for t in p["topics"] if t),
-                                   include_hidden=True, include_action_topics=True)
+                                   include_hidden=True)
         self.selected = [t for t in sorted(self.bag.topics) if topic_filter.matches(t)
                          and not (self.clock_enabled and t == CLOCK_TOPIC)]
         if not self.selected:
