@@ -2,12 +2,17 @@
 
 Before it starts anything (and before the run folder exists) it checks every parameter of
 every node it is about to start against that node's table (vbs_bringup.graph_parameters;
-`-1` for a float becomes `-1.0`), loads the vehicle profiles they name and the mission:
-bad input is one line and exit status 2. Then it starts the nodes as separate processes
-with one merged parameter file, prefixes and streams their logs (and keeps a log file per
-node), watches them, and shuts everything down cleanly on Ctrl-C, when a required node
-dies, or when the mission node finishes. Then it summarises the recorded run (bag +
-summary.json + plot under runs/<run name>/).
+`-1` for a float becomes `-1.0`), loads the vehicle profiles they name and the mission (its
+`faults:` schedule goes to the plant as `faults_file`): bad input is one line and exit
+status 2. Then it starts the nodes as separate processes with one merged parameter file,
+prefixes and streams their logs (and keeps a log file per node), and supervises them
+(vbs_bringup.supervision: the driver, depth_controller, recorder and mission respawn with
+backoff, the plant's death ends the run; every death and restart in logs/supervisor.log and
+on /diagnostics as `vbs: supervisor`; lifecycle nodes are configured and activated after
+every (re)spawn). Every node whose table has a `state_file` parameter gets
+`runs/<run>/state/<node>.json`, its own file to resume from after a respawn. It shuts
+everything down cleanly on Ctrl-C or when the mission finishes, then summarises the recorded
+run (bag + summary.json + plot under runs/<run name>/).
 
     python -m vbs_bringup.launcher --mission default_dive --sim-time
     python -m vbs_bringup.launcher --nodes plant,driver --real-time      # a subset
@@ -15,13 +20,10 @@ summary.json + plot under runs/<run name>/).
 from __future__ import annotations
 
 import argparse
-import ctypes
 import datetime as _dt
 import os
-import signal
-import subprocess
+import shutil
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,23 +40,13 @@ from vbs_bringup.graph_parameters import NodeTable, check_graph_parameters, node
 from vbs_bringup.mission import load_mission
 from vbs_bringup.nodes import mission_params, recorder_params
 from vbs_bringup.summary import summarize_run
+from vbs_bringup.supervised import SupervisedGraph
 from vbs_sim import topics
 
 CONFIG_DIR = Path(__file__).parent / "config"
 ALL_NODES = ("recorder", "plant", "driver", "depth_controller", "mission")
-COLORS = {"recorder": 35, "plant": 36, "driver": 33, "depth_controller": 32, "mission": 34,
-          "emulator": 31}
-SHUTDOWN_GRACE_S = 8.0   # [s] after SIGINT before SIGKILL
-
-
-def _die_with_parent():
-    """In the child before exec: get SIGTERM if the launcher dies (Linux prctl), so a
-    killed launcher never leaves nodes running."""
-    try:
-        PR_SET_PDEATHSIG = 1
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):
-        pass
+STATE_DIR = "state"          # in the run folder: <node>.json for nodes with a state_file
+STATE_FILE_PARAM = "state_file"
 
 
 @dataclass
@@ -65,17 +57,19 @@ class NodeSpec:
     executable: str
     parameters: tuple[ParamSpec, ...] = ()   # its table (checked before anything starts)
     checks: tuple[Check, ...] = ()
-    required: bool = True      # its death stops the run
     extra_args: list[str] = field(default_factory=list)
+    lifecycle: bool = False    # the launcher configures and activates it after each spawn
 
     def table(self) -> NodeTable:
         return NodeTable(self.name, self.parameters, self.checks)
 
-    def command(self, namespace: str, params_file: Path) -> list[str]:
+    def command(self, namespace: str, params_file: Path, extra_params=()) -> list[str]:
+        """The command line; ``extra_params`` ("name:=value") follow the params file."""
         script = Path(sys.prefix) / "lib" / self.package / self.executable
         exe = [str(script)] if script.exists() else [sys.executable, "-m", self._module()]
         return [*exe, *self.extra_args, "--ros-args", "-r", f"__ns:={namespace}",
-                "-r", f"__node:={self.name}", "--params-file", str(params_file)]
+                "-r", f"__node:={self.name}", "--params-file", str(params_file),
+                *[a for p in extra_params for a in ("-p", p)]]
 
     def _module(self) -> str:
         return {"plant": "vbs_sim.nodes.plant_node", "driver": "vbs_drivers.nodes.driver_node",
@@ -96,7 +90,7 @@ NODE_SPECS = {
                          recorder_params.CHECKS),
     "plant": NodeSpec("plant", "vbs_sim", "plant", plant_params.PARAMETERS, plant_params.CHECKS),
     "driver": NodeSpec("driver", "vbs_drivers", "driver", driver_params.PARAMETERS,
-                       driver_params.CHECKS),
+                       driver_params.CHECKS, lifecycle=True),
     "depth_controller": NodeSpec("depth_controller", "vbs_control", "depth_controller",
                                  depth_controller_params.PARAMETERS,
                                  depth_controller_params.CHECKS),
@@ -130,6 +124,10 @@ def build_parameters(args, run_dir: Path) -> dict:
         mode["/**/driver"] = {"ros__parameters": {"backend": "serial", "port": pty}}
     elif args.backend:
         mode["/**/driver"] = {"ros__parameters": {"backend": args.backend}}
+    for name, spec in NODE_SPECS.items():   # each node's own file to resume from
+        if any(p.name == STATE_FILE_PARAM for p in spec.parameters):
+            mode.setdefault(f"/**/{name}", {"ros__parameters": {}})["ros__parameters"][
+                STATE_FILE_PARAM] = str(run_dir / STATE_DIR / f"{name}.json")
     if args.backend in (None, "sim", "hil"):
         # a simulated unit has no calibration of its own: keep a real unit's file
         # (~/.config/vbs/calibration.yaml) out of simulated runs
@@ -144,112 +142,6 @@ def build_parameters(args, run_dir: Path) -> dict:
         scope = f"/**/{node}" if node else "/**"
         params = deep_merge(params, {scope: {"ros__parameters": {name: parse_value(value)}}})
     return params
-
-
-class Launcher:
-    def __init__(self, specs: list[NodeSpec], namespace: str, params_file: Path, log_dir: Path,
-                 env: dict[str, str]):
-        self.specs = specs
-        self.namespace = namespace
-        self.params_file = params_file
-        self.log_dir = log_dir
-        self.env = env
-        self.procs: dict[str, subprocess.Popen] = {}
-        self._threads: list[threading.Thread] = []
-        self._print_lock = threading.Lock()
-        self.stop_reason = ""
-
-    def start(self):
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        for spec in self.specs:
-            cmd = spec.command(self.namespace, self.params_file)
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    env=self.env, start_new_session=True,
-                                    preexec_fn=_die_with_parent)
-            self.procs[spec.name] = proc
-            t = threading.Thread(target=self._pump_output, args=(spec.name, proc), daemon=True)
-            t.start()
-            self._threads.append(t)
-            self._say(f"started {spec.name} (pid {proc.pid})")
-
-    def _pump_output(self, name: str, proc: subprocess.Popen):
-        color = COLORS.get(name, 37)
-        tty = sys.stdout.isatty()
-        prefix = f"\033[{color}m[{name}]\033[0m " if tty else f"[{name}] "
-        with open(self.log_dir / f"{name}.log", "wb") as log:
-            for line in iter(proc.stdout.readline, b""):
-                log.write(line)
-                log.flush()
-                with self._print_lock:
-                    sys.stdout.write(prefix + line.decode(errors="replace"))
-                    sys.stdout.flush()
-
-    def _say(self, text: str):
-        with self._print_lock:
-            print(f"[launch] {text}", flush=True)
-
-    def install_signal_handlers(self):
-        """Ctrl-C / SIGTERM stop the run; a second one during shutdown kills the nodes at
-        once. The handlers stay for the launcher's life, so no signal can kill it while
-        its nodes still run (they also die with it: see _die_with_parent)."""
-        self._stop_event = threading.Event()
-        self._hurry = False
-
-        def on_signal(signum, _frame):
-            if self._stop_event.is_set():
-                self._hurry = True
-            self.stop_reason = self.stop_reason or signal.Signals(signum).name
-            self._stop_event.set()
-
-        for s in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(s, on_signal)
-
-    def watch(self, until: str | None) -> int:
-        """Block until `until` exits (its code is returned), a required node dies (1) or
-        Ctrl-C / SIGTERM (130)."""
-        while not self._stop_event.wait(0.1):
-            for spec in self.specs:
-                code = self.procs[spec.name].poll()
-                if code is None:
-                    continue
-                if spec.name == until:
-                    self.stop_reason = f"{until} finished (exit {code})"
-                    self._stop_event.set()
-                    return code
-                if spec.required:
-                    self.stop_reason = f"{spec.name} died (exit {code})"
-                    self._stop_event.set()
-                    return 1
-        return 130
-
-    def shutdown(self):
-        """SIGINT everything but the recorder, then the recorder, so it sees the end."""
-        self._say(f"shutting down: {self.stop_reason or 'done'}")
-        others = [n for n in self.procs if n != "recorder"]
-        self._stop(others)
-        self._stop([n for n in self.procs if n == "recorder"])
-        for t in self._threads:
-            t.join(timeout=2.0)
-
-    def _stop(self, names: list[str]):
-        for name in names:
-            if self.procs[name].poll() is None:
-                try:
-                    os.killpg(self.procs[name].pid, signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + SHUTDOWN_GRACE_S
-        for name in names:
-            proc = self.procs[name]
-            while proc.poll() is None and not self._hurry and time.monotonic() < deadline:
-                time.sleep(0.05)
-            if proc.poll() is None:
-                self._say(f"{name} did not stop on SIGINT: killing it")
-                try:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                proc.wait()
 
 
 def parse_args(argv=None):
@@ -306,10 +198,17 @@ def checked_parameters(args, specs: list[NodeSpec], run_dir: Path) -> dict:
         table = {p.name: p for p in spec.parameters}
         if "profile" in table:
             profiles.add(values.get("profile", table["profile"].default))
-        if spec.name == "mission":
-            load_mission(values.get("mission", table["mission"].default))
     for profile in sorted(profiles):
         load_profile(profile)
+    started = {s.name for s in specs}
+    if started & {"mission", "plant"}:
+        mission = load_mission(node_values(params, "mission", args.namespace).get(
+            "mission", next(p.default for p in mission_params.PARAMETERS
+                            if p.name == "mission")))
+        plant = node_values(params, "plant", args.namespace)
+        if "plant" in started and mission.faults and not plant.get("faults_file"):
+            params = deep_merge(params, {"/**/plant": {"ros__parameters": {
+                "faults_file": str(mission.path)}}})
     return params
 
 
@@ -337,18 +236,24 @@ def main(argv=None) -> int:
     run_dir.mkdir(parents=True, exist_ok=True)
     params_file = run_dir / "params.yaml"
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
+    shutil.rmtree(run_dir / STATE_DIR, ignore_errors=True)   # a new run resumes nothing
+    (run_dir / STATE_DIR).mkdir()
 
     env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
     if args.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(args.domain_id)
-    launcher = Launcher(specs, args.namespace, params_file, run_dir / "logs", env)
+    launcher = SupervisedGraph(
+        specs, args.namespace, params_file, run_dir / "logs", env,
+        hardware_id=f"launcher {run_name}", use_sim_time=args.time_mode == "sim",
+        domain_id=int(env["ROS_DOMAIN_ID"]) if env.get("ROS_DOMAIN_ID") else None,
+        bag_dir=run_dir / "bag")
     print(f"[launch] run '{run_name}' in {run_dir} ({args.time_mode} time, nodes: "
           f"{', '.join(s.name for s in specs)}, ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')})",
           flush=True)
     wall_start = time.monotonic()
     launcher.install_signal_handlers()
     launcher.start()
-    code = launcher.watch(until="mission" if "mission" in names else None)
+    code = launcher.watch()
     launcher.shutdown()
     wall_s = time.monotonic() - wall_start
     print(f"[launch] graph stopped after {wall_s:.1f} s wall: {launcher.stop_reason}", flush=True)

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
@@ -190,3 +191,19 @@ def scan_bag(bag_dir: str | Path, *, repair: bool = True) -> BagScan:
                     serialization_format=ch.message_encoding)
             topic.message_count += count
     return scan
+
+
+def bag_is_complete(bag_dir: str | Path) -> bool:
+    """Every .mcap file of the folder is complete and listed in its metadata.yaml."""
+    bag_dir = Path(bag_dir)
+    meta = bag_dir / "metadata.yaml"
+    files = sorted(bag_dir.glob("*.mcap"))
+    if not meta.exists():
+        return not files
+    try:
+        info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+        listed = set(info.get("relative_file_paths") or [])
+    except (yaml.YAMLError, KeyError, TypeError):
+        return False
+    return ({f.name for f in files} == listed
+            and all(check_mcap_file(f) is None for f in files))

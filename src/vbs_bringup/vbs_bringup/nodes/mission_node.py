@@ -1,10 +1,17 @@
 """Mission node: runs a mission file leg by leg through the controller's GoToDepth action,
 shows progress, writes the live per-leg results as JSON and exits (0 when every leg
-succeeded), which tells the launcher that the run is over."""
+succeeded, 1 when one failed), which tells the launcher that the run is over.
+
+With a ``state_file`` it keeps its progress there (the leg it runs, the results so far) and
+a respawned mission resumes at that leg (it sends the leg's goal again: the controller takes
+the newer goal). Any other exit (a crash: status 70, a signal) is a death the launcher
+respawns it from.
+"""
 from __future__ import annotations
 
 import json
 import sys
+import traceback
 from pathlib import Path
 
 from rclpy.action import ActionClient
@@ -18,6 +25,7 @@ from vbs_interfaces.action import GoToDepth
 from vbs_sim import topics
 
 PROGRESS_PERIOD_S = 5.0  # [s, node clock] between progress lines
+CRASH_EXIT = 70          # EX_SOFTWARE: not a result of the mission, a death to respawn from
 
 
 class MissionNode(Node):
@@ -30,9 +38,38 @@ class MissionNode(Node):
         self.result_file = p["result_file"]
         self.server_timeout_s = p["server_timeout_s"]
         self.client = ActionClient(self, GoToDepth, topics.GO_TO_DEPTH)
+        self.state_file = Path(p["state_file"]) if p["state_file"] else None
         self.results: list[dict] = []
         self._last_progress_s = -PROGRESS_PERIOD_S
         self._leg_index = 0
+        self._first_leg = self._resume()
+
+    def _resume(self) -> int:
+        """The leg to start with: 0, or where a state file of this mission says."""
+        if self.state_file is None or not self.state_file.exists():
+            return 0
+        try:
+            state = json.loads(self.state_file.read_text())
+            if state.get("mission") != self.mission.name:
+                return 0
+            leg, results = int(state["leg"]), list(state["results"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            self.get_logger().warning(f"state file {self.state_file} unreadable ({exc}): "
+                                      "starting from leg 1")
+            return 0
+        self.results = results
+        self.get_logger().warning(f"resuming mission '{self.mission.name}' at leg {leg + 1}/"
+                                  f"{len(self.mission.legs)} (state file {self.state_file})")
+        return leg
+
+    def _save_state(self, leg: int) -> None:
+        if self.state_file is None:
+            return
+        self.state_file.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.state_file.with_name(self.state_file.name + ".tmp")
+        tmp.write_text(json.dumps({"mission": self.mission.name, "leg": leg,
+                                   "results": self.results}))
+        tmp.replace(self.state_file)
 
     def run(self, executor) -> int:
         """Run every leg in order; exit status 0 when all succeeded, else (also when
@@ -42,6 +79,9 @@ class MissionNode(Node):
             return 0 if self._run_legs() else 1
         except (KeyboardInterrupt, ExternalShutdownException):
             return 1
+        except Exception:   # a bug, not the mission's result: say so, and be respawned
+            self.get_logger().error(f"mission crashed:\n{traceback.format_exc()}")
+            return CRASH_EXIT
 
     def _run_legs(self) -> bool:
         if not self.client.wait_for_server(timeout_sec=self.server_timeout_s):
@@ -49,9 +89,12 @@ class MissionNode(Node):
             return False
         m = self.mission
         self.get_logger().info(f"mission '{m.name}': {m.description} ({len(m.legs)} legs)")
-        for self._leg_index, leg in enumerate(m.legs):
-            result = self._run_leg(leg)
+        for index in range(self._first_leg, len(m.legs)):
+            self._leg_index = index
+            self._save_state(index)
+            result = self._run_leg(m.legs[self._leg_index])
             self.results.append(result)
+            self._save_state(self._leg_index + 1)
             if not result["success"]:
                 self.get_logger().error(f"leg {self._leg_index + 1} failed: {result['message']}")
                 break
