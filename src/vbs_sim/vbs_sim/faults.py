@@ -182,16 +182,18 @@ class _Active:
     since_s: float
 
 
-class _Pending:
-    """A scheduled fault waiting for its trigger."""
+class TriggerWatch:
+    """Watches one Trigger: ``due(t_s, depth_m)`` (call it every step, in time order) is
+    True from the moment it fires on. The plant's schedule and the fault matrix (which kills
+    processes at the same phases) use it."""
 
-    def __init__(self, item: ScheduledFault):
-        self.item = item
-        self.armed = item.trigger.direction == DESCENDING
-        self.due_s: float | None = item.trigger.at_s
+    def __init__(self, trigger: Trigger):
+        self.trigger = trigger
+        self.armed = trigger.direction == DESCENDING
+        self.due_s: float | None = trigger.at_s
 
     def due(self, t_s: float, depth_m: float) -> bool:
-        trig = self.item.trigger
+        trig = self.trigger
         if self.due_s is None:
             target = trig.at_depth_m
             if trig.direction == DESCENDING:
@@ -202,6 +204,14 @@ class _Pending:
             if reached:
                 self.due_s = t_s + trig.delay_s
         return self.due_s is not None and t_s >= self.due_s - 1e-9
+
+
+class _Pending(TriggerWatch):
+    """A scheduled fault waiting for its trigger."""
+
+    def __init__(self, item: ScheduledFault):
+        super().__init__(item.trigger)
+        self.item = item
 
 
 class PlantFaults:

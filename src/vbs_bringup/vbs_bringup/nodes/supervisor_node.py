@@ -24,6 +24,7 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from vbs_sim.nodes.common import diagnostic_status
 
 from vbs_bringup.supervision import ERROR, Event, Supervisor
@@ -48,7 +49,8 @@ class SupervisorNode:
         self.hardware_id = hardware_id
         self.lifecycle_nodes = set(lifecycle_nodes)
         self.context = rclpy.Context()
-        rclpy.init(args=[], context=self.context, domain_id=domain_id)
+        rclpy.init(args=[], context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(
             f"supervisor_{os.getpid()}", namespace=self.namespace or "/", context=self.context,
             parameter_overrides=[Parameter("use_sim_time", value=use_sim_time)])
