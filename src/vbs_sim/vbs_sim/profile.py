@@ -180,6 +180,22 @@ class LimitsParams:
     max_fill_fraction: float = param("-", 0.0, 1.0, lo_open=True)
     min_fill_fraction: float = param("-", 0.0, 1.0, default=0.0)
     sensor_max_depth_m: float = param("m", 0.0, 12000.0, lo_open=True)
+    # the Uno firmware's own depth guard (vbs_sim.uno_guard -> vbs_uno.guard.GuardConfig)
+    guard_fill_floor_depth_m: float = param(
+        "m", 0.0, 12000.0, default=60.5, lo_open=True,
+        doc="firmware refuses fill commands at or below this depth")
+    guard_warning_depth_m: float = param("m", 0.0, 12000.0, default=61.0, lo_open=True,
+                                         doc="firmware guard WARNING past this depth")
+    guard_critical_depth_m: float = param(
+        "m", 0.0, 12000.0, default=62.0, lo_open=True,
+        doc="firmware guard CRITICAL past this depth: it drains whatever the host says")
+    guard_surface_depth_m: float = param(
+        "m", 0.0, 100.0, default=0.3, doc="firmware link-loss drain ends above this depth")
+    guard_persist_s: float = param("s", 0.1, 60.0, default=2.0,
+                                   doc="persistence filter of every guard level")
+    guard_dry_run_s: float = param(
+        "s", 0.5, 60.0, default=3.0,
+        doc="an autonomous drain stops when its pump ran this long without a flow pulse")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -11,6 +11,13 @@ PORT ?= /dev/ttyACM0
 # the generator and the two modules whose constants it writes (standard library only)
 GENERATOR_PY := ../vbs_uno/c_header.py
 GENERATOR_INPUTS := $(GENERATOR_PY) ../vbs_uno/board.py ../vbs_uno/protocol.py
+# The vehicle's depth guard (guard_gen.h) comes from its profile through vbs_sim (numpy,
+# yaml: the venv's python): `make GUARD_PROFILE=auv_3m`. Without that python the committed
+# header (the default profile's) is used.
+GUARD_PROFILE ?= standalone_vbs
+GUARD_PYTHON ?= $(wildcard ../../../.venv/bin/python)
+GUARD_INPUTS := ../vbs_uno/guard.py ../vbs_uno/c_header.py ../../vbs_sim/vbs_sim/uno_guard.py \
+  $(wildcard ../../vbs_sim/vbs_sim/profiles/*.yaml)
 
 CC := avr-gcc
 CXX := avr-g++
@@ -48,6 +55,18 @@ protocol_gen.h: $(GENERATOR_INPUTS)
 	  { cmp -s $@.tmp $@ && rm -f $@.tmp && touch $@ || mv $@.tmp $@; }; \
 	else echo "python3 missing: using the committed $@"; touch $@; fi
 
+# guard_gen.h: regenerated when its inputs change, always when GUARD_PROFILE is given
+ifeq ($(origin GUARD_PROFILE),command line)
+GUARD_FORCE := FORCE_GUARD
+endif
+guard_gen.h: $(GUARD_INPUTS) $(GUARD_FORCE)
+	@if [ -n "$(GUARD_PYTHON)" ]; then \
+	  $(GUARD_PYTHON) -m vbs_sim.uno_guard --header $(GUARD_PROFILE) > $@.tmp && \
+	  { cmp -s $@.tmp $@ && rm -f $@.tmp || mv $@.tmp $@; }; \
+	else echo "no venv python: using the committed $@ ($$(grep -o 'header [^ ]*' $@))"; fi
+.PHONY: FORCE_GUARD
+FORCE_GUARD:
+
 $(BUILD)/core/%.c.o: $(CORE_DIR)/%.c | $(BUILD)/core
 	$(CC) -c $(CFLAGS_CORE) $(DEFS) $(INCS) $< -o $@
 $(BUILD)/core/%.cpp.o: $(CORE_DIR)/%.cpp | $(BUILD)/core
@@ -57,7 +76,7 @@ $(BUILD)/core/%.S.o: $(CORE_DIR)/%.S | $(BUILD)/core
 $(BUILD)/core.a: $(CORE_OBJS)
 	rm -f $@ && $(AR) rcs $@ $^
 
-$(BUILD)/vbs_firmware.ino.o: vbs_firmware.ino protocol_gen.h vbs_command.h | $(BUILD)
+$(BUILD)/vbs_firmware.ino.o: vbs_firmware.ino protocol_gen.h guard_gen.h vbs_command.h | $(BUILD)
 	$(CXX) -c $(CXXFLAGS_APP) $(DEFS) $(INCS) -x c++ -include Arduino.h $< -o $@
 $(BUILD)/vbs_command.c.o: vbs_command.c protocol_gen.h vbs_command.h | $(BUILD)
 	$(CC) -c $(CFLAGS_APP) $(DEFS) $(INCS) $< -o $@

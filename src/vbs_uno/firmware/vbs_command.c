@@ -50,7 +50,7 @@ static int in_range(int32_t v, int32_t lo, int32_t hi) { return v >= lo && v <= 
 void vbs_parse_command(const char *line, size_t len, vbs_command_t *out) {
   out->type = 0;
   out->seq = VBS_SEQ_UNKNOWN;
-  out->arg[0] = out->arg[1] = 0;
+  out->arg[0] = out->arg[1] = out->arg[2] = 0;
   out->reason = VBS_REASON_OK;
 
   if (len > VBS_COMMAND_LINE_MAX) { out->reason = VBS_REASON_TOO_LONG; return; }
@@ -105,24 +105,31 @@ void vbs_parse_command(const char *line, size_t len, vbs_command_t *out) {
     case VBS_TYPE_PUMP: case VBS_TYPE_VALVES: expected_args = 3; break;
     case VBS_TYPE_TELEMETRY_PERIOD: case VBS_TYPE_WATCHDOG: case VBS_TYPE_SAMPLE:
       expected_args = 2; break;
-    case VBS_TYPE_HEARTBEAT: expected_args = 1; break;
+    case VBS_TYPE_HEARTBEAT: case VBS_TYPE_GUARD_CONFIG: expected_args = 1; break;
+    case VBS_TYPE_VALVE_PULSE: expected_args = 3; break;
+    case VBS_TYPE_PUMP_PULSE: expected_args = 4; break;
     default: out->reason = VBS_REASON_UNKNOWN_TYPE; return;
   }
   uint8_t nargs = (uint8_t)(ntok - 2);
   const token_t *args = &tok[2];
-  int32_t v[3];
+  int32_t v[4];
   if (nargs >= 1 && parse_int(&args[0], &v[0]) &&
       in_range(v[0], 0, (int32_t)VBS_SEQ_MAX))
     out->seq = v[0];
   if (nargs != expected_args) { out->reason = VBS_REASON_BAD_FIELD_COUNT; return; }
 
-  int32_t lo[3] = {0, 0, 0}, hi[3] = {(int32_t)VBS_SEQ_MAX, 0, 0};
+  int32_t lo[4] = {0, 0, 0, 0}, hi[4] = {(int32_t)VBS_SEQ_MAX, 0, 0, 0};
   switch (type) {
     case VBS_TYPE_PUMP: lo[1] = -1; hi[1] = 1; lo[2] = 0; hi[2] = VBS_PUMP_MV_MAX; break;
     case VBS_TYPE_VALVES: hi[1] = 1; hi[2] = 1; break;
     case VBS_TYPE_TELEMETRY_PERIOD: hi[1] = VBS_TELEMETRY_PERIOD_MS_MAX; break;
     case VBS_TYPE_WATCHDOG: lo[1] = VBS_WATCHDOG_MS_MIN; hi[1] = VBS_WATCHDOG_MS_MAX; break;
     case VBS_TYPE_SAMPLE: lo[1] = VBS_SAMPLE_COUNT_MIN; hi[1] = VBS_SAMPLE_COUNT_MAX; break;
+    case VBS_TYPE_VALVE_PULSE:
+      lo[1] = -1; hi[1] = 1; lo[2] = VBS_PULSE_MS_MIN; hi[2] = VBS_PULSE_MS_MAX; break;
+    case VBS_TYPE_PUMP_PULSE:
+      lo[1] = -1; hi[1] = 1; lo[2] = VBS_PUMP_MV_MIN; hi[2] = VBS_PUMP_MV_MAX;
+      lo[3] = VBS_PULSE_MS_MIN; hi[3] = VBS_PULSE_MS_MAX; break;
     default: break;
   }
   for (uint8_t i = 0; i < nargs; ++i) {
@@ -137,7 +144,10 @@ void vbs_parse_command(const char *line, size_t len, vbs_command_t *out) {
     out->reason = VBS_REASON_OUT_OF_RANGE;
     return;
   }
+  if ((type == VBS_TYPE_VALVE_PULSE || type == VBS_TYPE_PUMP_PULSE) && v[1] == 0) {
+    out->reason = VBS_REASON_OUT_OF_RANGE;   /* a pulse fills (+1) or drains (-1) */
+    return;
+  }
   out->type = type;
-  out->arg[0] = nargs > 1 ? v[1] : 0;
-  out->arg[1] = nargs > 2 ? v[2] : 0;
+  for (uint8_t i = 1; i < nargs; ++i) out->arg[i - 1] = v[i];
 }

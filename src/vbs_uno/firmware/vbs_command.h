@@ -18,7 +18,7 @@ extern "C" {
 typedef struct {
   char type;       /* VBS_TYPE_* of a command, valid when reason == VBS_REASON_OK */
   int32_t seq;     /* host sequence number, VBS_SEQ_UNKNOWN if it could not be trusted */
-  int32_t arg[2];  /* the command's fields after seq, in wire order */
+  int32_t arg[3];  /* the command's fields after seq, in wire order */
   uint8_t reason;  /* VBS_REASON_OK or VBS_REASON_* for the NAK */
 } vbs_command_t;
 

@@ -2,20 +2,29 @@
  * pty as its UART0, throttled to wall time, and exposes the board's pins on stdin/stdout.
  *
  *   vbs_harness --elf build/vbs_firmware.elf [--speed 1.0] [--report-ms 100] [--paused]
+ *               [--seed N]
  *
  * stdout (one line per event; first line is "ready ..."):
  *   ready pty=<path> mcu=atmega328p f_cpu=<Hz> speed=<x> paused=<0|1>
  *   state t_ms=<sim ms> pwm_ocr=<OCR0B> pwm_connected=<0|1> pump_duty=<0..1> pump_dir=<0|1>
  *         fill=<0|1> drain=<0|1> led=<0|1> adc0_mv=<mV> flow_hz=<Hz> pulses_sent=<n>
- *         resets=<n> rx_dropped=<n> tx_lost=<n>
+ *         resets=<n> rx_dropped=<n> tx_lost=<n> pump_high_us=<us> fill_high_us=<us>
+ *         drain_high_us=<us> adc_conversions=<n>
  *   ok <command>   |   err <message>
+ * The *_high_us are the simulated microseconds each pin has been HIGH since the start (the
+ * pump pin's counts its PWM high phases): a pulse's length is the difference across it.
  * stdin (one command per line):
  *   adc0 <volts>        A0 voltage (clipped to 0..5 V)
+ *   adc0_noise <volts>  white noise (1 sigma) added to A0 at every conversion start, so an
+ *                       oversampled reading dithers as on hardware (0 = off, the default)
+ *   seed <n>            seed of that noise
  *   flow_hz <hz>        hall-sensor square wave on D2 (0 = stop, line held high)
  *   report              print a state line now
  *   report_ms <ms>      periodic state interval in simulated ms (0 = only on change)
  *   speed <x>           1 = wall time, 2 = twice as fast, 0 = as fast as possible
  *   run                 start the CPU (after --paused)
+ *   step <ms>           lockstep: run exactly <ms> of simulated time as fast as possible,
+ *                       then hold the CPU; answered (a state line, then "ok step") when done
  *   reset               external reset (like the DTR pulse of a real Uno on port open)
  *   quit                exit 0
  * See docs/protocol.md ("Emulator harness"). */
@@ -58,6 +67,12 @@ static double speed = 1.0;
 static int paused = 0;
 static uint32_t report_ms = 100;
 static uint32_t adc0_mv = 0;
+static double adc0_v = 0.0;             /* A0 input before the per-conversion noise */
+static double adc0_noise_v = 0.0;
+static uint64_t rng_state = 0x9E3779B97F4A7C15ULL;
+static uint64_t adc_conversions = 0;
+static int stepping = 0;                /* a `step` runs until step_until, then pauses */
+static avr_cycle_count_t step_until = 0;
 static double flow_hz = 0.0;
 static uint64_t pulses_sent = 0;
 static int flow_level = 1;
@@ -74,6 +89,9 @@ static avr_irq_t *uart_in_irq, *flow_irq;
 /* pin levels seen on the output IRQs */
 static int pump_level = 0, dir_level = 0, fill_level = 0, drain_level = 0, led_level = 0;
 static avr_cycle_count_t pump_rise = 0, pump_prev_rise = 0, pump_fall = 0, pump_edge = 0;
+/* high-time accumulators [cycles] and the cycle of the last rising edge of each pin */
+static avr_cycle_count_t pump_high = 0, fill_high = 0, drain_high = 0;
+static avr_cycle_count_t fill_rise = 0, drain_rise = 0;
 static double pump_duty_edges = -1.0;   /* from the last full PWM period, -1 = none yet */
 
 static struct timespec wall_ref;
@@ -116,14 +134,23 @@ static double pump_duty(void) {
   return pump_level ? 1.0 : 0.0;
 }
 
+static double high_us(avr_cycle_count_t acc, int level, avr_cycle_count_t rise) {
+  if (level) acc += avr->cycle - rise;
+  return acc * 1e6 / avr->frequency;
+}
+
 static void print_state(void) {
   fprintf(out,
           "state t_ms=%.3f pwm_ocr=%u pwm_connected=%d pump_duty=%.5f pump_dir=%d fill=%d "
-          "drain=%d led=%d adc0_mv=%u flow_hz=%.3f pulses_sent=%llu resets=%u rx_dropped=%llu tx_lost=%llu\n",
+          "drain=%d led=%d adc0_mv=%u flow_hz=%.3f pulses_sent=%llu resets=%u rx_dropped=%llu "
+          "tx_lost=%llu pump_high_us=%.2f fill_high_us=%.2f drain_high_us=%.2f "
+          "adc_conversions=%llu\n",
           avr->cycle * 1000.0 / avr->frequency, pwm_ocr(), pwm_connected(), pump_duty(),
           dir_level, fill_level, drain_level, led_level, adc0_mv, flow_hz,
           (unsigned long long)pulses_sent, resets, (unsigned long long)rx_dropped,
-          (unsigned long long)tx_lost);
+          (unsigned long long)tx_lost, high_us(pump_high, pump_level, pump_rise),
+          high_us(fill_high, fill_level, fill_rise), high_us(drain_high, drain_level, drain_rise),
+          (unsigned long long)adc_conversions);
   fflush(out);
 }
 
@@ -135,6 +162,7 @@ static void pump_pin_hook(avr_irq_t *irq, uint32_t value, void *param) {
   if (level == pump_level) return;
   pump_level = level;
   pump_edge = avr->cycle;
+  if (!level) pump_high += avr->cycle - pump_rise;
   if (level) {
     pump_prev_rise = pump_rise;
     pump_rise = avr->cycle;
@@ -151,8 +179,17 @@ static void pump_pin_hook(avr_irq_t *irq, uint32_t value, void *param) {
 static void level_hook(avr_irq_t *irq, uint32_t value, void *param) {
   (void)irq;
   int *level = (int *)param;
-  if (*level != (int)(value & 1)) state_changed = 1;
-  *level = value & 1;
+  int now = value & 1;
+  if (*level != now) {
+    state_changed = 1;
+    avr_cycle_count_t *acc = level == &fill_level ? &fill_high
+                             : level == &drain_level ? &drain_high : NULL;
+    avr_cycle_count_t *rise = level == &fill_level ? &fill_rise
+                              : level == &drain_level ? &drain_rise : NULL;
+    if (acc && now) *rise = avr->cycle;
+    if (acc && !now) *acc += avr->cycle - *rise;
+  }
+  *level = now;
 }
 
 static avr_irq_t *pin_irq(char port, int bit) {
@@ -200,12 +237,45 @@ static avr_cycle_count_t sentinel(avr_t *a, avr_cycle_count_t when, void *param)
   return when + SENTINEL_CYCLES;
 }
 
-static void set_adc0(double volts) {
-  if (volts < 0) volts = 0;
-  if (volts > VBS_ADC_REFERENCE_MV / 1000.0) volts = VBS_ADC_REFERENCE_MV / 1000.0;
-  adc0_mv = (uint32_t)lround(volts * 1000.0);
+static double clip_adc_v(double volts) {
+  if (volts < 0) return 0;
+  if (volts > VBS_ADC_REFERENCE_MV / 1000.0) return VBS_ADC_REFERENCE_MV / 1000.0;
+  return volts;
+}
+
+static void raise_adc0_mv(uint32_t mv) {
   avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0 + VBS_PRESSURE_ADC_CHANNEL),
-                adc0_mv);
+                mv);
+}
+
+static void set_adc0(double volts) {
+  adc0_v = clip_adc_v(volts);
+  adc0_mv = (uint32_t)lround(adc0_v * 1000.0);
+  raise_adc0_mv(adc0_mv);
+}
+
+/* --- per-conversion noise: xorshift64* uniform, Box-Muller normal ------------------------ */
+static double uniform01(void) {
+  rng_state ^= rng_state >> 12;
+  rng_state ^= rng_state << 25;
+  rng_state ^= rng_state >> 27;
+  return ((rng_state * 0x2545F4914F6CDD1DULL) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+static double gaussian(void) {
+  double u1 = uniform01(), u2 = uniform01();
+  if (u1 < 1e-300) u1 = 1e-300;
+  return sqrt(-2.0 * log(u1)) * cos(2.0 * M_PI * u2);
+}
+
+/* A conversion starts (ADSC written): the input it will convert gets a fresh noise sample
+ * (simavr reads the channel value when the firmware reads ADCL, after the conversion). */
+static void adc_trigger_hook(avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq; (void)value; (void)param;
+  adc_conversions++;
+  if (adc0_noise_v <= 0.0) return;
+  double v = clip_adc_v(adc0_v + adc0_noise_v * gaussian());
+  raise_adc0_mv((uint32_t)lround(v * 1000.0));
 }
 
 /* --- UART <-> pty ---------------------------------------------------------------------- */
@@ -266,6 +336,14 @@ static int handle_command(char *line) {
   if (n < 1) return 0;
   if (!strcmp(name, "quit")) { fprintf(out, "ok quit\n"); fflush(out); return 1; }
   if (!strcmp(name, "adc0") && n == 2) { set_adc0(x); state_changed = 1; }
+  else if (!strcmp(name, "adc0_noise") && n == 2 && x >= 0) adc0_noise_v = x;
+  else if (!strcmp(name, "seed") && n == 2) rng_state = (uint64_t)x * 2654435761ULL + 1;
+  else if (!strcmp(name, "step") && n == 2 && x > 0) {
+    stepping = 1;
+    step_until = avr->cycle + avr_usec_to_cycles(avr, (uint32_t)lround(x * 1000.0));
+    paused = 0;
+    return 0;                       /* answered when the step is done */
+  }
   else if (!strcmp(name, "flow_hz") && n == 2 && x >= 0) { set_flow(x); state_changed = 1; }
   else if (!strcmp(name, "report")) print_state();
   else if (!strcmp(name, "report_ms") && n == 2 && x >= 0) report_ms = (uint32_t)x;
@@ -331,7 +409,8 @@ static void throttle(void) {
 }
 
 static void usage(const char *argv0) {
-  fprintf(stderr, "usage: %s --elf FILE [--speed X] [--report-ms N] [--paused]\n", argv0);
+  fprintf(stderr, "usage: %s --elf FILE [--speed X] [--report-ms N] [--paused] [--seed N]\n",
+          argv0);
   exit(2);
 }
 
@@ -342,6 +421,8 @@ int main(int argc, char **argv) {
     else if (!strcmp(argv[i], "--speed") && i + 1 < argc) speed = atof(argv[++i]);
     else if (!strcmp(argv[i], "--report-ms") && i + 1 < argc) report_ms = atoi(argv[++i]);
     else if (!strcmp(argv[i], "--paused")) paused = 1;
+    else if (!strcmp(argv[i], "--seed") && i + 1 < argc)
+      rng_state = (uint64_t)atoll(argv[++i]) * 2654435761ULL + 1;
     else usage(argv[0]);
   }
   if (!elf) usage(argv[0]);
@@ -395,6 +476,8 @@ int main(int argc, char **argv) {
                           level_hook, &drain_level);
   avr_irq_register_notify(pin_irq(VBS_PIN_STATUS_LED_PORT, VBS_PIN_STATUS_LED_BIT), level_hook,
                           &led_level);
+  avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER),
+                          adc_trigger_hook, NULL);
   flow_irq = pin_irq(VBS_PIN_FLOW_PORT, VBS_PIN_FLOW_BIT);
   avr_raise_irq(flow_irq, 1);
   set_adc0(0.0);
@@ -420,6 +503,14 @@ int main(int argc, char **argv) {
       fflush(out);
       return 3;
     }
+    if (stepping && avr->cycle >= step_until) {
+      stepping = 0;
+      paused = 1;
+      print_state();
+      fprintf(out, "ok step\n");
+      fflush(out);
+      continue;
+    }
     if (avr->cycle < next_tick) continue;
     next_tick += tick;
     if (!avr_cycle_timer_status(avr, sentinel, NULL)) {   /* the firmware's watchdog reset us */
@@ -437,7 +528,7 @@ int main(int argc, char **argv) {
       state_changed = 0;
       print_state();
     }
-    throttle();
+    if (!stepping) throttle();
   }
   close(pty_master);
   close(pty_slave);

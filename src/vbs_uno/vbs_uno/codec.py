@@ -16,15 +16,18 @@ from vbs_uno.frames import (
     Banner,
     Command,
     Frame,
+    GuardRequest,
     Heartbeat,
     Nak,
     ProtocolError,
+    PumpPulse,
     SampleRequest,
     SetPump,
     SetTelemetryPeriod,
     SetValves,
     SetWatchdog,
     Telemetry,
+    ValvePulse,
 )
 from vbs_uno.protocol import (
     ACK_VALUES,
@@ -87,11 +90,17 @@ def _fields_of(frame: Frame) -> tuple[str, list[int | str]]:
         return "H", [frame.seq]
     if isinstance(frame, SampleRequest):
         return "S", [frame.seq, frame.count]
+    if isinstance(frame, ValvePulse):
+        return "O", [frame.seq, frame.direction, frame.ms]
+    if isinstance(frame, PumpPulse):
+        return "U", [frame.seq, frame.direction, frame.voltage_mv, frame.ms]
+    if isinstance(frame, GuardRequest):
+        return "G", [frame.seq]
     if isinstance(frame, Telemetry):
         return "T", [frame.seq, frame.uno_time_ms, frame.pressure_adc_sum,
-                     frame.pressure_adc_samples, frame.flow_pulses, frame.pump_pwm,
-                     frame.pump_direction, int(frame.fill_valve_open),
-                     int(frame.drain_valve_open), int(frame.failsafe_active),
+                     frame.pressure_adc_samples, frame.flow_pulses, frame.net_flow_pulses,
+                     frame.pump_pwm, frame.pump_direction, int(frame.fill_valve_open),
+                     int(frame.drain_valve_open), frame.autonomy, frame.guard, frame.pulse,
                      frame.rejected_commands]
     if isinstance(frame, Ack):
         return "A", [frame.seq, frame.command, *frame.values]
@@ -99,7 +108,7 @@ def _fields_of(frame: Frame) -> tuple[str, list[int | str]]:
         return "N", [frame.seq, int(frame.reason)]
     if isinstance(frame, Banner):
         return "B", [frame.firmware_version, frame.protocol_version, frame.reset_flags,
-                     frame.supply_mv, frame.oversample]
+                     frame.supply_mv, frame.oversample, frame.guard_crc]
     raise TypeError(f"not a protocol frame: {frame!r}")
 
 
@@ -116,11 +125,15 @@ def encode(frame: Frame) -> bytes:
     elif type_char == "B":
         if not _BANNER_VERSION_RE.fullmatch(frame.firmware_version):
             raise ValueError(f"firmware_version={frame.firmware_version!r} is not N.N.N")
+        for spec, value in zip(BANNER_FIELDS, fields[1:], strict=True):
+            _check(spec, int(value))
     else:
         for spec, value in zip(FIELDS[type_char], fields, strict=True):
             _check(spec, int(value))
     if type_char == "P" and (why := _pump_check(frame.direction, frame.voltage_mv)):
         raise ValueError(why)
+    if type_char in "OU" and frame.direction == 0:
+        raise ValueError("direction=0: a pulse fills (+1) or drains (-1)")
     line = frame_line(type_char, fields)
     limit = COMMAND_LINE_MAX if type_char in COMMAND_TYPES else REPORT_LINE_MAX
     if len(line) - 1 > limit:
@@ -166,8 +179,9 @@ def _parse(line: bytes, allowed: frozenset[str]) -> Frame | ProtocolError:
         seq = int(args[0])
 
     if kind == "B":
-        if len(args) != 5:
-            return err(Reason.BAD_FIELD_COUNT, f"banner has {len(args)} fields, needs 5")
+        if len(args) != 1 + len(BANNER_FIELDS):
+            return err(Reason.BAD_FIELD_COUNT,
+                       f"banner has {len(args)} fields, needs {1 + len(BANNER_FIELDS)}")
         if not _BANNER_VERSION_RE.fullmatch(args[0]):
             return err(Reason.BAD_NUMBER, f"firmware version {args[0]!r}")
         numbers = _numbers(args[1:], BANNER_FIELDS, err)
@@ -210,8 +224,16 @@ def _parse(line: bytes, allowed: frozenset[str]) -> Frame | ProtocolError:
         return Heartbeat(*numbers)
     if kind == "S":
         return SampleRequest(*numbers)
+    if kind in "OU" and numbers[1] == 0:
+        return err(Reason.OUT_OF_RANGE, "direction=0: a pulse fills (+1) or drains (-1)", seq)
+    if kind == "O":
+        return ValvePulse(*numbers)
+    if kind == "U":
+        return PumpPulse(*numbers)
+    if kind == "G":
+        return GuardRequest(*numbers)
     if kind == "T":
-        t = Telemetry(*numbers[:7], *(bool(v) for v in numbers[7:10]), numbers[10])
+        t = Telemetry(*numbers[:8], bool(numbers[8]), bool(numbers[9]), *numbers[10:])
         if t.pressure_adc_sum > t.pressure_adc_samples * ADC_MAX_COUNT:
             return err(Reason.OUT_OF_RANGE, f"pressure_adc_sum={t.pressure_adc_sum} > "
                        f"{t.pressure_adc_samples} x {ADC_MAX_COUNT}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from vbs_uno.board import MCUSR_WDRF
-from vbs_uno.protocol import REPORT_LINE_MAX, SEQ_UNKNOWN, Reason
+from vbs_uno.protocol import REPORT_LINE_MAX, SEQ_UNKNOWN, Autonomy, Reason
 
 
 # --- host -> Uno commands -------------------------------------------------------------------
@@ -58,16 +58,47 @@ class SampleRequest:
     count: int
 
 
+@dataclass(frozen=True)
+class ValvePulse:
+    """O,<seq>,<direction -1|1>,<ms 1..5000>: pump off, the direction's valve open (fill for
+    +1, drain for -1; the other closed) for ms, then closed."""
+
+    seq: int
+    direction: int
+    ms: int
+
+
+@dataclass(frozen=True)
+class PumpPulse:
+    """U,<seq>,<direction -1|1>,<voltage mV 9000..14000>,<ms 1..5000>: the direction's valve
+    open (other closed), VALVE_SETTLE_MS, pump on for ms, pump off, VALVE_SETTLE_MS, valve
+    closed."""
+
+    seq: int
+    direction: int
+    voltage_mv: int
+    ms: int
+
+
+@dataclass(frozen=True)
+class GuardRequest:
+    """G,<seq>: the ACK carries the guard configuration and its CRC-8."""
+
+    seq: int
+
+
 # --- Uno -> host reports --------------------------------------------------------------------
 @dataclass(frozen=True)
 class Banner:
-    """B,<firmware version>,<protocol version>,<MCUSR reset flags>,<supply mV>,<oversample>."""
+    """B,<firmware version>,<protocol version>,<MCUSR reset flags>,<supply mV>,<oversample>,
+    <guard CRC-8>."""
 
     firmware_version: str
     protocol_version: int
     reset_flags: int
     supply_mv: int
     oversample: int
+    guard_crc: int
 
     @property
     def watchdog_reset(self) -> bool:
@@ -82,13 +113,21 @@ class Telemetry:
     uno_time_ms: int
     pressure_adc_sum: int
     pressure_adc_samples: int
-    flow_pulses: int
+    flow_pulses: int               # u32 total, both directions
+    net_flow_pulses: int           # i32: + while the fill path/pump fills, - while draining
     pump_pwm: int
     pump_direction: int
     fill_valve_open: bool
     drain_valve_open: bool
-    failsafe_active: bool
+    autonomy: int                  # protocol.Autonomy
+    guard: int                     # protocol.GuardLevel
+    pulse: int                     # protocol.PulseState
     rejected_commands: int
+
+    @property
+    def failsafe_active(self) -> bool:
+        """The firmware acts on its own (any autonomy state but HOST)."""
+        return self.autonomy != Autonomy.HOST
 
     @property
     def pressure_adc(self) -> float:
@@ -98,8 +137,9 @@ class Telemetry:
 
 @dataclass(frozen=True)
 class Ack:
-    """A,<seq>,<command type>[,values]: P -> (pwm,), H -> (watchdog ms, period ms),
-    S -> (count, sum, min, max); other commands no values."""
+    """A,<seq>,<command type>[,values]: P and U -> (pwm,), H -> (watchdog ms, period ms),
+    S -> (count, sum, min, max), G -> (the guard configuration..., its CRC); other commands
+    no values."""
 
     seq: int
     command: str
@@ -114,10 +154,11 @@ class Nak:
     reason: Reason
 
 
-Command = SetPump | SetValves | SetTelemetryPeriod | SetWatchdog | Heartbeat | SampleRequest
+Command = (SetPump | SetValves | SetTelemetryPeriod | SetWatchdog | Heartbeat | SampleRequest
+           | ValvePulse | PumpPulse | GuardRequest)
 Report = Banner | Telemetry | Ack | Nak
 Frame = Command | Report
-ACTUATION_FRAMES = (SetPump, SetValves)    # the commands that move water
+ACTUATION_FRAMES = (SetPump, SetValves, ValvePulse, PumpPulse)   # the commands that move water
 
 
 @dataclass

@@ -76,6 +76,10 @@ class PinState:
     resets: int              # resets seen (external `reset` or the AVR watchdog)
     rx_dropped: int          # host->Uno bytes dropped by the harness (its 4 KiB ring full)
     tx_lost: int             # Uno->host bytes lost because nobody read the pty
+    pump_high_us: float = 0.0   # [us, simulated] time D5 was HIGH since start (PWM phases)
+    fill_high_us: float = 0.0   # [us] time D8 (fill valve) was HIGH since start
+    drain_high_us: float = 0.0  # [us] time D9 (drain valve) was HIGH since start
+    adc_conversions: int = 0    # ADC conversions the firmware started
 
     def pump_voltage_v(self, supply_mv: int = PUMP_SUPPLY_MV) -> float:
         """[V] average voltage the PWM driver puts on the pump."""
@@ -91,7 +95,9 @@ class PinState:
             drain_open=kv["drain"] == "1", led=kv["led"] == "1", adc0_mv=int(kv["adc0_mv"]),
             flow_hz=float(kv["flow_hz"]), pulses_sent=int(kv["pulses_sent"]),
             resets=int(kv["resets"]), rx_dropped=int(kv["rx_dropped"]),
-            tx_lost=int(kv["tx_lost"]))
+            tx_lost=int(kv["tx_lost"]), pump_high_us=float(kv["pump_high_us"]),
+            fill_high_us=float(kv["fill_high_us"]), drain_high_us=float(kv["drain_high_us"]),
+            adc_conversions=int(kv["adc_conversions"]))
 
 
 class SimavrBoard:
@@ -99,7 +105,7 @@ class SimavrBoard:
 
     def __init__(self, *, speed: float = 1.0, report_ms: int = 100, build_first: bool = True,
                  log_path: str | os.PathLike | None = None, elf: Path = FIRMWARE_ELF,
-                 harness: Path = HARNESS_BIN):
+                 harness: Path = HARNESS_BIN, seed: int = 1):
         if speed < 0:
             raise ValueError(f"speed={speed} must be >= 0 (0 = as fast as possible)")
         if report_ms < 0:
@@ -107,6 +113,7 @@ class SimavrBoard:
         self.speed, self.report_ms = speed, report_ms
         self.build_first, self.log_path = build_first, log_path
         self.elf, self.harness = Path(elf), Path(harness)
+        self.seed = seed
         self.pty_path: str | None = None
         self.proc: subprocess.Popen | None = None
         self._state: PinState | None = None
@@ -132,7 +139,7 @@ class SimavrBoard:
         self._log = open(self.log_path, "wb") if self.log_path else subprocess.DEVNULL
         self.proc = subprocess.Popen(
             [str(self.harness), "--elf", str(self.elf), "--speed", str(self.speed),
-             "--report-ms", str(self.report_ms), "--paused"],
+             "--report-ms", str(self.report_ms), "--paused", "--seed", str(self.seed)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._log, text=True,
             bufsize=1, start_new_session=True)
         ready = self.proc.stdout.readline()
@@ -219,6 +226,24 @@ class SimavrBoard:
         if hz < 0:
             raise ValueError(f"hz={hz} must be >= 0")
         self._command(f"flow_hz {hz:.6f}")
+
+    def set_adc0_noise(self, std_v: float) -> None:
+        """[V] white noise (1 sigma) added to A0 at every conversion start (0 = off), so the
+        firmware's oversampled reading dithers as on hardware."""
+        if not std_v >= 0.0:
+            raise ValueError(f"std_v={std_v} must be >= 0")
+        self._command(f"adc0_noise {std_v:.6f}")
+
+    def step(self, ms: float, timeout_s: float | None = None) -> PinState:
+        """Lockstep: run exactly `ms` of simulated time (as fast as the host can), then hold
+        the CPU; returns the pin state at the end. The first step boots the firmware."""
+        if not ms > 0:
+            raise ValueError(f"ms={ms} must be > 0")
+        self._command(f"step {ms:.3f}", timeout_s if timeout_s is not None
+                      else 2.0 + ms / 1000.0 * 5.0)
+        self._booted = True
+        with self._cond:
+            return self._state
 
     def set_speed(self, speed: float) -> None:
         if speed < 0:

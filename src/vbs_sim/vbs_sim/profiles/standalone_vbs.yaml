@@ -80,6 +80,14 @@ limits:
   max_fill_fraction: 0.6906         # = tank.volumetric_efficiency: 5 kg usable
   min_fill_fraction: 0.0            # derived: 0..5 kg gives dB = -2.5..+2.5 kg
   sensor_max_depth_m: 150.0         # paper section 4.1: transducer up to 15 bar
+  # the Uno firmware's own depth guard (vbs_sim.uno_guard; built into firmware/guard_gen.h).
+  # Close to the rated depth on purpose: from 65 m even +0.25 kg cannot be stopped.
+  guard_fill_floor_depth_m: 60.5    # assumed: fills refused by the firmware from here down
+  guard_warning_depth_m: 61.0       # assumed: guard WARNING
+  guard_critical_depth_m: 62.0      # assumed: guard CRITICAL: the firmware drains on its own
+  guard_surface_depth_m: 0.3        # assumed: a link-loss drain has surfaced above this
+  guard_persist_s: 2.0              # assumed: persistence of each level (ArduSub's ~2 s)
+  guard_dry_run_s: 3.0              # assumed: drain pump this long with no flow pulse: stop
 
 design:
   buoyancy_changes_kg: [1.0, 1.5, 2.0]          # paper Fig. 8, 9
