@@ -1,5 +1,6 @@
 """The compiled Uno firmware in simavr (via vbs_uno.simavr): banner, ADC counts, pump
-PWM, flow pulses, refusals with their reasons, and the failsafe watchdog.
+PWM, flow pulses, refusals with their reasons, and the link-loss watchdog at wall-clock
+speed (the autonomy, guard and pulses in lockstep: test_firmware_autonomy.py).
 
 The emulator runs at wall time (speed 1), so the firmware's millis() is honest; each test
 takes well under a few seconds."""
@@ -10,15 +11,18 @@ import time
 import firmware_fixtures
 import pytest
 from vbs_drivers.link import UnoLink
+from vbs_sim.profile import load_profile
+from vbs_sim.uno_guard import guard_config
 from vbs_uno.frames import (
     Ack,
     Banner,
+    GuardRequest,
     Nak,
     ProtocolError,
     SetPump,
     Telemetry,
 )
-from vbs_uno.protocol import Reason
+from vbs_uno.protocol import Autonomy, Reason
 
 from vbs_uno import board, codec, protocol
 
@@ -27,6 +31,8 @@ avr_build = firmware_fixtures.avr_build
 uno = firmware_fixtures.uno
 
 PWM_STEP = 1.0 / (board.PWM_TOP + 1)   # one Timer0 compare step of duty
+GUARD = guard_config(load_profile("standalone_vbs"))   # what the firmware is built with
+DEPTH_12M_V = 1.0      # [V] on A0: ~12.7 m, below the guard's surface level
 
 
 def _telemetry_after(link: UnoLink, timeout_s: float = 1.0) -> Telemetry:
@@ -36,11 +42,14 @@ def _telemetry_after(link: UnoLink, timeout_s: float = 1.0) -> Telemetry:
     return link.wait_for_telemetry(timeout_s)
 
 
-def test_ready_banner_reports_versions_and_supply(uno):
+def test_ready_banner_reports_versions_supply_and_guard_crc(uno):
     emu, link = uno
     assert link.banner == Banner(protocol.FIRMWARE_VERSION, protocol.PROTOCOL_VERSION,
-                                 link.banner.reset_flags, board.PUMP_SUPPLY_MV, board.OVERSAMPLE)
+                                 link.banner.reset_flags, board.PUMP_SUPPLY_MV, board.OVERSAMPLE,
+                                 GUARD.crc())
     assert not link.banner.watchdog_reset
+    ack = link.request(GuardRequest(link.next_seq()))
+    assert ack.values == (*GUARD.wire_values(), GUARD.crc())
     # the banner comes again after a reset (as on port open of a real Uno), before telemetry
     emu.reset()
     assert link.wait_for_banner(2.0).firmware_version == protocol.FIRMWARE_VERSION
@@ -109,7 +118,8 @@ def _refusal_cases() -> list[tuple[str, bytes]]:
     return [
         ("bad checksum", b"$" + body + b"*" + wrong_crc + b"\n"),
         ("unknown type", codec.frame_line("X", [12])),
-        ("report type sent to the Uno", codec.frame_line("T", [1, 2, 3, 16, 0, 0, 0, 0, 0, 0, 0])),
+        ("report type sent to the Uno",
+         codec.frame_line("T", [1, 2, 3, 16, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0])),
         ("two-letter type", codec.frame_line("PP", [13, 1, 12000])),
         ("pump missing voltage", codec.frame_line("P", [14, 1])),
         ("heartbeat with extra field", codec.frame_line("H", [15, 1])),
@@ -131,7 +141,14 @@ def _refusal_cases() -> list[tuple[str, bytes]]:
         ("huge number", codec.frame_line("W", [28, 99999999999])),
         ("41 chars", long_h),
         ("60 chars (overflows the line buffer)", b"$VBS1,H," + b"9" * 48 + b"*00\n"),
-        ("protocol version 2", codec.frame_line("H", [29], version=2)),
+        ("protocol version 1", codec.frame_line("H", [29], version=1)),
+        ("valve pulse 0 ms", codec.frame_line("O", [38, 1, 0])),
+        ("valve pulse over the max", codec.frame_line("O", [39, -1, protocol.PULSE_MS_MAX + 1])),
+        ("valve pulse direction 0", codec.frame_line("O", [40, 0, 10])),
+        ("pump pulse below 9 V", codec.frame_line("U", [41, 1, board.PUMP_MV_MIN - 1, 10])),
+        ("pump pulse direction 0", codec.frame_line("U", [42, 0, 12000, 10])),
+        ("pump pulse missing ms", codec.frame_line("U", [43, 1, 12000])),
+        ("guard request with a field", codec.frame_line("G", [44, 1])),
         ("no dollar", codec.frame_line("H", [30])[1:]),
         ("no star", codec.frame_line("H", [31]).replace(b"*", b"")),
         ("checksum not hex", codec.frame_line("H", [32])[:-3] + b"G0\n"),
@@ -154,7 +171,9 @@ def test_every_malformed_or_out_of_range_command_is_refused_with_its_reason(uno)
         reply = link.send_raw(line)
         assert reply == Nak(expected.seq, expected.reason), f"{name}: {line!r} -> {reply}"
         reasons_seen.add(expected.reason)
-    assert reasons_seen == set(Reason), f"table misses {set(Reason) - reasons_seen}"
+    # every parser reason (REFUSED is the guard's: test_firmware_autonomy.py)
+    assert reasons_seen == set(Reason) - {Reason.REFUSED}, (
+        f"table misses {set(Reason) - reasons_seen}")
     telemetry = _telemetry_after(link)
     assert telemetry.rejected_commands == len(cases)
     # nothing moved, and the parser still takes a good command afterwards
@@ -180,10 +199,11 @@ def test_config_commands_take_effect(uno):
     assert not [f for f in link.poll() if isinstance(f, Telemetry)]
 
 
-def test_watchdog_failsafe_fires_when_host_silent_and_clears_on_valid_command(uno):
+def test_link_loss_drain_starts_when_host_silent_and_ends_on_valid_command(uno):
     emu, link = uno
     timeout_ms = 500
     period_ms = protocol.TELEMETRY_PERIOD_MS_MIN
+    emu.set_adc0_voltage(DEPTH_12M_V)                   # under water: it must drain
     link.set_telemetry_period(period_ms)
     link.set_valves(True, False)
     link.set_watchdog(timeout_ms)
@@ -195,15 +215,23 @@ def test_watchdog_failsafe_fires_when_host_silent_and_clears_on_valid_command(un
     # is at most one period after the firing instant: the delay is timeout +- one period.
     delay_ms = fired.uno_time_ms - after_cmd.uno_time_ms
     assert timeout_ms - period_ms <= delay_ms <= timeout_ms + period_ms + 2
-    assert (fired.pump_pwm, fired.pump_direction) == (0, 0)
+    assert fired.autonomy == Autonomy.LINK_LOSS_DRAIN
+    # the host's fill stopped at once, drain open; the pump drains after the valve settles
     assert (fired.fill_valve_open, fired.drain_valve_open) == (False, True)
+    assert fired.pump_direction in (0, -1)
+    draining = link.wait_for_telemetry(1.0, lambda t: t.pump_pwm > 0)
+    assert (draining.pump_direction, draining.pump_pwm) == (
+        -1, board.pump_pwm_for_mv(board.PUMP_MV_MAX))
     pins = emu.pin_state()
-    assert pins.pump_duty == 0.0 and not pins.fill_open and pins.drain_open and pins.led
+    assert pins.pump_duty > 0.9 and not pins.pump_dir_high and not pins.fill_open
+    assert pins.drain_open and pins.led
 
-    link.heartbeat()                          # any valid command clears it
+    link.heartbeat()                          # any valid command ends it
     cleared = link.wait_for_telemetry(1.0)
-    assert not cleared.failsafe_active
-    assert cleared.drain_valve_open           # actuators stay safe until commanded
+    assert not cleared.failsafe_active and cleared.autonomy == Autonomy.HOST
+    # pump off, valves closed: the host commands from a known state
+    assert (cleared.pump_pwm, cleared.fill_valve_open, cleared.drain_valve_open) == (
+        0, False, False)
     pins = emu.pin_state()
     assert not pins.led
     assert pins.resets == 0                   # the 500 ms hardware watchdog never fired

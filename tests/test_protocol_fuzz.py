@@ -7,13 +7,16 @@ from hypothesis import strategies as st
 from vbs_uno.frames import (
     ACTUATION_FRAMES,
     Ack,
+    GuardRequest,
     Heartbeat,
     Nak,
     ProtocolError,
+    PumpPulse,
     SetPump,
     SetValves,
     SetWatchdog,
     Telemetry,
+    ValvePulse,
 )
 
 from vbs_uno import board, codec, protocol
@@ -24,8 +27,11 @@ NON_ACTUATION = st.one_of(
               st.integers(protocol.WATCHDOG_MS_MIN, protocol.WATCHDOG_MS_MAX)),
     st.builds(Telemetry, st.integers(0, protocol.U32_MAX), st.integers(0, protocol.U32_MAX),
               st.integers(0, 16 * 1023), st.just(16), st.integers(0, protocol.U32_MAX),
+              st.integers(protocol.I32_MIN, protocol.I32_MAX),
               st.integers(0, 255), st.integers(-1, 1), st.booleans(), st.booleans(),
-              st.booleans(), st.integers(0, protocol.U32_MAX)),
+              st.integers(0, 3), st.integers(0, 2), st.integers(0, 2),
+              st.integers(0, protocol.U32_MAX)),
+    st.builds(GuardRequest, st.integers(0, protocol.SEQ_MAX)),
     st.builds(Ack, st.integers(0, protocol.SEQ_MAX), st.just("P"), st.tuples(st.integers(0, 255))),
     st.builds(Nak, st.integers(-1, protocol.SEQ_MAX), st.sampled_from(list(protocol.Reason))),
 )
@@ -33,6 +39,11 @@ FRAMES = st.one_of(
     st.builds(SetPump, st.integers(0, protocol.SEQ_MAX), st.just(1),
               st.integers(board.PUMP_MV_MIN, board.PUMP_MV_MAX)),
     st.builds(SetValves, st.integers(0, protocol.SEQ_MAX), st.booleans(), st.booleans()),
+    st.builds(ValvePulse, st.integers(0, protocol.SEQ_MAX), st.sampled_from([-1, 1]),
+              st.integers(protocol.PULSE_MS_MIN, protocol.PULSE_MS_MAX)),
+    st.builds(PumpPulse, st.integers(0, protocol.SEQ_MAX), st.sampled_from([-1, 1]),
+              st.integers(board.PUMP_MV_MIN, board.PUMP_MV_MAX),
+              st.integers(protocol.PULSE_MS_MIN, protocol.PULSE_MS_MAX)),
     NON_ACTUATION,
 )
 FUZZ = settings(max_examples=300, deadline=None)
@@ -59,7 +70,8 @@ def test_frame_reader_survives_any_byte_stream(chunks):
         for item in reader.feed(chunk):
             assert isinstance(item, ProtocolError) or type(item).__name__ in {
                 "SetPump", "SetValves", "SetTelemetryPeriod", "SetWatchdog", "Heartbeat",
-                "SampleRequest", "Banner", "Telemetry", "Ack", "Nak"}
+                "SampleRequest", "ValvePulse", "PumpPulse", "GuardRequest", "Banner",
+                "Telemetry", "Ack", "Nak"}
 
 
 @FUZZ

@@ -7,6 +7,8 @@ import re
 import shutil
 import subprocess
 
+from vbs_sim.profile import DEFAULT_PROFILE, load_profile
+from vbs_sim.uno_guard import guard_config, header_text
 from vbs_uno.simavr import FIRMWARE_DIR, HARNESS_DIR
 
 from vbs_uno import c_header, protocol
@@ -17,6 +19,18 @@ def test_committed_header_matches_the_generator():
     assert committed == c_header.generate(), (
         "firmware/protocol_gen.h is stale: run "
         "python3 src/vbs_uno/vbs_uno/c_header.py > src/vbs_uno/firmware/protocol_gen.h")
+
+
+def test_committed_guard_header_is_the_default_profiles():
+    committed = (FIRMWARE_DIR / c_header.GUARD_HEADER_NAME).read_text()
+    assert committed == header_text(load_profile(DEFAULT_PROFILE)), (
+        "firmware/guard_gen.h is stale: run `make -C src/vbs_uno/firmware "
+        "GUARD_PROFILE=standalone_vbs` (or python -m vbs_sim.uno_guard --header)")
+    guard = guard_config(load_profile(DEFAULT_PROFILE))
+    for name, value in zip(("WARN_COUNTS", "CRITICAL_COUNTS", "FILL_FLOOR_COUNTS",
+                            "SURFACE_COUNTS", "PERSIST_MS", "DRY_MS"), guard.wire_values(),
+                           strict=True):
+        assert f"#define VBS_GUARD_{name} {value}" in committed
 
 
 def test_generator_runs_as_a_file_without_the_venv(tmp_path):

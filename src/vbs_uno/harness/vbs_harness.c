@@ -339,6 +339,8 @@ static int handle_command(char *line) {
   else if (!strcmp(name, "adc0_noise") && n == 2 && x >= 0) adc0_noise_v = x;
   else if (!strcmp(name, "seed") && n == 2) rng_state = (uint64_t)x * 2654435761ULL + 1;
   else if (!strcmp(name, "step") && n == 2 && x > 0) {
+    read_pty();                     /* what the host wrote before the step goes in first */
+    uart_flush_in();
     stepping = 1;
     step_until = avr->cycle + avr_usec_to_cycles(avr, (uint32_t)lround(x * 1000.0));
     paused = 0;

@@ -77,7 +77,8 @@ def _pump_check(direction: int, voltage_mv: int) -> str:
     return ""
 
 
-def _fields_of(frame: Frame) -> tuple[str, list[int | str]]:
+def wire_fields(frame: Frame) -> tuple[str, list[int | str]]:
+    """(type letter, the fields in wire order) of a frame, without range checks."""
     if isinstance(frame, SetPump):
         return "P", [frame.seq, frame.direction, frame.voltage_mv]
     if isinstance(frame, SetValves):
@@ -115,7 +116,7 @@ def _fields_of(frame: Frame) -> tuple[str, list[int | str]]:
 def encode(frame: Frame) -> bytes:
     """The wire line (with '\\n') of `frame`; raises ValueError naming the field that is out
     of range, so the host never sends what the firmware would refuse."""
-    type_char, fields = _fields_of(frame)
+    type_char, fields = wire_fields(frame)
     if type_char == "A":
         specs = (SEQ_FIELD, *ACK_VALUES.get(frame.command, ()))
         if frame.command not in ACK_VALUES or len(frame.values) != len(specs) - 1:
