@@ -1,5 +1,5 @@
 """Bag analysis on a closed-loop run: legs, metrics equal to the ones computed live by the
-control scenario (vbs_control.scenario, same samples), figures and the report."""
+closed loop (vbs_bringup.closed_loop, same samples), figures and the report."""
 import json
 import math
 
@@ -11,8 +11,7 @@ from vbs_bringup.analyze import main as analyze_main
 from vbs_bringup.bag.analysis import leg_table, load_run, segment_legs
 from vbs_bringup.bag.schema import message_definition
 from vbs_bringup.bag.writer import BagWriter
-
-scenario = pytest.importorskip("vbs_control.scenario")
+from vbs_bringup.closed_loop import Scenario, run_scenario
 
 NS = "/vbs"
 TYPES = {"plant/state": "vbs_interfaces/msg/VehicleState",
@@ -25,7 +24,7 @@ TYPES = {"plant/state": "vbs_interfaces/msg/VehicleState",
 @pytest.fixture(scope="module")
 def live_run():
     # a short dive 0 -> 5 m and a 20 s hold: ~2 s of CPU
-    return scenario.run_scenario(scenario.Scenario("dive5", 0.0, 5.0, hold_s=20.0))
+    return run_scenario(Scenario("dive5", 0.0, 5.0, hold_s=20.0))
 
 
 def _store():
@@ -58,14 +57,15 @@ def _write_run_bag(path, run):
                     header, run.water_mass_kg[i], run.water_mass_kg[i] / 1025.0, 0.5, 2e-3,
                     run.tank_pressure_pa[i], 0.0, False, False, False),
                 "valves/command": T["vbs_interfaces/msg/ValveCommand"](
-                    header, bool(run.fill_valve[i] > 0.5), bool(run.drain_valve[i] > 0.5)),
+                    header, bool(run.fill_valve[i] > 0.5), bool(run.drain_valve[i] > 0.5), 0),
                 "pump/command": T["vbs_interfaces/msg/PumpCommand"](
                     header, 1 if run.pump_power_w[i] > 0 else 0,
-                    12.0 if run.pump_power_w[i] > 0 else 0.0),
+                    12.0 if run.pump_power_w[i] > 0 else 0.0, 0),
                 "controller/status": T["vbs_interfaces/msg/ControllerStatus"](
                     header, "cascaded_pid", 1, run.setpoint_m[i], run.reference_m[i], 0.0,
                     run.est_depth_m[i], run.est_velocity_mps[i], 0.0,
-                    run.est_depth_m[i] - run.setpoint_m[i], run.rate_cmd_kg_s[i], False),
+                    run.est_depth_m[i] - run.setpoint_m[i], run.rate_cmd_kg_s[i], False,
+                    "transit", 0, float("inf"), float("inf")),
             }
             for rel, msg in msgs.items():
                 w.write(f"{NS}/{rel}", bytes(store.serialize_cdr(msg, TYPES[rel])), t_ns)

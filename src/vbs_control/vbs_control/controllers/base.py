@@ -1,9 +1,10 @@
 """The depth-controller interface and what every strategy shares.
 
-``make_controller(name, profile, **overrides)`` -> a DepthController; ``ctrl.update(t_s,
-estimate, setpoint_m)`` -> ControlOutput. A strategy only implements ``_feedback``: the
-ballast rate from the estimate and the reference point. The base class does the rest, the
-same for every strategy:
+``vbs_control.controllers.make_controller(name, profile, **overrides)`` -> a DepthController;
+``ctrl.update(t_s, estimate, setpoint_m)`` -> ControlOutput. A strategy (a sibling module in
+``controllers/``, registered in ``controllers.STRATEGIES``) only implements ``_feedback``:
+the ballast rate from the estimate and the reference point. This base class does the rest,
+the same for every strategy:
 - setpoint limits: the surface and min(rated depth, sea floor - margin);
 - the reference trajectory (reference.py): no step jumps, achievable rates;
 - actuator limits (the pump's max rate at this depth / back-pressure, tank empty/full,
@@ -22,22 +23,12 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field, fields
-from importlib import resources
-from typing import Any
+from dataclasses import dataclass
 
-import yaml
-
-from .hold import HoldConfig, HoldRegulator
-from .model import HeaveModel
-from .reference import (
-    ReferenceConfig,
-    ReferencePoint,
-    ReferenceTrajectory,
-    loop_bandwidth_radps,
-)
-
-CONFIG_FILE = "controller.yaml"
+from ..config import ControllerConfig
+from ..hold import HoldRegulator
+from ..model import VehicleModel
+from ..reference import ReferencePoint, ReferenceTrajectory, loop_bandwidth_radps
 
 PHASE_TRANSIT = "transit"
 PHASE_HOLD = "hold"
@@ -56,53 +47,12 @@ class ControlOutput:
     unclipped_rate_kg_s: float = 0.0  # what the feedback asked for before limits [kg/s]
 
 
-@dataclass(frozen=True)
-class ControllerConfig:
-    """Parameters shared by all strategies (units in the names; ranges in controller.yaml)."""
-
-    period_s: float = 0.1                 # nominal control period (first step) [s]
-    linear_distance_m: float = 1.0        # depth error that saturates the pump [m]
-    min_depth_m: float = 0.0              # shallowest setpoint [m]
-    floor_depth_m: float = 0.0            # sea floor [m]; 0 = none
-    floor_margin_m: float = 2.0           # deepest setpoint above the floor [m]
-    on_fraction: float = 0.6              # pump on above this fraction of the 9 V flow [-]
-    off_fraction: float = 0.3             # pump off below it [-]
-    min_dwell_s: float = 1.0              # minimum off time before a small pulse [s]
-    resync_error_m: float = 3.0           # reference re-synced when tracking error exceeds [m]
-    hold_band_m: float = 0.5              # phase "hold" when the reference is this close [m]
-    tank_margin_kg: float = 0.05          # stay this far from the tank limits [kg]
-    fill_margin_counts: float = 0.0       # no fill request this many depth counts above rated [-]
-    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
-    hold: HoldConfig = field(default_factory=HoldConfig)
-
-
-def load_controller_config(path: str | None = None) -> dict[str, Any]:
-    """The ``vbs_control/config/controller.yaml`` parameters (node and library share it)."""
-    if path is None:
-        text = resources.files("vbs_control").joinpath("config", CONFIG_FILE).read_text()
-    else:
-        with open(path) as fh:
-            text = fh.read()
-    doc = yaml.safe_load(text)
-    try:
-        return dict(doc["depth_controller"]["ros__parameters"])
-    except (KeyError, TypeError) as exc:
-        raise ValueError(f"{CONFIG_FILE}: no depth_controller.ros__parameters section") from exc
-
-
-def _split_config(cls, values: dict[str, Any]) -> tuple[dict, dict]:
-    names = {f.name for f in fields(cls)}
-    mine = {k: v for k, v in values.items() if k in names}
-    rest = {k: v for k, v in values.items() if k not in names}
-    return mine, rest
-
-
 class DepthController(ABC):
     """Base of every strategy; see the module docstring."""
 
     name = "base"
 
-    def __init__(self, model: HeaveModel, config: ControllerConfig):
+    def __init__(self, model: VehicleModel, config: ControllerConfig):
         self.model = model
         self.cfg = config
         self.reference = ReferenceTrajectory(model, config.reference)
@@ -262,58 +212,3 @@ class DepthController(ABC):
     def _reset_strategy(self) -> None:
         """Clear integrators and filters."""
         return None
-
-
-def build_config(values: dict[str, Any]) -> tuple[ControllerConfig, dict[str, Any]]:
-    """Split flat parameters (``reference.x`` / ``hold.x`` dotted) into the shared
-    ControllerConfig and the strategy's own parameters."""
-    sections = {}
-    for prefix, cls in (("reference", ReferenceConfig), ("hold", HoldConfig)):
-        sub = {k.split(".", 1)[1]: v for k, v in values.items()
-               if k.startswith(prefix + ".")}
-        unknown = set(sub) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"controller: unknown {prefix} parameter(s) {sorted(unknown)}")
-        sections[prefix] = cls(**sub)
-    flat = {k: v for k, v in values.items() if "." not in k}
-    mine, rest = _split_config(ControllerConfig, flat)
-    return ControllerConfig(**sections, **mine), rest
-
-
-def make_controller(name: str, profile=None, *, model: HeaveModel | None = None,
-                    config_path: str | None = None, **overrides) -> DepthController:
-    """A controller by name ("cascaded_pid" or "sliding_mode") for a vbs_sim profile.
-
-    Parameters: controller.yaml's common section, then its section for ``name``, then the
-    profile's ``controller`` section, then ``overrides`` (flat names; ``reference.*``,
-    ``hold.*``).
-    ``model`` replaces the profile's model (e.g. a deliberately wrong one).
-    """
-    from .controllers import STRATEGIES
-
-    if name not in STRATEGIES:
-        raise ValueError(f"make_controller: unknown controller {name!r}; "
-                         f"known: {sorted(STRATEGIES)}")
-    if model is None:
-        if profile is None:
-            raise ValueError("make_controller: give a profile or a model")
-        model = HeaveModel.from_profile(profile)
-    params = load_controller_config(config_path)
-    values: dict[str, Any] = {}
-    for key, value in params.items():
-        head = key.split(".", 1)[0]
-        if head in STRATEGIES:
-            if head == name:
-                values[key.split(".", 1)[1]] = value
-        else:
-            values[key] = value
-    if profile is not None:
-        try:
-            values.update(dict(profile["controller"] or {}))
-        except (KeyError, TypeError):
-            pass
-    values.update(overrides)
-    values.pop("controller", None)
-    values.pop("strategy", None)
-    cfg, strategy_params = build_config(values)
-    return STRATEGIES[name](model, cfg, **strategy_params)
