@@ -1,6 +1,8 @@
 """Serial backend against a pty pair with a fake Uno speaking the vbs_uno protocol on the other
-end: banner wait, telemetry parsing, one command in flight, safe command order, malformed-line
-and NAK counting, reconnect with exponential backoff after the port disappears."""
+end: banner wait, the guard configuration (G) and its CRC against the profile's, telemetry
+parsing (autonomy, guard, pulse, net pulses), one command in flight, safe command order,
+pulses as O/U frames sent once, malformed-line and NAK counting, reconnect with exponential
+backoff after the port disappears."""
 from __future__ import annotations
 
 import os
@@ -11,33 +13,40 @@ import tty
 from pathlib import Path
 
 import pytest
+from vbs_drivers.backends.base import Pulse
 from vbs_drivers.backends.serial_backend import SerialBackend, SerialConfig
 from vbs_sim.plant import ActuatorCommand
 from vbs_uno.frames import (
     Ack,
     Banner,
     Command,
+    GuardRequest,
     Heartbeat,
     Nak,
     ProtocolError,
+    PumpPulse,
     SetPump,
     SetTelemetryPeriod,
     SetValves,
     SetWatchdog,
     Telemetry,
+    ValvePulse,
 )
+from vbs_uno.guard import GuardConfig
 
 from vbs_uno import board, codec, protocol
 
 FILL = ActuatorCommand(pump_voltage_v=12.0, pump_direction=1, fill_valve_open=True,
                        drain_valve_open=False)
 OFF = ActuatorCommand()
+GUARD = GuardConfig(416, 421, 413, 103, 2000, 3000)
+OTHER_GUARD = GuardConfig(300, 310, 290, 103, 2000, 3000)
 
 
 class FakeUno:
     """The board end of a pty: answers every command, streams telemetry when booted."""
 
-    def __init__(self, link: Path):
+    def __init__(self, link: Path, guard: GuardConfig = GUARD):
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)
         self.link = link
@@ -49,6 +58,8 @@ class FakeUno:
         self.nak_types: set[type] = set()
         self.in_flight_violations = 0
         self.booted = False
+        self.guard = guard
+        self.autonomy = 0
         self.seq = 0
         self.pulses = 0
         self._stop = threading.Event()
@@ -63,26 +74,30 @@ class FakeUno:
     def boot(self) -> None:
         self.write(b"\x00\xffgarbage from the bootloader\n")
         self.write(codec.encode(Banner(protocol.FIRMWARE_VERSION, protocol.PROTOCOL_VERSION, 1,
-                                       14800, 16)))
+                                       14800, 16, self.guard.crc())))
         self.booted = True
 
     def telemetry(self) -> None:
         self.seq += 1
         self.pulses += 3
         self.write(codec.encode(Telemetry(self.seq, self.seq * 20, 16 * 300, 16, self.pulses,
-                                        0, 0, False, False, False, 0)))
+                                          -self.pulses, 0, 0, False, False, self.autonomy, 1,
+                                          0, 0)))
 
     def _answer(self, cmd: Command) -> None:
         if type(cmd) in self.nak_types:
             self.write(codec.encode(Nak(cmd.seq, protocol.Reason.OUT_OF_RANGE)))
             return
         values: tuple[int, ...] = ()
-        if isinstance(cmd, SetPump):
+        if isinstance(cmd, SetPump | PumpPulse):
             values = (board.pump_pwm_for_mv(cmd.voltage_mv),)
         elif isinstance(cmd, Heartbeat):
             values = (2000, 100)
+        elif isinstance(cmd, GuardRequest):
+            values = (*self.guard.wire_values(), self.guard.crc())
         type_char = {SetPump: "P", SetValves: "V", SetTelemetryPeriod: "R",
-                     SetWatchdog: "W", Heartbeat: "H"}[type(cmd)]
+                     SetWatchdog: "W", Heartbeat: "H", ValvePulse: "O", PumpPulse: "U",
+                     GuardRequest: "G"}[type(cmd)]
         time.sleep(0.005)   # the board takes a moment: a second command now would be a bug
         ready, _, _ = select.select([self.master], [], [], 0)
         if ready:
@@ -151,7 +166,8 @@ def rig(tmp_path):
         import serial
         return serial.Serial(path, baud, timeout=0.02)
 
-    backend = SerialBackend(config(link), clock_ns=time.monotonic_ns, open_port=open_port)
+    backend = SerialBackend(config(link, expected_guard=GUARD), clock_ns=time.monotonic_ns,
+                            open_port=open_port)
     backend.start(frames.append)
     state = {"uno": uno}
     yield backend, state, frames, opens, link
@@ -170,15 +186,63 @@ def test_waits_for_banner_then_configures_and_streams_telemetry(rig):
     assert uno.lines_before_banner == 0          # nothing sent before the banner
     uno.boot()
     wait_for(lambda: len(frames) >= 5, what="telemetry frames")
-    kinds = [type(c) for c in uno.commands[:2]]
-    assert kinds == [SetWatchdog, SetTelemetryPeriod]
+    kinds = [type(c) for c in uno.commands[:3]]
+    assert kinds == [GuardRequest, SetWatchdog, SetTelemetryPeriod]
     f = frames[-1]
     assert f.pressure_adc == pytest.approx(300.0) and f.pressure_adc_samples == 16
-    assert f.flow_pulses == 3 * f.seq
+    assert f.flow_pulses == 3 * f.seq and f.net_flow_pulses == -3 * f.seq
+    assert (f.autonomy_state, f.guard_level, f.pulse_state) == (0, 1, 0)
     h = backend.health()
     assert h.connected and h.state == "streaming"
     assert h.firmware_version == protocol.FIRMWARE_VERSION
     assert h.malformed_lines >= 1                # the bootloader garbage line
+    assert (h.guard_config, h.guard_crc, h.guard_crc_match) == (GUARD, GUARD.crc(), True)
+
+
+def test_a_firmware_built_for_another_vehicle_is_reported(tmp_path):
+    link = tmp_path / "ttyUNO"
+    uno = FakeUno(link, guard=OTHER_GUARD)
+    backend = SerialBackend(config(link, expected_guard=GUARD), clock_ns=time.monotonic_ns)
+    backend.start(lambda frame: None)
+    try:
+        wait_for(lambda: backend.health().state == "waiting_banner")
+        uno.boot()
+        wait_for(lambda: backend.health().guard_crc_match is not None, what="guard read")
+        h = backend.health()
+        assert h.guard_crc_match is False and h.guard_config == OTHER_GUARD
+        assert "guard CRC mismatch" in h.last_error and "300,310,290" in h.last_error
+    finally:
+        backend.close()
+        uno.unplug()
+
+
+def test_pulses_go_out_once_as_o_and_u_after_their_idle_command(rig):
+    backend, state, frames, _, _ = rig
+    uno = state["uno"]
+    wait_for(lambda: backend.health().state == "waiting_banner")
+    uno.boot()
+    wait_for(lambda: len(frames) >= 2)
+    backend.send(OFF, Pulse(+1, 0.0, 12))
+    wait_for(lambda: any(isinstance(c, ValvePulse) for c in uno.commands), what="O frame")
+    backend.send(OFF, Pulse(-1, 12.5, 340))
+    wait_for(lambda: any(isinstance(c, PumpPulse) for c in uno.commands), what="U frame")
+    time.sleep(0.5)                                         # heartbeats only from here on
+    pulses = [c for c in uno.commands if isinstance(c, ValvePulse | PumpPulse)]
+    assert [(type(c), c.direction, getattr(c, "voltage_mv", 0), c.ms) for c in pulses] == [
+        (ValvePulse, 1, 0, 12), (PumpPulse, -1, 12500, 340)]
+    first_pulse = uno.commands.index(pulses[0])
+    assert any(isinstance(c, SetValves) and not c.fill_open and not c.drain_open
+               for c in uno.commands[:first_pulse])        # the idle command went first
+    assert backend.health().pulses_sent == 2
+    # a refused pulse is reported and never resent; an invalid one is not sent
+    uno.nak_types.add(ValvePulse)
+    backend.send(OFF, Pulse(+1, 0.0, 20))
+    wait_for(lambda: backend.health().naks >= 1, what="NAK of the pulse")
+    backend.send(OFF, Pulse(+1, 0.0, protocol.PULSE_MS_MAX + 1))
+    wait_for(lambda: "ms=" in backend.health().last_error, what="pulse out of range")
+    time.sleep(0.5)
+    assert len([c for c in uno.commands if isinstance(c, ValvePulse)]) == 2
+    assert backend.health().pulses_sent == 2
 
 
 def test_commands_one_in_flight_valves_before_pump_and_pump_off_first(rig):
@@ -212,9 +276,9 @@ def test_malformed_lines_and_naks_are_counted(rig):
     uno.boot()
     wait_for(lambda: len(frames) >= 2)
     before = backend.health().malformed_lines
-    good = codec.encode(Telemetry(999, 1, 16, 16, 0, 0, 0, False, False, False, 0))
+    good = codec.encode(Telemetry(999, 1, 16, 16, 0, 0, 0, 0, False, False, 0, 0, 0, 0))
     uno.write(good[:-4] + b"00\n")             # bad CRC
-    uno.write(b"$VBS1,T,1,2*\n")                # bad framing
+    uno.write(b"$VBS2,T,1,2*\n")                # bad framing
     wait_for(lambda: backend.health().malformed_lines >= before + 2, what="malformed count")
     uno.nak_types.add(SetPump)
     backend.send(FILL)

@@ -99,7 +99,7 @@ def test_backend_streams_real_firmware_and_drives_its_pins(emu):
     backend = make_backend(emu, ports, frames)
     try:
         wait_for(lambda: backend.health().state == "waiting_banner", what="port open")
-        emu.set_adc0_voltage(2.5)
+        emu.set_adc0_voltage(1.5)                      # 39.8 m: inside the firmware's guard
         emu.run()                                      # boot: the banner comes now
         wait_for(lambda: len(frames) >= 3, what="telemetry")
         assert backend.health().firmware_version != ""
@@ -107,9 +107,10 @@ def test_backend_streams_real_firmware_and_drives_its_pins(emu):
         params = validate_driver_params({**default_driver_params(), "backend": "serial"})
         core = DriverCore(load_profile("standalone_vbs"), params, Calibration())
         out = core.on_telemetry(frames[-1])
-        # 2.5 V -> 0.8 MPa gauge -> 79.6 m; the AVR truncates to a whole count (0.19 m)
-        assert out.pressure.gauge_pa == pytest.approx(0.8e6, abs=2.0e3)
-        assert out.pressure.depth_m == pytest.approx(0.8e6 / RHO_G, abs=0.2)
+        # 1.5 V -> 0.4 MPa gauge -> 39.8 m; the AVR truncates to a whole count (0.19 m)
+        assert out.pressure.gauge_pa == pytest.approx(0.4e6, abs=2.0e3)
+        assert out.pressure.depth_m == pytest.approx(0.4e6 / RHO_G, abs=0.2)
+        assert backend.health().guard_crc == backend.health().guard_config.crc()
         # a pump line garbled on the wire: the firmware NAKs it with seq -1 (it cannot trust
         # the seq of a line whose CRC fails): counted as an unmatched reply, the command
         # times out and is retried
@@ -144,6 +145,7 @@ def test_unplug_lets_the_firmware_failsafe_hold_then_reconnect_restores(emu):
     backend = make_backend(emu, ports, frames, cable=cable, banner_timeout_s=0.5)
     try:
         wait_for(lambda: backend.health().state == "waiting_banner", what="port open")
+        emu.set_adc0_voltage(1.5)                       # under water (39.8 m)
         emu.run()
         wait_for(lambda: len(frames) >= 2, what="telemetry")
         backend.send(FILL)
@@ -151,9 +153,10 @@ def test_unplug_lets_the_firmware_failsafe_hold_then_reconnect_restores(emu):
         cable["plugged"] = False                        # cable pulled
         ports[-1].gone = True
         wait_for(lambda: not backend.health().connected, what="disconnect")
-        # host silent > watchdog (0.5 s): the firmware stops the pump and opens the drain path
-        state = emu.wait_for_state(lambda s: s.led, 3.0)
-        assert state.pump_duty == 0 and state.drain_open and not state.fill_open
+        # host silent > watchdog (0.5 s): the firmware stops the fill, opens the drain path
+        # and drains with the pump (LINK_LOSS_DRAIN)
+        state = emu.wait_for_state(lambda s: s.led and s.pump_duty > 0.9, 3.0)
+        assert state.drain_open and not state.fill_open and not state.pump_dir_high
         assert backend.health().state == "disconnected"   # retrying with backoff
         cable["plugged"] = True                         # plugged back in
         # the board did not reset (no DTR in the emulator): no banner, a heartbeat proves it

@@ -19,16 +19,20 @@ from vbs_uno.frames import (
     Banner,
     Command,
     Frame,
+    GuardRequest,
     Heartbeat,
     Nak,
     ProtocolError,
+    PumpPulse,
     SampleRequest,
     SetPump,
     SetTelemetryPeriod,
     SetValves,
     SetWatchdog,
     Telemetry,
+    ValvePulse,
 )
+from vbs_uno.guard import GuardConfig
 from vbs_uno.protocol import PROTOCOL_VERSION, SEQ_MAX, Reason
 
 
@@ -197,6 +201,26 @@ class UnoLink:
 
     def sample(self, count: int, timeout_s: float = 0.5) -> Ack:
         return self.request(SampleRequest(self._next_seq(), count), timeout_s)
+
+    def valve_pulse(self, direction: int, ms: int, timeout_s: float = 0.5) -> Ack:
+        """O: the direction's valve (+1 fill, -1 drain) open for ms, pump off."""
+        return self.request(ValvePulse(self._next_seq(), direction, ms), timeout_s)
+
+    def pump_pulse(self, direction: int, voltage_mv: int, ms: int,
+                   timeout_s: float = 0.5) -> Ack:
+        """U: valve open, settle, pump ms at voltage_mv, settle, valve closed."""
+        return self.request(PumpPulse(self._next_seq(), direction, voltage_mv, ms), timeout_s)
+
+    def guard_config(self, timeout_s: float = 0.5) -> GuardConfig:
+        """G: the firmware's guard configuration; ProtocolError if its CRC does not match
+        its values (a corrupted or inconsistent firmware)."""
+        ack = self.request(GuardRequest(self._next_seq()), timeout_s)
+        config = GuardConfig.from_wire(ack.values[:-1])
+        if config.crc() != ack.values[-1]:
+            raise ProtocolError(Reason.BAD_CHECKSUM,
+                                f"guard values {config.wire_text()!r} have CRC "
+                                f"{config.crc():02X}, the firmware says {ack.values[-1]:02X}")
+        return config
 
     def next_seq(self) -> int:
         return self._next_seq()

@@ -55,7 +55,6 @@
 #define TICK_US 1000              /* housekeeping (I/O, throttle) every simulated ms */
 #define RX_RING 4096              /* host->Uno bytes waiting for the simulated UART */
 #define PWM_STALE_US 20000        /* no edge for this long: the pump pin is static */
-#define SENTINEL_CYCLES F_CPU_HZ  /* reset detector: a 1 s cycle timer that a reset cancels */
 #define DUTY_CHANGE (0.5 / 256)   /* report a duty change of half a PWM step (edge jitter ~1e-4) */
 
 static avr_t *avr;
@@ -232,9 +231,25 @@ static void set_flow(double hz) {
   }
 }
 
-static avr_cycle_count_t sentinel(avr_t *a, avr_cycle_count_t when, void *param) {
-  (void)a; (void)param;
-  return when + SENTINEL_CYCLES;
+/* Reset detector: the CPU is at the reset vector (address 0) only right after a reset (an
+ * external `reset` or the AVR watchdog; the firmware never jumps there). The power-on start
+ * is not counted. A reset loses the inputs simavr holds: they are put back. */
+static int at_reset_vector = 1;
+
+static void set_flow(double hz);
+static void set_adc0(double volts);
+
+static void check_reset(void) {
+  if (avr->pc != 0) {
+    at_reset_vector = 0;
+    return;
+  }
+  if (at_reset_vector) return;
+  at_reset_vector = 1;
+  resets++;
+  set_flow(flow_hz);
+  set_adc0(adc0_v);
+  state_changed = 1;
 }
 
 static double clip_adc_v(double volts) {
@@ -353,10 +368,7 @@ static int handle_command(char *line) {
   else if (!strcmp(name, "run")) { paused = 0; rebase_clock(); }
   else if (!strcmp(name, "reset")) {
     avr_reset(avr);
-    resets++;
-    avr_cycle_timer_register(avr, SENTINEL_CYCLES, sentinel, NULL);
-    set_flow(flow_hz);
-    set_adc0(adc0_mv / 1000.0);
+    check_reset();              /* counted, inputs restored */
   } else {
     fprintf(out, "err unknown or malformed command: %s\n", line);
     fflush(out);
@@ -483,7 +495,6 @@ int main(int argc, char **argv) {
   flow_irq = pin_irq(VBS_PIN_FLOW_PORT, VBS_PIN_FLOW_BIT);
   avr_raise_irq(flow_irq, 1);
   set_adc0(0.0);
-  avr_cycle_timer_register(avr, SENTINEL_CYCLES, sentinel, NULL);
 
   fprintf(out, "ready pty=%s mcu=atmega328p f_cpu=%lu speed=%g paused=%d\n", pty_name,
           (unsigned long)avr->frequency, speed, paused);
@@ -499,6 +510,7 @@ int main(int argc, char **argv) {
       next_tick = avr->cycle + tick;
       continue;
     }
+    check_reset();
     int state = avr_run(avr);
     if (state == cpu_Done || state == cpu_Crashed) {
       fprintf(out, "err cpu stopped (state %d)\n", state);
@@ -515,13 +527,6 @@ int main(int argc, char **argv) {
     }
     if (avr->cycle < next_tick) continue;
     next_tick += tick;
-    if (!avr_cycle_timer_status(avr, sentinel, NULL)) {   /* the firmware's watchdog reset us */
-      resets++;
-      avr_cycle_timer_register(avr, SENTINEL_CYCLES, sentinel, NULL);
-      set_flow(flow_hz);
-      set_adc0(adc0_mv / 1000.0);
-      state_changed = 1;
-    }
     if (poll_io(0)) break;
     uart_flush_in();
     if (state_changed || (report_ms && avr->cycle >= next_report)) {

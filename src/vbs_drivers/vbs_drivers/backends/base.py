@@ -11,10 +11,20 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from vbs_sim.plant import ActuatorCommand
+from vbs_uno.guard import GuardConfig
 
 from vbs_drivers.telemetry import RawTelemetry
 
 FrameCallback = Callable[[RawTelemetry], None]
+
+
+@dataclass(frozen=True)
+class Pulse:
+    """A timed pulse the Uno runs on its 1 ms tick (docs/protocol.md, O and U)."""
+
+    direction: int          # +1 fill, -1 drain
+    voltage_v: float        # [V] pump voltage; 0: a valve pulse (pump off, valve open)
+    duration_ms: int        # [ms] 1..PULSE_MS_MAX: valve open / pump running
 
 
 @dataclass(frozen=True)
@@ -35,6 +45,11 @@ class LinkHealth:
     last_error: str = ""
     firmware_version: str = ""
     seconds_since_frame: float = float("inf")   # [s] wall time since the last frame
+    # the firmware's depth guard (serial backend: read with G after the banner)
+    guard_config: GuardConfig | None = None      # as the firmware reports it
+    guard_crc: int | None = None                 # the banner's CRC-8 of it
+    guard_crc_match: bool | None = None          # == the CRC of the profile's; None: unchecked
+    pulses_sent: int = 0
 
 
 class Backend(abc.ABC):
@@ -47,8 +62,9 @@ class Backend(abc.ABC):
         """Begin delivering telemetry frames to ``on_frame`` (may be from another thread)."""
 
     @abc.abstractmethod
-    def send(self, command: ActuatorCommand) -> None:
-        """Apply an actuator command (non-blocking; the latest command wins)."""
+    def send(self, command: ActuatorCommand, pulse: Pulse | None = None) -> None:
+        """Apply an actuator command (non-blocking; the latest command wins) and, if given,
+        start one timed pulse (sent once; an idle command with it does not cancel it)."""
 
     @abc.abstractmethod
     def health(self) -> LinkHealth:

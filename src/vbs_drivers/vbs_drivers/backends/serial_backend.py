@@ -4,11 +4,18 @@ One I/O thread owns the port and a ``vbs_drivers.link.UnoLink``:
 - opens the port (pyserial), waits for the firmware's ready banner (a real Uno resets when
   the port opens and says nothing during its bootloader delay); if no banner comes, a
   heartbeat ACK proves a firmware that was already running;
+- reads the firmware's depth guard (G) and compares its CRC (banner and G) with the one of
+  the configuration the driver computed from its profile (`SerialConfig.expected_guard`):
+  `LinkHealth.guard_crc_match` (False: the firmware was built for another vehicle);
 - sets the firmware watchdog and telemetry period, then streams: telemetry frames are parsed
-  by vbs_uno.codec and handed to the driver, stamped with the driver's clock at reception;
+  by vbs_uno.codec and handed to the driver, stamped with the driver's clock at reception
+  (with the firmware's autonomy, guard and pulse states and its signed net pulse count);
 - actuator commands are request/response, exactly one line (<= 41 bytes) in flight, so the
   Uno's 64-byte receive buffer cannot overflow; only the newest wanted command is applied,
   in a safe order (pump off before the valves change, valves before the pump starts);
+- a pulse (`send(command, pulse)`) goes out once as O (valve) or U (pump) after the command
+  that came with it (an idle P/V does not cancel a running pulse); a refused or unanswered
+  pulse is reported, never resent (it could run twice);
 - heartbeats keep the firmware watchdog fed when nothing changes;
 - on any port error (unplug) it closes the port and retries with exponential backoff
   (reconnect_initial_s doubling up to reconnect_max_s); meanwhile the firmware's own
@@ -24,9 +31,20 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from vbs_sim.plant import ActuatorCommand
-from vbs_uno.frames import Command, Heartbeat, SetPump, SetValves, Telemetry
+from vbs_uno.frames import (
+    Banner,
+    Command,
+    Heartbeat,
+    ProtocolError,
+    PumpPulse,
+    SetPump,
+    SetValves,
+    Telemetry,
+    ValvePulse,
+)
+from vbs_uno.guard import GuardConfig
 
-from vbs_drivers.backends.base import Backend, FrameCallback, LinkHealth
+from vbs_drivers.backends.base import Backend, FrameCallback, LinkHealth, Pulse
 from vbs_drivers.link import CommandRejected, CommandTimeout, UnoLink
 from vbs_drivers.telemetry import RawTelemetry
 
@@ -47,9 +65,11 @@ class SerialConfig:
     reconnect_initial_s: float
     reconnect_max_s: float
     link_timeout_s: float
+    expected_guard: GuardConfig | None = None   # the profile's (vbs_sim.uno_guard)
 
     @classmethod
-    def from_params(cls, params: dict) -> SerialConfig:
+    def from_params(cls, params: dict, expected_guard: GuardConfig | None = None
+                    ) -> SerialConfig:
         return cls(port=params["port"], baud=params["baud"],
                    banner_timeout_s=params["serial.banner_timeout_s"],
                    response_timeout_s=params["serial.response_timeout_s"],
@@ -58,7 +78,7 @@ class SerialConfig:
                    telemetry_period_ms=params["serial.telemetry_period_ms"],
                    reconnect_initial_s=params["serial.reconnect_initial_s"],
                    reconnect_max_s=params["serial.reconnect_max_s"],
-                   link_timeout_s=params["link_timeout_s"])
+                   link_timeout_s=params["link_timeout_s"], expected_guard=expected_guard)
 
 
 def _open_pyserial(path: str, baud: int):
@@ -73,7 +93,17 @@ def raw_from_protocol(t: Telemetry, stamp_ns: int) -> RawTelemetry:
                         flow_pulses=t.flow_pulses, pump_pwm=t.pump_pwm,
                         pump_direction=t.pump_direction, fill_valve_open=t.fill_valve_open,
                         drain_valve_open=t.drain_valve_open, failsafe_active=t.failsafe_active,
-                        rejected_commands=t.rejected_commands, stamp_ns=stamp_ns)
+                        rejected_commands=t.rejected_commands, stamp_ns=stamp_ns,
+                        autonomy_state=t.autonomy, guard_level=t.guard, pulse_state=t.pulse,
+                        net_flow_pulses=t.net_flow_pulses)
+
+
+def pulse_frame(seq: int, pulse: Pulse) -> ValvePulse | PumpPulse:
+    """The O or U frame of a pulse (ValueError from the codec's ranges when sent)."""
+    if pulse.voltage_v <= 0.0:
+        return ValvePulse(seq, pulse.direction, int(pulse.duration_ms))
+    return PumpPulse(seq, pulse.direction, int(round(pulse.voltage_v * MV_PER_V)),
+                     int(pulse.duration_ms))
 
 
 class _Stop(Exception):
@@ -95,6 +125,11 @@ class SerialBackend(Backend):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._wanted: ActuatorCommand | None = None
+        self._pulse: Pulse | None = None          # one pulse waiting to go out
+        self._pulses_sent = 0
+        self._guard: GuardConfig | None = None
+        self._guard_crc: int | None = None
+        self._guard_crc_match: bool | None = None
         self._port = None
         # counters (totals over all sessions)
         self._state = "idle"
@@ -118,9 +153,11 @@ class SerialBackend(Backend):
         self._thread = threading.Thread(target=self._run, name="vbs-serial", daemon=True)
         self._thread.start()
 
-    def send(self, command: ActuatorCommand) -> None:
+    def send(self, command: ActuatorCommand, pulse: Pulse | None = None) -> None:
         with self._lock:
             self._wanted = command
+            if pulse is not None:
+                self._pulse = pulse
 
     def health(self) -> LinkHealth:
         with self._lock:
@@ -137,7 +174,10 @@ class SerialBackend(Backend):
                               timeouts=timeouts, unmatched_replies=unmatched,
                               reconnects=self._reconnects,
                               commands_sent=self._sent, last_error=self._last_error,
-                              firmware_version=self._firmware, seconds_since_frame=since)
+                              firmware_version=self._firmware, seconds_since_frame=since,
+                              guard_config=self._guard, guard_crc=self._guard_crc,
+                              guard_crc_match=self._guard_crc_match,
+                              pulses_sent=self._pulses_sent)
 
     def close(self) -> None:
         self._stop.set()
@@ -204,6 +244,27 @@ class SerialBackend(Backend):
         link.set_watchdog(c.watchdog_ms, c.response_timeout_s)
         link.set_telemetry_period(c.telemetry_period_ms, c.response_timeout_s)
 
+    def _read_guard(self, link: UnoLink, banner: Banner | None) -> None:
+        """G after the banner: the firmware's levels and whether they are the profile's."""
+        try:
+            guard = link.guard_config(self.config.response_timeout_s)
+        except (CommandRejected, ValueError, ProtocolError) as exc:
+            guard, error = None, f"guard configuration unreadable: {exc}"
+        else:
+            error = ""
+        crc = banner.guard_crc if banner is not None else (guard.crc() if guard else None)
+        expected = self.config.expected_guard
+        match = None
+        if expected is not None:
+            match = guard is not None and crc == expected.crc() == guard.crc()
+            if not match and not error:
+                error = (f"guard CRC mismatch: firmware {crc:02X} ({guard.wire_text().decode()})"
+                         f", profile {expected.crc():02X} ({expected.wire_text().decode()})")
+        with self._lock:
+            self._guard, self._guard_crc, self._guard_crc_match = guard, crc, match
+            if error:
+                self._last_error = error
+
     def _session(self) -> None:
         """One connection: open, banner, configure, stream until an error (raises)."""
         c = self.config
@@ -214,13 +275,15 @@ class SerialBackend(Backend):
         with self._lock:
             self._link = link
         self._set_state("waiting_banner")
+        banner: Banner | None
         try:
             banner = link.wait_for_banner(c.banner_timeout_s)
             fw = banner.firmware_version
         except CommandTimeout:
             link.heartbeat(c.response_timeout_s)   # no banner: a firmware already running?
-            fw = "unknown (no banner; answered a heartbeat)"
+            banner, fw = None, "unknown (no banner; answered a heartbeat)"
         self._check_stop()
+        self._read_guard(link, banner)
         self._configure(link)
         with self._lock:
             self._firmware = fw
@@ -237,16 +300,22 @@ class SerialBackend(Backend):
             self._check_stop()
             if link.stats.banners != banners:       # the board reset in mid-session
                 banners = link.stats.banners
+                self._read_guard(link, link.banner)
                 self._configure(link)
                 applied = None
             with self._lock:
-                wanted = self._wanted
+                wanted, pulse = self._wanted, self._pulse
             now = self._mono()
             if wanted is not None and wanted != applied and now >= retry_at:
                 applied = self._apply(link, wanted, applied)
                 last_tx = self._mono()
                 if applied is None:                  # refused or lost: retry, not spam
                     retry_at = last_tx + c.heartbeat_period_s
+            elif pulse is not None:
+                with self._lock:
+                    self._pulse = None
+                self._send_pulse(link, pulse)
+                last_tx = self._mono()
             elif now - last_tx >= c.heartbeat_period_s:
                 self._request(link, Heartbeat(link.next_seq()))
                 last_tx = self._mono()
@@ -273,6 +342,26 @@ class SerialBackend(Backend):
         with self._lock:
             self._sent += 1
         return True
+
+    def _send_pulse(self, link: UnoLink, pulse: Pulse) -> None:
+        """Once: a refused, invalid or unanswered pulse is reported, not resent."""
+        try:
+            frame = pulse_frame(link.next_seq(), pulse)
+        except (TypeError, ValueError) as exc:
+            with self._lock:
+                self._last_error = f"pulse {pulse}: {exc}"
+            return
+        if self._request_checked(link, frame):
+            with self._lock:
+                self._pulses_sent += 1
+
+    def _request_checked(self, link: UnoLink, command: Command) -> bool:
+        try:
+            return self._request(link, command)
+        except ValueError as exc:                    # the codec refuses what is out of range
+            with self._lock:
+                self._last_error = f"{command}: {exc}"
+            return False
 
     def _apply(self, link: UnoLink, new: ActuatorCommand,
                old: ActuatorCommand | None) -> ActuatorCommand | None:
