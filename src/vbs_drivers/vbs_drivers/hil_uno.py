@@ -162,10 +162,12 @@ class HilUno(UnoStage):
         self.booted = True
 
     # --- commands: not on topics in HIL (the driver writes to the firmware's UART) ---------
-    def command_pump(self, direction: int, voltage_v: float, t_s: float) -> bool:
+    def command_pump(self, direction: int, voltage_v: float, t_s: float,
+                     pulse_ms: int = 0) -> bool:
         return False
 
-    def command_valves(self, fill_open: bool, drain_open: bool, t_s: float) -> bool:
+    def command_valves(self, fill_open: bool, drain_open: bool, t_s: float,
+                       pulse_ms: int = 0) -> bool:
         return False
 
     # --- pins -> plant -----------------------------------------------------------------------

@@ -6,12 +6,15 @@ One contract, two siblings:
 - `vbs_drivers.hil_uno.HilUno`: the compiled firmware in simavr (vbs_uno.simavr), for
   hardware in the loop (commands and telemetry on the firmware's serial port).
 
-Each plant frame the node calls `actuator_command` before every physics step, then `sample`
-once after the frame, then (if `publishes_telemetry`) `telemetry_fields`; pump and valve
-commands from topics go to `command_pump` / `command_valves`. No ROS in here.
+Each plant frame the node calls `actuator_command` before every physics step (and ends a
+step no later than `next_event_s`, when the Uno changes an output by itself: a pulse edge),
+then `sample` once after the frame, then (if `publishes_telemetry`) `telemetry_fields`; pump
+and valve commands from topics go to `command_pump` / `command_valves` (with the message's
+`pulse_ms`). A stage has its first sensor reading before the first frame. No ROS in here.
 """
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 from vbs_sim.plant import ActuatorCommand, Plant
@@ -34,13 +37,26 @@ class UnoStage(ABC):
     rejected_commands: int
 
     @abstractmethod
-    def command_pump(self, direction: int, voltage_v: float, t_s: float) -> bool:
-        """A pump command (direction -1/0/+1, [V] mean voltage) at plant time t_s [s];
-        False if refused (or not taken on this path)."""
+    def command_pump(self, direction: int, voltage_v: float, t_s: float,
+                     pulse_ms: int = 0) -> bool:
+        """A pump command (direction -1/0/+1, [V] mean voltage; pulse_ms > 0: a timed pump
+        pulse) at plant time t_s [s]; False if refused (or not taken on this path)."""
 
     @abstractmethod
-    def command_valves(self, fill_open: bool, drain_open: bool, t_s: float) -> bool:
-        """A valve command at plant time t_s [s]; False if refused (or not taken)."""
+    def command_valves(self, fill_open: bool, drain_open: bool, t_s: float,
+                       pulse_ms: int = 0) -> bool:
+        """A valve command (pulse_ms > 0: a timed pulse of the one valve set open) at plant
+        time t_s [s]; False if refused (or not taken)."""
+
+    @property
+    def autonomy_name(self) -> str:
+        """What the firmware does on its own while `failsafe_active` (for diagnostics)."""
+        return "failsafe"
+
+    def next_event_s(self, t_s: float) -> float:
+        """[s] the next time after t_s at which the stage changes an output by itself (the
+        plant node ends its physics step there); inf: none known."""
+        return float("inf")
 
     @abstractmethod
     def actuator_command(self, t_s: float) -> ActuatorCommand:
@@ -53,3 +69,19 @@ class UnoStage(ABC):
     @abstractmethod
     def telemetry_fields(self, plant: Plant) -> dict:
         """The fields of the frame's vbs_interfaces/UnoTelemetry (no header)."""
+
+
+def advance_plant(plant: Plant, stage: UnoStage, t_s: float, dt_s: float,
+                  max_step_s: float) -> None:
+    """Step the plant from t_s [s] by dt_s [s] in equal steps of at most max_step_s, each
+    split at the stage's `next_event_s` (so a 12 ms valve pulse lets 12 ms of flow through,
+    not 10 or 20), with the stage's `actuator_command` for each piece."""
+    n = max(1, math.ceil(dt_s / max_step_s - 1e-9))
+    t = t_s
+    for k in range(1, n + 1):
+        step_end = t_s + dt_s * k / n
+        while t < step_end - 1e-9:
+            cmd = stage.actuator_command(t)
+            t_next = min(step_end, stage.next_event_s(t))
+            plant.step(t_next - t, cmd)
+            t = t_next

@@ -30,7 +30,8 @@ from vbs_sim.plant import Plant
 from vbs_sim.profile import load_profile
 from vbs_sim.profile_schema import ProfileError
 from vbs_sim.simulated_uno import MS_PER_S, SimulatedUno, UnoConfig
-from vbs_sim.uno_stage import UnoStage
+from vbs_sim.uno_guard import guard_config
+from vbs_sim.uno_stage import UnoStage, advance_plant
 
 FRAME_ID = "vbs"
 
@@ -141,17 +142,18 @@ class PlantNode(Node):
             oversample=self.get_parameter("uno_oversample").value,
             pump_supply_v=self.get_parameter("uno_pump_supply_v").value,
             watchdog_s=self.get_parameter("uno_watchdog_s").value,
-            pump_min_v=profile.pump.min_voltage_v, pump_max_v=profile.pump.max_voltage_v))
+            guard=guard_config(profile)), self.plant)   # boots: first reading before frame 1
 
     # --- commands from the driver ---------------------------------------------------
     def on_pump(self, msg: PumpCommand):
-        self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s)
+        self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s, msg.pulse_ms)
         with self.answered:
             self.pump_stamp_s = max(self.pump_stamp_s, _stamp_s(msg.header.stamp))
             self.answered.notify_all()
 
     def on_valves(self, msg: ValveCommand):
-        self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s)
+        self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s,
+                                msg.pulse_ms)
         with self.answered:
             self.valve_stamp_s = max(self.valve_stamp_s, _stamp_s(msg.header.stamp))
             self.answered.notify_all()
@@ -203,10 +205,9 @@ class PlantNode(Node):
         self.publish_frame()
 
     def advance(self, dt_s: float):
-        n = max(1, round(dt_s / self.cfg["physics_dt_s"]))
-        for _ in range(n):
-            cmd = self.uno.actuator_command(self.t_s)
-            self.plant.step(dt_s / n, cmd)
+        """dt_s of physics in equal steps, each split where the Uno changes an output by
+        itself (a pulse edge: a 12 ms valve pulse lets 12 ms of flow through)."""
+        advance_plant(self.plant, self.uno, self.t_s, dt_s, self.cfg["physics_dt_s"])
         self.t_s += dt_s
         self.uno.sample(self.plant, dt_s)
 
@@ -250,7 +251,8 @@ class PlantNode(Node):
         status = DiagnosticStatus(level=DiagnosticStatus.OK, name="vbs: plant",
                                   hardware_id="vbs_sim", message="simulating")
         if self.uno.failsafe_active:
-            status.level, status.message = DiagnosticStatus.WARN, "Uno watchdog failsafe"
+            status.level = DiagnosticStatus.WARN
+            status.message = f"Uno autonomy: {self.uno.autonomy_name}"
         status.values = [KeyValue(key=k, value=str(val)) for k, val in (
             ("sim_time_s", f"{self.t_s:.2f}"),
             ("real_time_factor", f"{self.t_s / wall:.2f}" if wall > 0 else "nan"),
