@@ -22,14 +22,18 @@ from vbs_drivers.driver_params import default_driver_params
 from vbs_drivers.hil_uno import (
     BridgeConfig,
     HilUno,
+    PinTimer,
     RealTimeMonitor,
     actuator_command_from_pins,
     adc_input_v,
     flow_pulse_rate_hz,
 )
+from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import load_profile
 from vbs_sim.sensors import M3_PER_LITRE, PA_PER_MPA, depth_per_count_m
-from vbs_sim.uno_stage import UnoStage
+from vbs_sim.uno_stage import UnoStage, advance_plant
+from vbs_uno.codec import encode
+from vbs_uno.frames import ValvePulse
 from vbs_uno.simavr import PinState
 
 from vbs_sim import topics
@@ -89,6 +93,63 @@ def test_adc_input_clipped_to_the_converter_range():
     assert adc_input_v(-0.2, cfg) == 0.0
     assert adc_input_v(7.0, cfg) == board.ADC_REFERENCE_MV / 1000.0
     assert adc_input_v(1.234, cfg) == 1.234
+
+
+def test_pin_timer_gives_the_plant_each_pulse_whole():
+    """Plant steps of 10 ms; the pin's exact high time from the harness counter."""
+    timer = PinTimer()
+    timer.update(False, 5.0)                    # first look: counts from here
+    assert not timer.command(0.00)
+    # a 12 ms pulse entirely between two steps: owed after, the step ends when it is paid
+    timer.update(False, 5.012)
+    assert timer.command(0.01) and timer.next_event_s(0.01) == pytest.approx(0.022)
+    assert not timer.command(0.022) and timer.owed_s == pytest.approx(0.0)
+    # a long opening seen high for 3 steps (30 ms) that really lasted 34 ms
+    timer.update(True, 5.020)
+    assert timer.command(0.03) and timer.command(0.04) and timer.command(0.05)
+    timer.update(False, 5.012 + 0.034)
+    assert timer.command(0.06) and timer.next_event_s(0.06) == pytest.approx(0.064)
+    assert not timer.command(0.064)
+    assert timer.applied_s == pytest.approx(0.012 + 0.034)
+    # one seen high for 2 steps that lasted 15 ms: 5 ms too much, taken off the next one
+    timer.update(True, 5.046 + 0.001)
+    assert timer.command(0.07) and timer.command(0.08)
+    timer.update(False, 5.046 + 0.015)
+    assert not timer.command(0.09) and timer.owed_s == pytest.approx(-0.005)
+    timer.update(False, 5.046 + 0.015 + 0.012)  # a 12 ms pulse: 7 ms owed
+    assert timer.command(0.10) and timer.next_event_s(0.10) == pytest.approx(0.107)
+
+
+@pytest.mark.firmware
+def test_hil_stage_gives_the_plant_a_12_ms_valve_pulse_whole(avr_toolchain):
+    """The compiled firmware's 12 ms fill pulse at 55 m (both edges inside one 10 ms
+    emulator step) lets the plant take the water of 12 ms, as a hand-stepped plant does."""
+    quiet = load_profile("standalone_vbs", overrides={"sensor.transducer.noise_std_v": 0.0})
+    depth = 55.0
+    with simavr.SimavrBoard(build_first=False) as emu:
+        port = emu.open_serial(0.0)
+        plant = Plant(quiet, initial_depth_m=depth, seed=1)
+        uno = HilUno(emu, BridgeConfig.from_profile(quiet), time.monotonic)
+        t = 0.0
+        for k in range(40):                     # boot, then the pulse at 200 ms
+            if k == 20:
+                port.write(encode(ValvePulse(1, +1, 12)))
+            emu.step(10.0)
+            if k == 20:
+                m0 = plant.state.water_mass_kg
+            advance_plant(plant, uno, t, 0.01, 0.01)
+            t += 0.01
+            uno.sample(plant, 0.01)
+        gained = plant.state.water_mass_kg - m0
+        assert uno.fill.total_s == pytest.approx(0.012, abs=1e-5)
+    ref = Plant(quiet, initial_depth_m=depth, seed=1)
+    ref.step(0.21, ActuatorCommand())
+    r0 = ref.state.water_mass_kg
+    ref.step(0.012, ActuatorCommand(0.0, 0, True, False))
+    expected = ref.state.water_mass_kg - r0
+    print(f"HIL 12 ms valve pulse at {depth:.0f} m: plant took {gained * 1000:.3f} g "
+          f"(by hand {expected * 1000:.3f} g)")
+    assert gained == pytest.approx(expected, rel=0.02)
 
 
 def test_realtime_monitor_ratio_and_worst_window():

@@ -10,12 +10,18 @@ but the data path is the real one:
 
 - pins -> plant (`actuator_command`): pump voltage = duty measured on D5 x the firmware's
   pump supply (vbs_uno.board.PUMP_SUPPLY_MV); direction from D7 (HIGH fill, LOW drain) while the
-  pump runs; valves from D8 (fill) and D9 (drain); the failsafe flag from the D13 LED.
-- plant -> pins (`sample`): A0 = the transducer output `plant.sensor_voltage_v()` (eq. 8-10
-  happen in the firmware's ADC and the driver), clipped to the ADC's 0..5 V input range; D2
-  = hall pulses at |water flow| x the profile's pulses per litre (the rotor stalls below its
-  minimum flow), the flow averaged over the last frame so that the pulses add up to the
-  volume that moved (the firmware sees it one frame, 1/telemetry_rate_hz, late).
+  pump runs; valves from D8 (fill) and D9 (drain); the failsafe flag from the D13 LED. The
+  plant steps in 10 ms pieces and a firmware pulse can be shorter (a 12 ms valve pulse, both
+  edges between two steps): each output's active time is taken from the harness's exact
+  high-time counters (`PinTimer`), and what the plant has not yet had is given to it right
+  after (the step split at `next_event_s`), so the plant gets each pulse's whole length.
+- plant -> pins (`sample`): A0 = the transducer's noise-free output (the harness adds the
+  profile's transducer noise at every conversion, so the 16x reading dithers as on
+  hardware; eq. 8-10 happen in the firmware's ADC and the driver), clipped to the ADC's
+  0..5 V input range; D2 = hall pulses at |water flow| x the profile's pulses per litre (the
+  rotor stalls below its minimum flow), the flow averaged over the last frame so that the
+  pulses add up to the volume that moved (the firmware sees it one frame,
+  1/telemetry_rate_hz, late).
 - Commands do not come on topics in this mode (the driver talks to the firmware over the
   pty), so `command_pump` / `command_valves` do nothing, and the plant does not publish
   `uno/telemetry` (`publishes_telemetry = False`): the driver publishes what it receives.
@@ -48,6 +54,7 @@ class BridgeConfig:
     pump_supply_v: float = PUMP_SUPPLY_MV / MV_PER_V  # [V] battery behind the PWM driver
     adc_max_v: float = ADC_REFERENCE_MV / MV_PER_V    # [V] top of the A0 input range
     timing_window_s: float = 10.0                   # [s, wall] window of the sim/wall ratio
+    adc_noise_std_v: float = 0.0                    # [V] per-conversion noise on A0 (1 sigma)
 
     def __post_init__(self):
         if not self.pulses_per_m3 > 0.0:
@@ -59,12 +66,18 @@ class BridgeConfig:
             raise ValueError(f"pump_supply_v = {self.pump_supply_v} V: must be > 0")
         if not self.timing_window_s > 0.0:
             raise ValueError(f"timing_window_s = {self.timing_window_s} s: must be > 0")
+        if not self.adc_noise_std_v >= 0.0:
+            raise ValueError(f"adc_noise_std_v = {self.adc_noise_std_v} V: must be >= 0 "
+                             "(profile sensor.transducer.noise_std_v)")
 
     @classmethod
     def from_profile(cls, profile: VehicleProfile, **overrides) -> BridgeConfig:
         flow = profile.sensor.flow
-        return cls(pulses_per_m3=flow.pulses_per_litre / M3_PER_LITRE,
-                   min_flow_m3ps=flow.min_flow_lpm / LPM_PER_M3PS, **overrides)
+        values = dict(pulses_per_m3=flow.pulses_per_litre / M3_PER_LITRE,
+                      min_flow_m3ps=flow.min_flow_lpm / LPM_PER_M3PS,
+                      adc_noise_std_v=profile.sensor.transducer.noise_std_v)
+        values.update(overrides)
+        return cls(**values)
 
 
 def actuator_command_from_pins(pins: PinState, pump_supply_v: float) -> ActuatorCommand:
@@ -74,6 +87,55 @@ def actuator_command_from_pins(pins: PinState, pump_supply_v: float) -> Actuator
     return ActuatorCommand(pump_voltage_v=pins.pump_duty * pump_supply_v if running else 0.0,
                            pump_direction=direction, fill_valve_open=pins.fill_open,
                            drain_valve_open=pins.drain_open)
+
+
+class PinTimer:
+    """One output pin's active time, given to the plant in full.
+
+    `total_s` is the pin's exact high time since the first look (the harness's counter; for
+    the pump pin its PWM high time / duty). While the pin is high the plant has the output on; when it is
+    low and the plant has had less than `total_s` (a pulse both of whose edges fell between
+    two plant steps, or the part of an edge inside a step), the output stays on for the
+    difference (`owed_s`): the plant gets every pulse's whole length, at most a step late.
+    Time the plant had too much (an edge that fell early in a step) is taken off the next
+    time the pin is high."""
+
+    def __init__(self):
+        self.high = False
+        self.total_s = 0.0
+        self.applied_s = 0.0
+        self._counter: float | None = None      # the harness counter at the last update
+        self._on_since: float | None = None     # [s, plant] the output on since
+
+    def update(self, high: bool, counter_s: float, scale: float = 1.0) -> None:
+        """The pin's level and the harness's high-time counter [s]; the counter's growth
+        since the last update counts `scale` times (the pump: 1 / its PWM duty)."""
+        if self._counter is not None:
+            self.total_s += (counter_s - self._counter) * scale
+        else:
+            self.total_s = self.applied_s = 0.0   # count from the first look on
+        self._counter = counter_s
+        self.high = high
+
+    @property
+    def owed_s(self) -> float:
+        return self.total_s - self.applied_s
+
+    def command(self, t_s: float) -> bool:
+        """Is the output on for the plant step from t_s? Accounts the previous step."""
+        if self._on_since is not None:
+            self.applied_s += t_s - self._on_since
+            self._on_since = None
+        on = self.high or self.owed_s > 1e-6
+        if on:
+            self._on_since = t_s
+        return on
+
+    def next_event_s(self, t_s: float) -> float:
+        """[s] when the owed time of a low pin is paid (the step ends there)."""
+        if not self.high and self.owed_s > 1e-6:
+            return t_s + self.owed_s
+        return math.inf
 
 
 def flow_pulse_rate_hz(volume_change_m3: float, dt_s: float, config: BridgeConfig) -> float:
@@ -155,6 +217,9 @@ class HilUno(UnoStage):
         self.adc0_v = 0.0
         self.pins: PinState | None = None
         self.booted = False
+        self.fill, self.drain, self.pump = PinTimer(), PinTimer(), PinTimer()
+        self._pump_direction, self._pump_voltage_v = 0, 0.0   # of the pump's last run
+        board.set_adc0_noise(config.adc_noise_std_v)
 
     def boot(self) -> None:
         """Release the firmware (the harness starts paused); time it from here on."""
@@ -176,8 +241,22 @@ class HilUno(UnoStage):
         return state if state is not None else self.board.pin_state()
 
     def actuator_command(self, t_s: float) -> ActuatorCommand:
-        self.pins = self._pins()
-        return actuator_command_from_pins(self.pins, self.cfg.pump_supply_v)
+        self.pins = pins = self._pins()
+        live = actuator_command_from_pins(pins, self.cfg.pump_supply_v)
+        if live.pump_direction:
+            self._pump_direction, self._pump_voltage_v = live.pump_direction, live.pump_voltage_v
+        duty = self._pump_voltage_v / self.cfg.pump_supply_v if self._pump_voltage_v else 1.0
+        self.fill.update(pins.fill_open, pins.fill_high_us / 1e6)
+        self.drain.update(pins.drain_open, pins.drain_high_us / 1e6)
+        self.pump.update(live.pump_direction != 0, pins.pump_high_us / 1e6, 1.0 / duty)
+        pump_on = self.pump.command(t_s)
+        return ActuatorCommand(
+            pump_voltage_v=self._pump_voltage_v if pump_on else 0.0,
+            pump_direction=self._pump_direction if pump_on else 0,
+            fill_valve_open=self.fill.command(t_s), drain_valve_open=self.drain.command(t_s))
+
+    def next_event_s(self, t_s: float) -> float:
+        return min(timer.next_event_s(t_s) for timer in (self.fill, self.drain, self.pump))
 
     @property
     def failsafe_active(self) -> bool:
@@ -188,9 +267,10 @@ class HilUno(UnoStage):
     def sample(self, plant: Plant, dt_s: float) -> None:
         """Put the frame's transducer voltage on A0 and its water flow on D2; read the pins
         back (a fresh state line) and time the emulator against the wall clock."""
-        self.adc0_v = adc_input_v(plant.sensor_voltage_v(), self.cfg)
+        s = plant.state
+        self.adc0_v = adc_input_v(plant.transducer.ideal_voltage_v(s.sea_pressure_pa), self.cfg)
         self.board.set_adc0_voltage(self.adc0_v)
-        volume = plant.state.water_volume_m3
+        volume = s.water_volume_m3
         change = 0.0 if self._last_volume_m3 is None else volume - self._last_volume_m3
         self._last_volume_m3 = volume
         rate = flow_pulse_rate_hz(change, dt_s, self.cfg)
