@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vbs_uno.board import OVERSAMPLE, PUMP_SUPPLY_MV, pump_duty_for_pwm
+from vbs_uno.board import OVERSAMPLE, PUMP_MV_MAX, PUMP_SUPPLY_MV, pump_duty_for_pwm
 from vbs_uno.firmware_model import FirmwareModel
 from vbs_uno.frames import Ack, Nak, PumpPulse, SetPump, SetValves, Telemetry, ValvePulse
 from vbs_uno.guard import GuardConfig
@@ -42,9 +42,9 @@ class UnoConfig:
         if not SAMPLE_COUNT_MIN <= self.oversample <= SAMPLE_COUNT_MAX:
             raise ValueError(f"uno_oversample = {self.oversample}: allowed "
                              f"[{SAMPLE_COUNT_MIN}, {SAMPLE_COUNT_MAX}]")
-        if not self.pump_supply_v >= 14.0:
+        if not self.pump_supply_v >= PUMP_MV_MAX / MV_PER_V:
             raise ValueError(f"uno_pump_supply_v = {self.pump_supply_v} V must be >= the "
-                             "firmware's top pump voltage 14 V")
+                             f"firmware's top pump voltage {PUMP_MV_MAX / MV_PER_V:g} V")
         if not self.watchdog_s > 0:
             raise ValueError(f"uno_watchdog_s = {self.watchdog_s}: must be > 0")
 
