@@ -16,6 +16,18 @@ Pipeline of one ``allocate`` call:
 6. the valve/pump sequencer (valve before pump, pump before valve, never both valves open).
 
 Fill = open the fill valve, pump direction +1; drain = open the drain valve, pump -1.
+
+MASS_STEP (``BallastRequest.mass_step_kg``, ``step_id``): the continuous command is idle
+(pump off, valves closed: the ballast is held); each new ``step_id`` is carried out once as
+ONE timed pulse that the Uno times (vbs_drivers.pulses: sized from the valve and pump
+models at the reading's pressures), started when the sequencer has closed and settled and
+no earlier pulse is running, through the same interlocks (the direction's interlocks; the
+pump pressure limit only for a pump pulse), the mass clipped to the tank's room, the
+no-return allowance and the pulse limits (``limited_by`` names the limit). ``take_pulse()``
+hands the started pulse to the caller once; ``status.last_step_id`` /
+``last_step_mass_kg`` say what was done (model estimate), ``status.pulse_active`` whether it
+still runs (on the ``t_s`` clock). A non-idle command while a pulse runs cancels it (so does
+the Uno); an idle one lets it finish.
 """
 from __future__ import annotations
 
@@ -26,18 +38,27 @@ from typing import Any, Protocol
 
 from vbs_sim.plant import ActuatorCommand
 from vbs_sim.pump import pump_model
+from vbs_sim.tank import BallastTank
+from vbs_sim.valves import HydraulicCircuit
 
+from vbs_drivers.backends.base import Pulse
 from vbs_drivers.interlocks import (
+    NO_RETURN,
+    PUMP_PRESSURE_LIMIT,
+    TANK_EMPTY,
+    TANK_FULL,
     TankReading,
     blocked_directions,
     first_blocking,
     pump_head_pa,
 )
 from vbs_drivers.limits import DriverLimits
+from vbs_drivers.pulses import VALVE_SETTLE_MS, PulseSizer
 from vbs_drivers.sequencer import PumpValveSequencer
 
 __all__ = ["BallastAllocator", "BallastRequest", "TankReading", "Mode", "AllocatorStatus",
-           "ActuatorCommand", "PUMP_MAX_FLOW", "PUMP_MIN_FLOW", "REJECTED", "SEQUENCING"]
+           "ActuatorCommand", "Pulse", "PUMP_MAX_FLOW", "PUMP_MIN_FLOW", "REJECTED",
+           "SEQUENCING"]
 
 PUMP_MAX_FLOW = "pump_max_flow"    # rate clipped to the 14 V flow at the present head
 PUMP_MIN_FLOW = "pump_min_flow"    # rate below the 9 V flow: deadband (off) or 9 V
@@ -52,6 +73,7 @@ class Mode(enum.IntEnum):
     RATE = 1
     TARGET_MASS = 2
     EMERGENCY_SURFACE = 3
+    MASS_STEP = 4
 
 
 @dataclass(frozen=True)
@@ -59,6 +81,8 @@ class BallastRequest:
     mode: int
     rate_kg_s: float = 0.0             # [kg/s] MODE_RATE, + fills
     target_water_mass_kg: float = 0.0  # [kg] MODE_TARGET_MASS
+    mass_step_kg: float = 0.0          # [kg] MODE_MASS_STEP: signed mass to move once, + fills
+    step_id: int = 0                   # MODE_MASS_STEP: a new id asks for a new step
 
 
 class FlowModel(Protocol):
@@ -81,13 +105,18 @@ class AllocatorStatus:
     limited_by: str = ""
     wanted_rate_kg_s: float = 0.0      # [kg/s] rate the mode asked for (before limits)
     allocated_rate_kg_s: float = 0.0   # [kg/s] rate the pump command aims at (model)
+    last_step_id: int | None = None    # MODE_MASS_STEP step carried out last (None: none yet)
+    last_step_mass_kg: float = 0.0     # [kg] what it moved (model estimate), + fills
+    step_limited_by: str = ""          # the limit that clipped or refused that step
+    pulse_active: bool = False         # a pulse this allocator started still runs
+    pulses_started: int = 0
 
 
 class BallastAllocator:
     """Maps ballast requests to safe actuator commands; keeps the sequencing state."""
 
     def __init__(self, profile: Any = None, limits: DriverLimits | None = None,
-                 pump: FlowModel | None = None):
+                 pump: FlowModel | None = None, sizer: PulseSizer | None = None):
         if limits is None:
             if profile is None:
                 raise ValueError("BallastAllocator needs a profile or explicit limits")
@@ -98,9 +127,15 @@ class BallastAllocator:
             pump = pump_model(profile)
         self.limits = limits
         self.pump = pump
+        if sizer is None and profile is not None:
+            sizer = PulseSizer(HydraulicCircuit(profile.valves, pump),
+                               BallastTank.from_params(profile.tank), limits)
+        self.sizer = sizer            # None: MODE_MASS_STEP is refused (no model to size it)
         self.sequencer = PumpValveSequencer(limits.valve_settle_s)
         self.status = AllocatorStatus()
         self._request = BallastRequest(Mode.IDLE)
+        self._pulse: Pulse | None = None       # started, not yet taken by the caller
+        self._pulse_end_s = -math.inf           # [s] when the running pulse ends
 
     @property
     def request(self) -> BallastRequest:
@@ -130,6 +165,15 @@ class BallastAllocator:
             if not lo <= m <= hi:
                 return (f"target_water_mass_kg {m:.6g} kg is outside the tank's "
                         f"[{lo:.6g}, {hi:.6g}] kg")
+        elif mode is Mode.MASS_STEP:
+            m = request.mass_step_kg
+            span = lim.tank_full_water_mass_kg - lim.tank_empty_water_mass_kg
+            if self.sizer is None:
+                return "mass_step_kg: this allocator has no pulse model (give it a profile)"
+            if not math.isfinite(m):
+                return f"mass_step_kg is {m!r} (not finite)"
+            if abs(m) > span:
+                return f"mass_step_kg {m:.6g} kg is outside +-{span:.6g} kg (the tank's range)"
         return ""
 
     def submit(self, request: BallastRequest) -> str:
@@ -144,7 +188,8 @@ class BallastAllocator:
             return reason
         self.status.accepted_count += 1
         self._request = BallastRequest(int(request.mode), float(request.rate_kg_s),
-                                       float(request.target_water_mass_kg))
+                                       float(request.target_water_mass_kg),
+                                       float(request.mass_step_kg), int(request.step_id))
         return ""
 
     def force(self, request: BallastRequest) -> None:
@@ -258,5 +303,70 @@ class BallastAllocator:
         if direction != 0 and cmd.pump_direction == 0 and not limited_by:
             limited_by = SEQUENCING
         self.status.allocated_rate_kg_s = allocated if cmd.pump_direction != 0 else 0.0
+        if cmd.pump_direction or cmd.fill_valve_open or cmd.drain_valve_open:
+            self._pulse_end_s = -math.inf       # a non-idle command cancels a running pulse
+        if Mode(self._request.mode) is Mode.MASS_STEP:
+            limited_by = self._mass_step(reading, active, t_s)
+        self.status.pulse_active = t_s is not None and t_s < self._pulse_end_s
         self.status.limited_by = limited_by
         return cmd, limited_by
+
+    # -- MODE_MASS_STEP ------------------------------------------------------------------------
+    def take_pulse(self) -> Pulse | None:
+        """The pulse the last ``update``/``allocate`` started (once), else None."""
+        pulse, self._pulse = self._pulse, None
+        return pulse
+
+    def _mass_step(self, reading: TankReading, active: dict[str, set[int]],
+                   t_s: float | None) -> str:
+        """Start the request's step if it is new and the hydraulics are ready; returns the
+        step's limited_by (kept while it is the last step)."""
+        req, st = self._request, self.status
+        if req.step_id == st.last_step_id:
+            return st.step_limited_by
+        if not self.sequencer.closed_and_settled(t_s) or (
+                t_s is not None and t_s < self._pulse_end_s):
+            return SEQUENCING                       # waits for the valves / the last pulse
+        mass, limited_by = self._clip_step(req.mass_step_kg, reading, active)
+        plan = self.sizer.size(mass, reading) if mass else None
+        if plan is not None and plan.pulse is not None and plan.pulse.voltage_v > 0.0:
+            blocked = first_blocking({PUMP_PRESSURE_LIMIT: active.get(PUMP_PRESSURE_LIMIT,
+                                                                      set())},
+                                     plan.pulse.direction)
+            if blocked:
+                plan, limited_by = None, blocked
+        moved = 0.0
+        if plan is not None:
+            limited_by = limited_by or plan.limited_by
+            if plan.pulse is not None:
+                p = plan.pulse
+                self._pulse, moved = p, plan.mass_kg
+                st.pulses_started += 1
+                settle = 2 * VALVE_SETTLE_MS if p.voltage_v > 0.0 else 0
+                if t_s is not None:
+                    self._pulse_end_s = t_s + (p.duration_ms + settle + 1) / 1000.0
+        st.last_step_id, st.last_step_mass_kg = req.step_id, moved
+        st.step_limited_by = limited_by
+        return limited_by
+
+    def _clip_step(self, mass_kg: float, reading: TankReading,
+                   active: dict[str, set[int]]) -> tuple[float, str]:
+        """The step's mass after the direction's interlocks and the room the tank (and the
+        no-return allowance) leaves: (mass, limited_by)."""
+        if mass_kg == 0.0:
+            return 0.0, ""
+        d = 1 if mass_kg > 0.0 else -1
+        others = {k: v for k, v in active.items() if k != PUMP_PRESSURE_LIMIT}
+        blocked = first_blocking(others, d)
+        if blocked:
+            return 0.0, blocked
+        lim = self.limits
+        if d > 0:
+            room = {TANK_FULL: lim.tank_full_water_mass_kg - reading.water_mass_kg,
+                    NO_RETURN: reading.fill_allowance_kg}
+        else:
+            room = {TANK_EMPTY: reading.water_mass_kg - lim.tank_empty_water_mass_kg}
+        name, left = min(room.items(), key=lambda kv: kv[1])
+        if abs(mass_kg) > left:
+            return d * max(left, 0.0), name
+        return mass_kg, ""

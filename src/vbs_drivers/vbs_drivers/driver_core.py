@@ -31,7 +31,7 @@ from vbs_uno.board import pump_voltage_for_pwm
 
 from vbs_drivers import calibration_procedures as procedures
 from vbs_drivers.allocator import REJECTED, BallastAllocator, BallastRequest, Mode
-from vbs_drivers.backends.base import LinkHealth
+from vbs_drivers.backends.base import LinkHealth, Pulse
 from vbs_drivers.interlocks import TankReading, pump_head_pa
 from vbs_drivers.limits import DriverLimits, default_tuning
 from vbs_drivers.telemetry import (
@@ -56,6 +56,7 @@ class StampedCommand:
     command: ActuatorCommand
     stamp_ns: int
     limited_by: str
+    pulse: Pulse | None = None   # a timed pulse to start with it (MODE_MASS_STEP), sent once
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,9 @@ class ActuatorEstimate:
     limited_by: str
     failsafe_active: bool
     rejected_commands: int
+    pulse_active: bool = False
+    last_step_id: int = 0          # 0 also before any step (ActuatorState is uint32)
+    last_step_mass_kg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -193,7 +197,7 @@ class DriverCore:
             if reason:
                 limited = REJECTED
             self._last_cmd = cmd
-            return StampedCommand(cmd, stamp_ns, limited)
+            return StampedCommand(cmd, stamp_ns, limited, self.allocator.take_pulse())
 
     def stale(self, stamp_ns: int) -> bool:
         return (self.last_ballast_ns is None
@@ -234,18 +238,22 @@ class DriverCore:
                 self.allocator.force(request)   # the driver's own, not a controller command
                 cmd, limited = self.allocator.update(reading, t_s)
                 out = StampedCommand(cmd, stamp_ns, limited or
-                                     (FAILSAFE if self.failsafe_active else NO_COMMAND))
+                                     (FAILSAFE if self.failsafe_active else NO_COMMAND),
+                                     self.allocator.take_pulse())
             else:
                 cmd, limited = self.allocator.update(reading, t_s)
-                if cmd != self._last_cmd:
-                    out = StampedCommand(cmd, self.last_ballast_ns, limited)
+                pulse = self.allocator.take_pulse()
+                if cmd != self._last_cmd or pulse is not None:
+                    out = StampedCommand(cmd, self.last_ballast_ns, limited, pulse)
             if out is not None:
                 self._last_cmd = out.command
             applied = self._last_cmd or IDLE
+            st = self.allocator.status
             actuators = ActuatorEstimate(
                 applied, self._pump_power_w(applied, reading), self.pump_energy_j,
-                self.allocator.status.limited_by, self.failsafe_active,
-                self.allocator.status.rejected_count)
+                st.limited_by, self.failsafe_active, st.rejected_count,
+                st.pulse_active or frame.pulse_state != 0,
+                st.last_step_id or 0, st.last_step_mass_kg)
             return TelemetryOutput(stamp_ns, pressure, tank, out, actuators)
 
     def diagnostics_due(self, stamp_ns: int) -> bool:

@@ -1,7 +1,9 @@
 """Interlocks of the ballast hydraulics: which pump directions the present state forbids.
 
 Each interlock has a name (reported as ``limited_by`` and on /diagnostics) and blocks the fill
-(+1) and/or drain (-1) direction. They are evaluated from the driver's own estimates (tank
+(+1) and/or drain (-1) direction. ``no_return`` blocks filling when the reading's
+``fill_allowance_kg`` (what the recovery envelope still allows, vbs_drivers.recovery) is used
+up. They are evaluated from the driver's own estimates (tank
 water mass from the flow sensor, sea pressure from the transducer), never from ground truth.
 """
 from __future__ import annotations
@@ -16,9 +18,11 @@ TANK_EMPTY = "tank_empty"                    # estimated water mass at the empty
 RATED_DEPTH = "rated_depth"                  # at/below the rated depth: no filling
 PUMP_PRESSURE_LIMIT = "pump_pressure_limit"  # head the pump would work against > its rating
 ESTIMATE_INVALID = "estimate_invalid"        # NaN water mass or pressure: pump stays off
+NO_RETURN = "no_return"                      # more water would put the vehicle past recovery
 
 # Order = priority when several limit one command (the most safety-relevant first).
-PRIORITY = (ESTIMATE_INVALID, PUMP_PRESSURE_LIMIT, RATED_DEPTH, TANK_FULL, TANK_EMPTY)
+PRIORITY = (ESTIMATE_INVALID, PUMP_PRESSURE_LIMIT, RATED_DEPTH, NO_RETURN, TANK_FULL,
+            TANK_EMPTY)
 
 
 @dataclass(frozen=True)
@@ -28,6 +32,8 @@ class TankReading:
     water_mass_kg: float          # [kg] water in the tank (flow-sensor estimate)
     sea_pressure_pa: float        # [Pa] absolute ambient pressure at the vehicle
     tank_air_pressure_pa: float   # [Pa] absolute pressure of the tank's air cushion
+    fill_allowance_kg: float = math.inf  # [kg] water the no-return interlock still allows
+                                         # in (vbs_drivers.recovery); inf: no such limit
 
 
 def pump_head_pa(direction: int, reading: TankReading) -> float:
@@ -56,6 +62,8 @@ def blocked_directions(limits: DriverLimits, reading: TankReading) -> dict[str, 
         active[TANK_EMPTY] = {-1}
     if limits.depth_from_sea_pressure_m(reading.sea_pressure_pa) >= limits.rated_depth_m:
         active[RATED_DEPTH] = {1}
+    if not reading.fill_allowance_kg > 0.0:
+        active[NO_RETURN] = {1}
     over = {d for d in (1, -1) if pump_head_pa(d, reading) > limits.pump_max_pressure_pa}
     if over:
         active[PUMP_PRESSURE_LIMIT] = over

@@ -57,6 +57,11 @@ class PumpValveSequencer:
         """True while a wanted pump start or valve close waits for the settle time."""
         return self._phase in (Phase.OPENING, Phase.STOPPING)
 
+    def closed_and_settled(self, t_s: float | None) -> bool:
+        """Pump off, both valves closed for at least the settle time: a timed pulse (which
+        the Uno sequences itself) may start."""
+        return self._phase is Phase.CLOSED and self._settled(t_s)
+
     def reset(self) -> None:
         self._phase, self._direction, self._t0 = Phase.CLOSED, 0, math.nan
 

@@ -51,6 +51,13 @@ class RawTelemetry:
     rejected_commands: int
     stamp_ns: int | None = None  # exact header stamp [ns] (a float of wall-time seconds
                                  # cannot hold nanoseconds); None: from stamp_s
+    # protocol 2: what the firmware does on its own (UnoTelemetry.AUTONOMY_*, GUARD_*,
+    # PULSE_*) and its signed pulse count (+ fill path / pump filling, - drain path / pump
+    # draining, since boot); defaults for frames without them
+    autonomy_state: int = 0
+    guard_level: int = 0
+    pulse_state: int = 0
+    net_flow_pulses: int = 0
 
     @property
     def exact_stamp_ns(self) -> int:

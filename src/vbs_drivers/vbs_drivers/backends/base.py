@@ -18,6 +18,15 @@ FrameCallback = Callable[[RawTelemetry], None]
 
 
 @dataclass(frozen=True)
+class Pulse:
+    """A timed pulse the Uno runs on its 1 ms tick (docs/protocol.md, O and U)."""
+
+    direction: int          # +1 fill, -1 drain
+    voltage_v: float        # [V] pump voltage; 0: a valve pulse (pump off, valve open)
+    duration_ms: int        # [ms] 1..PULSE_MS_MAX: valve open / pump running
+
+
+@dataclass(frozen=True)
 class LinkHealth:
     """State of the link to the sensors/actuators, reported on /diagnostics."""
 
@@ -47,8 +56,9 @@ class Backend(abc.ABC):
         """Begin delivering telemetry frames to ``on_frame`` (may be from another thread)."""
 
     @abc.abstractmethod
-    def send(self, command: ActuatorCommand) -> None:
-        """Apply an actuator command (non-blocking; the latest command wins)."""
+    def send(self, command: ActuatorCommand, pulse: Pulse | None = None) -> None:
+        """Apply an actuator command (non-blocking; the latest command wins) and, if given,
+        start one timed pulse (sent once; an idle command with it does not cancel it)."""
 
     @abc.abstractmethod
     def health(self) -> LinkHealth:

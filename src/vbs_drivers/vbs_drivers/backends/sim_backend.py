@@ -8,7 +8,7 @@ import time
 
 from vbs_sim.plant import ActuatorCommand
 
-from vbs_drivers.backends.base import Backend, FrameCallback, LinkHealth
+from vbs_drivers.backends.base import Backend, FrameCallback, LinkHealth, Pulse
 from vbs_drivers.telemetry import RawTelemetry
 
 
@@ -35,8 +35,9 @@ class SimBackend(Backend):
         if self._on_frame is not None:
             self._on_frame(frame)
 
-    def send(self, command: ActuatorCommand) -> None:
-        # the node publishes pump/command and valves/command itself; nothing else to do
+    def send(self, command: ActuatorCommand, pulse: Pulse | None = None) -> None:
+        # the node publishes pump/command and valves/command itself (a pulse as the
+        # message's pulse_ms); nothing else to do
         with self._lock:
             self._sent += 1
 

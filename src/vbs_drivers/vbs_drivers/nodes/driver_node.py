@@ -105,7 +105,8 @@ class DriverNode(Node):
     # -- inputs ----------------------------------------------------------------------------
     def _on_ballast(self, msg: BallastCommand) -> None:
         request = BallastRequest(int(msg.mode), float(msg.rate_kg_s),
-                                 float(msg.target_water_mass_kg))
+                                 float(msg.target_water_mass_kg), float(msg.mass_step_kg),
+                                 int(msg.step_id))
         self._send(self.core.on_ballast(request, stamp_to_ns(msg.header.stamp)))
 
     def _on_uno_msg(self, msg: UnoTelemetry) -> None:
@@ -116,7 +117,9 @@ class DriverNode(Node):
             pump_pwm=msg.pump_pwm, pump_direction=msg.pump_direction,
             fill_valve_open=msg.fill_valve_open, drain_valve_open=msg.drain_valve_open,
             failsafe_active=msg.failsafe_active, rejected_commands=msg.rejected_commands,
-            stamp_ns=stamp_to_ns(msg.header.stamp)))
+            stamp_ns=stamp_to_ns(msg.header.stamp), autonomy_state=msg.autonomy_state,
+            guard_level=msg.guard_level, pulse_state=msg.pulse_state,
+            net_flow_pulses=msg.net_flow_pulses))
 
     def _on_frame(self, frame: RawTelemetry) -> None:
         """A telemetry frame from the backend (executor thread or the serial thread)."""
@@ -179,8 +182,11 @@ class DriverNode(Node):
 
     # -- outputs ---------------------------------------------------------------------------
     def _send(self, sc: StampedCommand) -> None:
+        """pump/command + valves/command for the command; a pulse rides on the message of
+        its actuator (pulse_ms), the other message idle (the continuous command is idle
+        while a step's pulse starts)."""
         stamp = ns_to_stamp(sc.stamp_ns)
-        cmd = sc.command
+        cmd, pulse = sc.command, sc.pulse
         pump = PumpCommand()
         pump.header.stamp = stamp
         pump.direction = int(cmd.pump_direction)
@@ -189,7 +195,17 @@ class DriverNode(Node):
         valves.header.stamp = stamp
         valves.fill_valve_open = bool(cmd.fill_valve_open)
         valves.drain_valve_open = bool(cmd.drain_valve_open)
-        self.backend.send(cmd)
+        if pulse is not None and pulse.voltage_v > 0.0:      # pump pulse (U)
+            pump.direction, pump.voltage_v = int(pulse.direction), float(pulse.voltage_v)
+            pump.pulse_ms = int(pulse.duration_ms)
+        elif pulse is not None:                              # valve pulse (O)
+            valves.fill_valve_open = pulse.direction > 0
+            valves.drain_valve_open = pulse.direction < 0
+            valves.pulse_ms = int(pulse.duration_ms)
+        if pulse is None:
+            self.backend.send(cmd)
+        else:
+            self.backend.send(cmd, pulse)
         # valves first: a subscriber applying them in arrival order never sees the pump on
         # against a closed path
         self.valve_pub.publish(valves)
@@ -235,6 +251,9 @@ class DriverNode(Node):
         act.failsafe_active = bool(a.failsafe_active)
         act.limited_by = a.limited_by
         act.rejected_commands = int(a.rejected_commands)
+        act.pulse_active = bool(a.pulse_active)
+        act.last_step_id = int(a.last_step_id)
+        act.last_step_mass_kg = float(a.last_step_mass_kg)
         self.actuator_pub.publish(act)
 
     def _uno_msg(self, f: RawTelemetry, stamp_ns: int) -> UnoTelemetry:
@@ -246,6 +265,8 @@ class DriverNode(Node):
         m.pump_direction = int(f.pump_direction)
         m.fill_valve_open, m.drain_valve_open = bool(f.fill_valve_open), bool(f.drain_valve_open)
         m.failsafe_active, m.rejected_commands = bool(f.failsafe_active), int(f.rejected_commands)
+        m.autonomy_state, m.guard_level = int(f.autonomy_state), int(f.guard_level)
+        m.pulse_state, m.net_flow_pulses = int(f.pulse_state), int(f.net_flow_pulses)
         return m
 
     def _publish_diagnostics(self, stamp_ns: int) -> None:
