@@ -166,6 +166,22 @@ class LimitsParams:
     max_fill_fraction: float = param(REQUIRED, "-", 0.0, 1.0, lo_open=True)
     min_fill_fraction: float = param(0.0, "-", 0.0, 1.0)
     sensor_max_depth_m: float = param(REQUIRED, "m", 0.0, 12000.0, lo_open=True)
+    # the Uno firmware's own depth guard (vbs_sim.uno_guard -> vbs_uno.guard.GuardConfig)
+    guard_fill_floor_depth_m: float = param(
+        60.5, "m", 0.0, 12000.0, lo_open=True,
+        doc="firmware refuses fill commands at or below this depth")
+    guard_warning_depth_m: float = param(61.0, "m", 0.0, 12000.0, lo_open=True,
+                                         doc="firmware guard WARNING past this depth")
+    guard_critical_depth_m: float = param(
+        62.0, "m", 0.0, 12000.0, lo_open=True,
+        doc="firmware guard CRITICAL past this depth: it drains whatever the host says")
+    guard_surface_depth_m: float = param(
+        0.3, "m", 0.0, 100.0, doc="firmware link-loss drain ends above this depth")
+    guard_persist_s: float = param(2.0, "s", 0.1, 60.0,
+                                   doc="persistence filter of every guard level")
+    guard_dry_run_s: float = param(
+        3.0, "s", 0.5, 60.0,
+        doc="an autonomous drain stops when its pump ran this long without a flow pulse")
 
 
 @dataclass(frozen=True, kw_only=True)
