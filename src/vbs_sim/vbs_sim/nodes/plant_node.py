@@ -62,6 +62,9 @@ class PlantNode(Node):
                                                   else v["initial_water_mass_kg"]),
                            seed=None if v["seed"] < 0 else v["seed"], faults=self.faults)
         self.uno = self.make_uno(profile)
+        # the Uno stage (the twin) is not thread-safe: commands arrive on the executor's
+        # thread while the simulated-time thread steps it
+        self.uno_lock = threading.RLock()
 
         # only what this plant really publishes, so other nodes see the true graph
         if v["publish_clock"]:
@@ -107,15 +110,17 @@ class PlantNode(Node):
     # --- commands from the driver ---------------------------------------------------
     def on_pump(self, msg: PumpCommand):
         if not self.faults.link_lost:   # fault: the serial link is cut
-            self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s, msg.pulse_ms)
+            with self.uno_lock:
+                self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s, msg.pulse_ms)
         with self.answered:
             self.pump_stamp_s = max(self.pump_stamp_s, stamp_to_s(msg.header.stamp))
             self.answered.notify_all()
 
     def on_valves(self, msg: ValveCommand):
         if not self.faults.link_lost:
-            self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s,
-                                    msg.pulse_ms)
+            with self.uno_lock:
+                self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s,
+                                        msg.pulse_ms)
         with self.answered:
             self.valve_stamp_s = max(self.valve_stamp_s, stamp_to_s(msg.header.stamp))
             self.answered.notify_all()
@@ -169,9 +174,10 @@ class PlantNode(Node):
     def advance(self, dt_s: float):
         """dt_s of physics in equal steps, each split where the Uno changes an output by
         itself (a pulse edge: a 12 ms valve pulse lets 12 ms of flow through)."""
-        advance_plant(self.plant, self.uno, self.t_s, dt_s, self.cfg["physics_dt_s"])
-        self.t_s += dt_s
-        self.uno.sample(self.plant, dt_s)
+        with self.uno_lock:
+            advance_plant(self.plant, self.uno, self.t_s, dt_s, self.cfg["physics_dt_s"])
+            self.t_s += dt_s
+            self.uno.sample(self.plant, dt_s)
 
     # --- outputs ----------------------------------------------------------------------
     def stamp_now(self) -> Time:
@@ -187,8 +193,9 @@ class PlantNode(Node):
         s = self.plant.state
         self.fault_injection.log_events()
         if self.uno.publishes_telemetry and not self.faults.link_lost:
-            self.telemetry_pub.publish(UnoTelemetry(header=header,
-                                                    **self.uno.telemetry_fields(self.plant)))
+            with self.uno_lock:
+                fields = self.uno.telemetry_fields(self.plant)
+            self.telemetry_pub.publish(UnoTelemetry(header=header, **fields))
         self.pressure_pub.publish(FluidPressure(header=header, fluid_pressure=s.sea_pressure_pa,
                                                 variance=0.0))
         self.state_pub.publish(VehicleState(
