@@ -1,12 +1,15 @@
 # Every target sets up what it needs (the venv, the interfaces, the AVR toolchain).
-# See README.md. Variables: BAG=<bag folder> for `make analyze`, RUN=<name> for `make demo`.
+# See README.md. Variables: BAG=<bag folder> for `make analyze`, RUN=<name> for `make demo`,
+# FAULTS=<groups> (kill,fault,split,hil) and ONLY=<case name part> for `make faults`.
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
 MISSION ?= src/vbs_bringup/vbs_bringup/missions/default_dive.yaml
 BAG ?=
+FAULTS ?= kill,fault,split,hil
+ONLY ?=
 
-.PHONY: venv demo test lint report firmware analyze bench bench-control lock clean
+.PHONY: venv demo test faults lint report firmware analyze bench bench-control lock clean
 
 venv:
 	@scripts/setup_venv.sh
@@ -16,6 +19,12 @@ demo: venv
 
 test: venv
 	scripts/run_tests.sh
+
+# the fault matrix (issue 10): every case on its own ROS domain (180-199), local traffic only;
+# runs/faults/fault_matrix.md is the table. The HIL case needs the firmware (and simavr).
+faults: venv firmware
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m vbs_bringup.fault_matrix --out runs/faults \
+	    --groups $(FAULTS) $(if $(ONLY),--only $(ONLY),)
 
 lint: venv
 	$(VENV)/bin/ruff check src tests bench

@@ -36,6 +36,7 @@ from vbs_sim.nodes import plant_params
 from vbs_sim.parameters import Check, ParameterError, ParamSpec
 from vbs_sim.profile import load_profile
 
+from vbs_bringup.dds_transport import TRANSPORTS, transport_env
 from vbs_bringup.graph_parameters import NodeTable, check_graph_parameters, node_values
 from vbs_bringup.mission import load_mission
 from vbs_bringup.nodes import mission_params, recorder_params
@@ -170,6 +171,11 @@ def parse_args(argv=None):
     p.add_argument("--run-name", help="run folder name (default: <mission>-<timestamp>)")
     p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the graph")
     p.add_argument("--no-summary", action="store_true", help="skip the post-run summary")
+    p.add_argument("--dds-transport", choices=TRANSPORTS, default="udp",
+                   help="Fast DDS transports of the graph's processes: udp (default: no "
+                        "shared memory, so a killed process leaves nothing in /dev/shm; "
+                        "vbs_bringup.dds_transport) or shm (Fast DDS's default); a profiles "
+                        "file set in the environment wins")
     args = p.parse_args(argv)
     args.explicit_sim_time = "--sim-time" in (argv if argv is not None else sys.argv)
     return args
@@ -242,6 +248,9 @@ def main(argv=None) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
     if args.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    transport = transport_env(args.dds_transport, env)
+    env.update(transport)
+    os.environ.update(transport)      # the launcher's own supervisor node, likewise
     launcher = SupervisedGraph(
         specs, args.namespace, params_file, run_dir / "logs", env,
         hardware_id=f"launcher {run_name}", use_sim_time=args.time_mode == "sim",

@@ -36,7 +36,8 @@ from vbs_bringup.nodes.fault_monitor import FaultMonitor
 NAMESPACE = "/vbs"
 VEHICLE_NODES = "recorder,driver,depth_controller,mission"
 START_TIMEOUT_S = 90.0        # [s, wall] for the plant's first state
-TRIGGER_TIMEOUT_S = 1500.0    # [s, sim] for the trigger (the dive ends at ~400 s)
+TRIGGER_TIMEOUT_S = 1500.0    # [s, sim] for the trigger after the plant's first state
+                              # (the dive ends at ~400 s)
 RESTING_S = 20.0              # [s, sim] at the surface after the fault: the case may end
 STOP_TIMEOUT_S = 30.0         # [s, wall] for a launcher to stop on SIGINT
 SHM_ERROR = "RTPS_TRANSPORT_SHM"
@@ -217,6 +218,7 @@ def run_case(case: Case, out_dir: Path, domain_id: int, rtf: float = 5.0,
                                              *vehicle_mode, *extra),
                                    stdout=logs["vehicle"], stderr=subprocess.STDOUT, env=env)
         watch, seen, resting_since = TriggerWatch(case.trigger), 0, None
+        t_first = monitor.latest()[0]      # sim time, or wall-clock time in real time (HIL)
         while water.poll() is None:
             states = monitor.snapshot()["states"][seen:]
             seen += len(states)
@@ -225,12 +227,12 @@ def run_case(case: Case, out_dir: Path, domain_id: int, rtf: float = 5.0,
                     t_fault = t
                     action = (kill_target(vehicle, case_dir / "vehicle", case.target)
                               if case.kills else f"plant fault {case.target} (schedule)")
-                    say(f"  t = {t:.1f} s, true depth {depth:.1f} m: {action}")
+                    say(f"  t = {t - t_first:.1f} s, true depth {depth:.1f} m: {action}")
                 if not math.isnan(t_fault):
                     resting_since = (None if depth > SURFACE_M else
                                      resting_since if resting_since is not None else t)
                 t_end = t
-            if math.isnan(t_fault) and t_end > TRIGGER_TIMEOUT_S:
+            if math.isnan(t_fault) and t_end - t_first > TRIGGER_TIMEOUT_S:
                 break
             if not math.isnan(t_fault) and (t_end >= t_fault + case.observe_s or (
                     resting_since is not None and t_end - resting_since >= RESTING_S)):
