@@ -30,7 +30,9 @@ from vbs_interfaces.srv import Calibrate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RHO_G = 1025.0 * 9.81
-ADC_20M = (0.5 + RHO_G * 20.0 / 0.4e6) * 1023 / 5.0      # eq. 9-11 inverse, 20 m
+# the driver's default conversion (bin centre, issue 11): V = (counts + 0.5) 5/1024, so the
+# mean reading of 20 m is the inverse of that and eq. 10-11
+ADC_20M = (0.5 + RHO_G * 20.0 / 0.4e6) * 1024 / 5.0 - 0.5
 
 
 def stamp(t_s: float) -> Time:
@@ -173,7 +175,7 @@ def test_driver_node_converts_telemetry_and_answers_ballast_commands(ros, driver
         reply = client.call(Calibrate.Request(kind=Calibrate.Request.KIND_PRESSURE_ZERO,
                                               duration_s=0.3), 15)
         assert reply is not None and reply.success, reply
-        assert reply.values[0] == pytest.approx(ADC_20M * 5 / 1023, abs=1e-6)
+        assert reply.values[0] == pytest.approx((ADC_20M + 0.5) * 5 / 1024, abs=1e-6)
         assert Path(reply.calibration_file).exists()
         assert ros.wait_for(lambda: any(
             d.pose.pose.position.z == pytest.approx(0.0, abs=1e-6) for d in depths[-3:]), 5)

@@ -18,7 +18,10 @@ from vbs_sim.profile import load_profile
 
 PROFILE = load_profile("standalone_vbs")
 LIMITS = DriverLimits.from_profile(PROFILE)
-MODEL = sensor_model(PROFILE, LIMITS, Calibration())
+# these tests pin the paper's eq. 9 arithmetic (V = 5/1023 counts): the driver's "eq9"
+# conversion; the default bin-centre conversion (issue 11) is pinned in
+# tests/test_driver_depth_bias.py
+MODEL = sensor_model(PROFILE, LIMITS, Calibration(), "eq9")
 RHO, G = 1025.0, 9.81
 PULSE_KG = 1.0e-3 / 450.0 * RHO         # profile: 450 pulses/L
 

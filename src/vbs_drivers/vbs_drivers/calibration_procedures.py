@@ -4,7 +4,9 @@ Three procedures, each fed the telemetry stream (sim or serial backend alike) an
 driver which pump command to send meanwhile; each stores its result in the unit's calibration
 record (``vbs_sim.calibration.Calibration``, saved to ``calibration_file``):
 - ``PressureZero`` (eq. 10's V_offset, "calibrated at the initial stage"): with the vehicle at
-  the surface (gauge pressure 0), V_offset = mean of the eq. 9 sensor voltages over the window;
+  the surface (gauge pressure 0), V_offset = mean of the sensor voltages over the window, read
+  through the driver's own ADC conversion (``SensorModel.counts_to_voltage``: the unbiased
+  bin centre by default, issue 11), so the stored zero is consistent with the depths;
   its variance is the standard error of that mean (plus the quantisation floor when the
   samples do not vary);
 - ``FlowPulses`` (flow-sensor pulses per litre): the fill pump runs at its nominal voltage for
@@ -103,8 +105,9 @@ class PressureZero(CalibrationProcedure):
         elapsed = self._elapsed(frame)
         if self.done:
             return IDLE
-        self._volts.append(sensors.adc_to_voltage(frame.pressure_adc, self.model.vref_v,
-                                                  self.model.counts_max))   # eq. 9
+        # the conversion the driver reads depths with (bin centre, or eq. 9): V_offset is
+        # then the transducer's zero as that conversion sees it (issue 11)
+        self._volts.append(self.model.counts_to_voltage(frame.pressure_adc))
         self._samples += max(1, frame.pressure_adc_samples)
         if elapsed >= self.duration_s:
             self._finish()

@@ -6,34 +6,64 @@ carry the stamp they must be published with:
 - on a ballast command: that command's stamp (lockstep: the plant waits for commands stamped
   >= its telemetry stamp, which the controller copied through the depth message);
 - on telemetry while the controller is fresh: a command only when the allocator's output
-  changed (an interlock fired, a valve finished settling), with the *last ballast* stamp, so
-  the lockstep plant is not released before the controller has answered;
-- on telemetry while ballast commands are stale (telemetry stamp - last ballast stamp >
-  command_timeout_s), or none ever came, or a calibration runs: a command on every frame with
-  the telemetry stamp, so the plant never stalls on a dead controller. Stale after commands
-  had arrived = failsafe: the configured safe action (hold: pump off, valves closed; drain:
-  emergency surface through the allocator, interlocks still apply). Before the first command
-  the driver holds (it does not drain a vehicle nobody has commanded yet).
+  changed (an interlock fired, a valve finished settling, a pulse started), with the *last
+  ballast* stamp, so the lockstep plant is not released before the controller has answered;
+  and on a frame whose reading is not published (out of range: no depth for the controller
+  to answer) with the telemetry stamp;
+- on telemetry in every other mode: a command on every frame with the telemetry stamp, so
+  the plant never stalls and the Uno's watchdog stays fed.
+
+Which request is in force (``_forced``), most important first:
+1. a calibration procedure runs: its commands;
+2. not armed (lifecycle not active): hold (pump off, valves closed) - nothing actuates;
+3. a latched failsafe (vbs_drivers.failsafes: sensor/actuator faults, an emergency surface
+   from a non-owner): ascend, an emergency drain through the allocator's interlocks, until
+   the condition is gone and ``clear_failsafe`` is called;
+4. no ballast command yet: hold, unless the Uno was draining by itself (link loss or its
+   depth guard) when the driver started: then the drain goes on (a respawned driver must
+   not stop the Uno's rescue of a heavy vehicle before a controller commands);
+5. ballast commands stale (telemetry stamp - last valid ballast stamp > command_timeout_s):
+   ``stale_commands``, the ``failsafe_action`` (drain or hold), ownership released; clears
+   when commands come back;
+6. the owner's last accepted request.
+Command authority (vbs_drivers.authority) decides whose commands are accepted; the
+no-return interlock (vbs_drivers.recovery) gives the allocator its fill allowance.
 """
 from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass, field
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
 from typing import Any
 
-from vbs_sim.calibration import Calibration, CalibrationError, save_calibration
+from vbs_sim.calibration import Calibration
+from vbs_sim.parameters import from_flat
 from vbs_sim.plant import IDLE, ActuatorCommand
 from vbs_sim.profile import VehicleProfile
 from vbs_sim.pump import pump_model
 from vbs_sim.tank import BallastTank
-from vbs_uno.board import pump_voltage_for_pwm
+from vbs_sim.valves import HydraulicCircuit
 
-from vbs_drivers import calibration_procedures as procedures
+from vbs_drivers.actuator_level import BallastScale
 from vbs_drivers.allocator import REJECTED, BallastAllocator, BallastRequest, Mode
-from vbs_drivers.backends.base import LinkHealth, Pulse
+from vbs_drivers.authority import CommandAuthority
+from vbs_drivers.backends.base import LinkHealth
+from vbs_drivers.driver_calibration import CalibrationRunner
+from vbs_drivers.driver_diagnostics import DiagStatus, driver_diagnostics
+from vbs_drivers.driver_outputs import ActuatorEstimate, StampedCommand, TelemetryOutput
+from vbs_drivers.failsafes import (
+    EMERGENCY_FROM_OTHER,
+    STALE_COMMANDS,
+    FailsafeConfig,
+    FailsafeMonitor,
+    frame_facts,
+)
 from vbs_drivers.interlocks import TankReading, pump_head_pa
 from vbs_drivers.limits import DriverLimits, default_tuning
+from vbs_drivers.pulses import PulseSizer
+from vbs_drivers.recovery import NoReturnConfig, NoReturnGuard
 from vbs_drivers.telemetry import (
     FlowIntegrator,
     PressureEstimate,
@@ -44,51 +74,16 @@ from vbs_drivers.telemetry import (
 )
 
 NS_PER_S = 1_000_000_000
-OK, WARN, ERROR, STALE = 0, 1, 2, 3   # diagnostic_msgs/DiagnosticStatus levels
 # limited_by of the driver's own commands (besides the allocator's and the interlocks' names)
-CALIBRATING = "calibrating"   # a calibration procedure commands the pump
-FAILSAFE = "failsafe"         # ballast commands stale: the failsafe action
-NO_COMMAND = "no_command"     # no ballast command yet: holding
-
-
-@dataclass(frozen=True)
-class StampedCommand:
-    command: ActuatorCommand
-    stamp_ns: int
-    limited_by: str
-    pulse: Pulse | None = None   # a timed pulse to start with it (MODE_MASS_STEP), sent once
-
-
-@dataclass(frozen=True)
-class DiagStatus:
-    name: str
-    level: int
-    message: str
-    values: dict[str, str] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class ActuatorEstimate:
-    """What the driver applies now, with the pump's electrical estimate (profile model)."""
-
-    command: ActuatorCommand
-    pump_power_w: float        # [W] at the present head (vbs_sim.pump.pump_model)
-    pump_energy_j: float       # [J] since the driver started (telemetry time)
-    limited_by: str
-    failsafe_active: bool
-    rejected_commands: int
-    pulse_active: bool = False
-    last_step_id: int = 0          # 0 also before any step (ActuatorState is uint32)
-    last_step_mass_kg: float = 0.0
-
-
-@dataclass(frozen=True)
-class TelemetryOutput:
-    stamp_ns: int
-    pressure: PressureEstimate
-    tank: TankEstimate
-    command: StampedCommand | None
-    actuators: ActuatorEstimate
+CALIBRATING = "calibrating"        # a calibration procedure commands the pump
+FAILSAFE = "failsafe"              # a failsafe's action (the reason: failsafe_reason)
+NO_COMMAND = "no_command"          # no ballast command yet: holding
+NOT_ACTIVE = "not_active"          # the lifecycle node is not active: holding
+UNO_DRAIN = "uno_autonomy_drain"   # the Uno was draining by itself at start: go on
+AUTONOMY_DRAINS = (1, 2)           # UnoTelemetry AUTONOMY_LINK_LOSS_DRAIN, _GUARD_DRAIN
+BALLAST_TOPIC = "ballast/command"
+HOLD = BallastRequest(Mode.IDLE)
+ASCEND = BallastRequest(Mode.EMERGENCY_SURFACE)
 
 
 def limits_overrides(params: dict[str, Any]) -> dict[str, float]:
@@ -104,8 +99,8 @@ def limits_overrides(params: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def sensor_model(profile: VehicleProfile, limits: DriverLimits,
-                 calibration: Calibration) -> SensorModel:
+def sensor_model(profile: VehicleProfile, limits: DriverLimits, calibration: Calibration,
+                 conversion: str = "bin_centre") -> SensorModel:
     """The conversion constants: the profile's, with V_offset and K from the calibration."""
     t, a = profile.sensor.transducer, profile.sensor.adc
     offset = calibration.pressure_offset_v
@@ -121,87 +116,225 @@ def sensor_model(profile: VehicleProfile, limits: DriverLimits,
         pulses_per_litre=profile.sensor.flow.pulses_per_litre if ppl is None else ppl,
         tank=BallastTank.from_params(profile.tank),
         tank_empty_water_mass_kg=limits.tank_empty_water_mass_kg,
-        tank_full_water_mass_kg=limits.tank_full_water_mass_kg)
+        tank_full_water_mass_kg=limits.tank_full_water_mass_kg,
+        adc_bits=a.bits, conversion=conversion)
 
 
-class DriverCore:
+class DriverCore(CalibrationRunner):
     """Thread-safe (one lock): callbacks may come from executor and serial threads."""
 
     def __init__(self, profile: VehicleProfile, params: dict[str, Any],
-                 calibration: Calibration):
+                 calibration: Calibration, wall_clock: Callable[[], float] = time.monotonic):
         self.profile = profile
         self.params = params
         self.limits = DriverLimits.from_profile(profile, limits_overrides(params))
         self.calibration = calibration
-        # the pump curve (calibrated, Fig. 6a, if the file has one): allocator and energy
-        self.pump = pump_model(profile, calibration)
-        self.allocator = BallastAllocator(profile, limits=self.limits, pump=self.pump)
+        self.wall_clock = wall_clock
         self.command_timeout_ns = int(params["command_timeout_s"] * NS_PER_S)
         self.diagnostics_period_ns = int(params["diagnostics_period_s"] * NS_PER_S)
-        self.failsafe_request = (BallastRequest(Mode.EMERGENCY_SURFACE)
-                                 if params["failsafe_action"] == "drain"
-                                 else BallastRequest(Mode.IDLE))
+        self.stale_request = ASCEND if params["failsafe_action"] == "drain" else HOLD
         w0 = params["initial_water_mass_kg"]
         self.initial_water_mass_kg = profile.initial_water_mass_kg if w0 < 0.0 else w0
+        self.failsafe_config = from_flat(FailsafeConfig, params, "failsafe.")
+        self.monitor = FailsafeMonitor(self.failsafe_config)
+        self.authority = CommandAuthority()
+        self.scale = BallastScale(self.limits.tank_empty_water_mass_kg,
+                                  profile.neutral_water_mass_kg,
+                                  self.limits.tank_full_water_mass_kg)
         self._lock = threading.RLock()
+        self._apply_pump_curve()               # pump curve, allocator, no-return envelope
         self._build_converter()
+        self.armed = True                      # the lifecycle node disarms until activated
         self.last_ballast_ns: int | None = None
         self.last_ballast_request: BallastRequest | None = None
-        self.failsafe_active = False
-        self.failsafe_count = 0
+        self.stale_active = False
+        self.failsafe_count = 0                # stale_commands failsafes since start
+        self.uno_drain_seen = False
+        self.refused_commands = 0              # authority refusals
         self.ignored_during_calibration = 0
+        self.events: deque[str] = deque(maxlen=100)   # for the node's log
         self._last_cmd: ActuatorCommand | None = None
         self._last_reading = TankReading(math.nan, math.nan, math.nan)
         self._last_frame: RawTelemetry | None = None
+        self._last_frame_wall: float | None = None
         self._last_pressure: PressureEstimate | None = None
         self._last_tank: TankEstimate | None = None
         self._last_diag_ns: int | None = None
         self._diag_rejected = 0
         self.pump_energy_j = 0.0
-        self.procedure: procedures.CalibrationProcedure | None = None
-        self.procedure_done = threading.Event()
+        self._init_calibration()
 
     def _apply_pump_curve(self) -> None:
-        """Use the calibration record's pump curve (if any) in the allocator and the energy
-        estimate."""
+        """The pump curve (the calibration record's if it has one, Fig. 6a) everywhere it is
+        used: the allocator and its pulse sizer, the energy estimate, the no-return envelope."""
         self.pump = pump_model(self.profile, self.calibration)
-        self.allocator.pump = self.pump
+        sizer = PulseSizer(HydraulicCircuit(self.profile.valves, self.pump),
+                           BallastTank.from_params(self.profile.tank), self.limits)
+        if getattr(self, "allocator", None) is None:
+            self.allocator = BallastAllocator(self.profile, limits=self.limits,
+                                              pump=self.pump, sizer=sizer)
+        else:
+            self.allocator.pump, self.allocator.sizer = self.pump, sizer
+        self.recovery = NoReturnGuard(self.profile, self.calibration,
+                                      from_flat(NoReturnConfig, self.params, "no_return."))
 
     def _build_converter(self, keep_mass: bool = False) -> None:
-        model = sensor_model(self.profile, self.limits, self.calibration)
         p = self.params
+        model = sensor_model(self.profile, self.limits, self.calibration, p["adc_conversion"])
         if keep_mass:
             mass, var = self.converter.flow.water_mass_kg, self.converter.flow.variance_kg2
         else:
             mass, var = self.initial_water_mass_kg, p["initial_water_mass_std_kg"] ** 2
-        flow = FlowIntegrator(model, mass, var, p["flow_pulse_sigma_fraction"])
+        flow = FlowIntegrator(model, mass, var, p["flow_pulse_sigma_fraction"],
+                              p["initial_water_at"])
         old = getattr(self, "converter", None)
-        self.converter = TelemetryConverter(model, flow)
+        self.converter = TelemetryConverter(model, flow, self.profile.limits.sensor_max_depth_m,
+                                            self.failsafe_config.out_of_range_margin_m)
         if keep_mass and old is not None:
             flow.continue_from(old.flow)
+            self.converter.last_valid = old.last_valid
 
-    # -- inputs -------------------------------------------------------------------------
-    def on_ballast(self, request: BallastRequest, stamp_ns: int) -> StampedCommand:
-        """A ballast command arrived: allocate it, answer with its own stamp."""
+    # -- lifecycle ------------------------------------------------------------------------
+    def arm(self) -> None:
+        with self._lock:
+            self.armed = True
+            self.events.append("armed: ballast commands are obeyed")
+
+    def disarm(self) -> None:
+        with self._lock:
+            self.armed = False
+            self.events.append("disarmed: holding (pump off, valves closed)")
+
+    # -- which request is in force -------------------------------------------------------------
+    @property
+    def failsafe_active(self) -> bool:
+        return self.stale_active or bool(self.monitor.latched)
+
+    @property
+    def failsafe_reason(self) -> str:
+        reasons = self.monitor.reasons + ([STALE_COMMANDS] if self.stale_active else [])
+        return ",".join(reasons)
+
+    def stale(self, stamp_ns: int) -> bool:
+        return (self.last_ballast_ns is None
+                or stamp_ns - self.last_ballast_ns > self.command_timeout_ns)
+
+    def _forced(self, stamp_ns: int) -> tuple[BallastRequest | None, str]:
+        """(the driver's own request and its label) or (None, '') for the owner's."""
+        if not self.armed:
+            return HOLD, NOT_ACTIVE
+        if self.monitor.latched:
+            return ASCEND, FAILSAFE
+        if self.last_ballast_ns is None:
+            return (ASCEND, UNO_DRAIN) if self.uno_drain_seen else (HOLD, NO_COMMAND)
+        if self.stale(stamp_ns):
+            if not self.stale_active:
+                self.stale_active = True
+                self.failsafe_count += 1
+                owner = self.authority.release()
+                self.events.append(f"failsafe {STALE_COMMANDS}: no valid ballast command for "
+                                   f"> {self.params['command_timeout_s']} s, action "
+                                   f"{self.params['failsafe_action']}; ownership of "
+                                   f"{owner or '<none>'} released")
+            return self.stale_request, FAILSAFE
+        return None, ""
+
+    def _allocate(self, stamp_ns: int, t_s: float) -> tuple[ActuatorCommand, str, bool]:
+        """The command now: (command, limited_by, forced)."""
+        forced, label = self._forced(stamp_ns)
+        if forced is not None:
+            self.allocator.force(forced)
+        elif self.allocator.request != self.last_ballast_request:
+            self.allocator.force(self.last_ballast_request)   # back from a driver mode
+        cmd, limited = self.allocator.update(self._last_reading, t_s)
+        return cmd, (limited or label) if forced is not None else limited, forced is not None
+
+    # -- inputs ---------------------------------------------------------------------------
+    def on_ballast(self, request: BallastRequest, stamp_ns: int, claimed: str = "",
+                   publishers: Sequence[str] | None = None, topic: str = BALLAST_TOPIC
+                   ) -> StampedCommand | None:
+        """A ballast command arrived: judge its source (``publishers``: the topic's, from the
+        graph; None: no authority check), allocate it, answer with its own stamp. None: the
+        command is refused and nothing is to be published."""
         with self._lock:
             if self.procedure is not None and not self.procedure.done:
                 self.ignored_during_calibration += 1
-                cmd = self._last_cmd or IDLE
-                return StampedCommand(cmd, stamp_ns, CALIBRATING)
-            reason = self.allocator.submit(request)
+                return StampedCommand(self._last_cmd or IDLE, stamp_ns, CALIBRATING)
+            emergency = int(request.mode) == Mode.EMERGENCY_SURFACE
+            t_s = stamp_ns / NS_PER_S
+            source = claimed
+            if publishers is not None:
+                verdict = self.authority.judge(topic, claimed, publishers, emergency, t_s)
+                if not verdict.accepted:
+                    self.refused_commands += 1
+                    return None
+                source = verdict.source
+                if verdict.from_other and self.monitor.latch(
+                        EMERGENCY_FROM_OTHER, t_s, f"from {source or '<unknown>'}"):
+                    self.events.append(f"failsafe {EMERGENCY_FROM_OTHER}: emergency surface "
+                                       f"from {source or '<unknown>'} (owner "
+                                       f"{self.authority.owner or '<none>'}); latched")
+            reason = (self.allocator.submit(request) if self.armed
+                      else self.allocator.validate(request))
             if not reason:   # only a valid command proves the controller is alive
                 self.last_ballast_ns = stamp_ns
-                self.last_ballast_request = self.allocator.request
-                self.failsafe_active = False
-            cmd, limited = self.allocator.update(self._last_reading, stamp_ns / NS_PER_S)
+                self.last_ballast_request = (self.allocator.request if self.armed
+                                             else request)
+                if self.stale_active:
+                    self.events.append(f"{STALE_COMMANDS} cleared: commands from "
+                                       f"{source or '<unknown>'}")
+                self.stale_active = False
+            cmd, limited, _ = self._allocate(stamp_ns, t_s)
             if reason:
                 limited = REJECTED
             self._last_cmd = cmd
             return StampedCommand(cmd, stamp_ns, limited, self.allocator.take_pulse())
 
-    def stale(self, stamp_ns: int) -> bool:
-        return (self.last_ballast_ns is None
-                or stamp_ns - self.last_ballast_ns > self.command_timeout_ns)
+    def _setpoint_stamp_ns(self) -> int:
+        return self._last_frame.exact_stamp_ns if self._last_frame is not None else 0
+
+    def on_percent(self, percent: float, publishers: Sequence[str] | None,
+                   topic: str = "ballast/percent_command") -> StampedCommand | None:
+        """A ballast percent command (actuator_level scale) as a TARGET_MASS request, stamped
+        with the last telemetry stamp (std_msgs carries no stamp)."""
+        with self._lock:
+            why = self.scale.check_percent(percent)
+            if why:
+                st = self.allocator.status
+                st.rejected_count += 1
+                st.last_reject_reason = why
+                return StampedCommand(self._last_cmd or IDLE, self._setpoint_stamp_ns(),
+                                      REJECTED)
+            request = BallastRequest(Mode.TARGET_MASS,
+                                     target_water_mass_kg=self.scale.percent_to_mass_kg(percent))
+            return self.on_ballast(request, self._setpoint_stamp_ns(), "", publishers, topic)
+
+    def on_water_setpoint(self, water_mass_kg: float, publishers: Sequence[str] | None,
+                          topic: str = "ballast/water_mass_setpoint") -> StampedCommand | None:
+        with self._lock:
+            request = BallastRequest(Mode.TARGET_MASS, target_water_mass_kg=water_mass_kg)
+            return self.on_ballast(request, self._setpoint_stamp_ns(), "", publishers, topic)
+
+    def check_publishers(self, publishers_by_topic: dict[str, Sequence[str]]) -> None:
+        """Release the owner when it publishes on none of the command topics any more."""
+        with self._lock:
+            owner = self.authority.owner
+            if self.authority.owner_gone(publishers_by_topic):
+                self.events.append(f"owner {owner} left the graph: ownership released")
+
+    def clear_failsafe(self) -> tuple[bool, str]:
+        """The operator's clear: releases the latches whose condition is gone."""
+        with self._lock:
+            cleared, held = self.monitor.clear()
+            if held:
+                msg = (f"still held (condition present): {', '.join(held)}"
+                       + (f"; cleared: {', '.join(cleared)}" if cleared else ""))
+                ok = False
+            else:
+                msg = f"cleared: {', '.join(cleared)}" if cleared else "no failsafe latched"
+                ok = True
+            self.events.append(f"clear_failsafe: {msg}")
+            return ok, msg
 
     def _pump_power_w(self, cmd: ActuatorCommand | None, reading: TankReading) -> float:
         """P_el of the pump model for a command at the head of ``reading`` [W]."""
@@ -215,46 +348,83 @@ class DriverCore:
     def on_telemetry(self, frame: RawTelemetry) -> TelemetryOutput:
         with self._lock:
             stamp_ns = frame.exact_stamp_ns
+            wall = self.wall_clock()
             pressure, tank = self.converter.convert(frame)
-            reading = TankReading(tank.water_mass_kg, pressure.absolute_pa, tank.air_pressure_pa)
+            valid = self.converter.in_range
+            sea_pa = (pressure.absolute_pa if valid else self._last_reading.sea_pressure_pa)
+            if not math.isfinite(sea_pa):      # never a valid reading yet: assume the
+                sea_pa = self.limits.atmospheric_pressure_pa   # surface (drains the most)
+            if valid:
+                self.recovery.update(frame.stamp_s, pressure.depth_m, tank.water_mass_kg,
+                                     math.sqrt(pressure.depth_variance_m2))
+            reading = TankReading(tank.water_mass_kg, sea_pa, tank.air_pressure_pa,
+                                  self.recovery.state.fill_allowance_kg)
             if self._last_frame is not None:   # energy of the interval under the last command
                 dt_s = max(0.0, frame.stamp_s - self._last_frame.stamp_s)
                 self.pump_energy_j += self._pump_power_w(self._last_cmd, reading) * dt_s
+            last = self._last_cmd or IDLE
+            facts = frame_facts(frame, pressure, valid, reading, self.pump,
+                                self.converter.flow, self.allocator.status.pulse_active
+                                or last.fill_valve_open or last.drain_valve_open)
+            for reason in self.monitor.on_frame(facts, wall):
+                self.events.append(f"failsafe {reason}: "
+                                   f"{self.monitor.latched[reason].detail}; ascending")
+            if self.last_ballast_ns is None and frame.autonomy_state in AUTONOMY_DRAINS \
+                    and not self.uno_drain_seen:
+                self.uno_drain_seen = True
+                self.events.append(f"the Uno is draining by itself (autonomy "
+                                   f"{frame.autonomy_state}): the drain goes on until a "
+                                   "ballast command comes")
             self._last_reading, self._last_frame = reading, frame
-            self._last_pressure, self._last_tank = pressure, tank
-            t_s = frame.stamp_s
+            self._last_frame_wall = wall
+            self._last_pressure, self._last_tank = (pressure if valid else
+                                                    self._last_pressure), tank
             out: StampedCommand | None = None
             if self.procedure is not None and not self.procedure.done:
                 cmd = self.procedure.step(frame, reading)
                 if self.procedure.done:
                     self.procedure_done.set()
                 out = StampedCommand(cmd, stamp_ns, CALIBRATING)
-            elif self.stale(stamp_ns):
-                if self.last_ballast_ns is not None and not self.failsafe_active:
-                    self.failsafe_active = True
-                    self.failsafe_count += 1
-                request = (self.failsafe_request if self.failsafe_active
-                           else BallastRequest(Mode.IDLE))
-                self.allocator.force(request)   # the driver's own, not a controller command
-                cmd, limited = self.allocator.update(reading, t_s)
-                out = StampedCommand(cmd, stamp_ns, limited or
-                                     (FAILSAFE if self.failsafe_active else NO_COMMAND),
-                                     self.allocator.take_pulse())
             else:
-                cmd, limited = self.allocator.update(reading, t_s)
+                cmd, limited, forced = self._allocate(stamp_ns, frame.stamp_s)
                 pulse = self.allocator.take_pulse()
-                if cmd != self._last_cmd or pulse is not None:
+                if forced or not valid:
+                    out = StampedCommand(cmd, stamp_ns, limited, pulse)
+                elif cmd != self._last_cmd or pulse is not None:
                     out = StampedCommand(cmd, self.last_ballast_ns, limited, pulse)
             if out is not None:
                 self._last_cmd = out.command
-            applied = self._last_cmd or IDLE
-            st = self.allocator.status
-            actuators = ActuatorEstimate(
-                applied, self._pump_power_w(applied, reading), self.pump_energy_j,
-                st.limited_by, self.failsafe_active, st.rejected_count,
-                st.pulse_active or frame.pulse_state != 0,
-                st.last_step_id or 0, st.last_step_mass_kg)
-            return TelemetryOutput(stamp_ns, pressure, tank, out, actuators)
+            return TelemetryOutput(stamp_ns, pressure, tank, out,
+                                   self._actuators(frame, reading), valid,
+                                   self.scale.mass_to_percent(tank.water_mass_kg))
+
+    def _actuators(self, frame: RawTelemetry, reading: TankReading) -> ActuatorEstimate:
+        applied = self._last_cmd or IDLE
+        st = self.allocator.status
+        return ActuatorEstimate(
+            applied, self._pump_power_w(applied, reading), self.pump_energy_j,
+            st.limited_by, self.failsafe_active, st.rejected_count,
+            st.pulse_active or frame.pulse_state != 0, st.last_step_id or 0,
+            st.last_step_mass_kg, self.failsafe_reason, frame.autonomy_state,
+            frame.guard_level, self.authority.owner, self.recovery.state.margin_m)
+
+    def on_wall_tick(self) -> StampedCommand | None:
+        """The wall clock (no telemetry needed): a depth_stale failsafe fires here, and while
+        no telemetry comes its drain command is produced here."""
+        with self._lock:
+            wall = self.wall_clock()
+            for reason in self.monitor.on_wall_clock(wall):
+                self.events.append(f"failsafe {reason}: "
+                                   f"{self.monitor.latched[reason].detail}; ascending")
+            frame, since = self._last_frame, self._last_frame_wall
+            if (frame is None or since is None or not self.armed or
+                    wall - since <= self.failsafe_config.depth_stale_s):
+                return None
+            t_s = frame.stamp_s + (wall - since)
+            cmd, limited, _ = self._allocate(frame.exact_stamp_ns + int(
+                (wall - since) * NS_PER_S), t_s)
+            self._last_cmd = cmd
+            return StampedCommand(cmd, frame.exact_stamp_ns, limited)
 
     def diagnostics_due(self, stamp_ns: int) -> bool:
         with self._lock:
@@ -264,135 +434,12 @@ class DriverCore:
                 return True
             return False
 
-    # -- calibration ----------------------------------------------------------------------
-    def start_calibration(self, kind: int, known_volume_l: float, duration_s: float
-                          ) -> procedures.CalibrationProcedure:
-        p = self.params
-        with self._lock:
-            if self.procedure is not None and not self.procedure.done:
-                raise CalibrationError(f"a {procedures.KIND_NAMES[self.procedure.kind]} "
-                                       "calibration is already running")
-            model = self.converter.model
-            if kind == procedures.KIND_PRESSURE_ZERO:
-                proc = procedures.PressureZero(model, self.allocator, duration_s or
-                                            p["calibration.pressure_zero_duration_s"])
-            elif kind == procedures.KIND_FLOW_PULSES:
-                proc = procedures.FlowPulses(model, self.allocator, known_volume_l,
-                                          duration_s or p["calibration.flow_pulses_duration_s"],
-                                          self.profile.pump.nominal_voltage_v)
-            elif kind == procedures.KIND_PUMP_CURVE:
-                proc = procedures.PumpCurveProcedure(
-                    model, self.allocator, p["calibration.pump_curve_voltages_v"],
-                    duration_s or p["calibration.pump_curve_step_s"],
-                    p["calibration.pump_curve_settle_s"], model.pulses_per_litre,
-                    self.converter.flow.water_mass_kg)
-            else:
-                raise CalibrationError(f"kind {kind} is not one of "
-                                       f"{sorted(procedures.KIND_NAMES)} "
-                                       f"({procedures.KIND_NAMES})")
-            self.procedure = proc
-            self.procedure_done.clear()
-            return proc
-
-    def finish_calibration(self, path: str) -> procedures.CalibrationResult:
-        """Store a finished procedure's result in the file and use it from now on."""
-        with self._lock:
-            proc = self.procedure
-            if proc is None:
-                raise CalibrationError("no calibration has run")
-            if not proc.done:
-                proc.abort("timed out before the procedure finished")
-            self.procedure = None
-            result = proc.result
-            if result.success:
-                proc.apply(self.calibration)
-                save_calibration(self.calibration, path)
-                self._build_converter(keep_mass=True)
-                self._apply_pump_curve()
-            return result
-
-    # -- diagnostics ----------------------------------------------------------------------
     def diagnostics(self, link: LinkHealth) -> list[DiagStatus]:
         with self._lock:
-            st = self.allocator.status
-            frame, tank, pressure = self._last_frame, self._last_tank, self._last_pressure
-            out = []
-            link_values = {
-                "backend": link.backend, "state": link.state, "frames": str(link.frames),
-                "malformed_lines": str(link.malformed_lines), "naks": str(link.naks),
-                "timeouts": str(link.timeouts),
-                "unmatched_replies": str(link.unmatched_replies),
-                "reconnects": str(link.reconnects),
-                "commands_sent": str(link.commands_sent),
-                "seconds_since_frame": f"{link.seconds_since_frame:.3f}",
-                "dropped_frames": str(self.converter.dropped_frames),
-                "firmware_version": link.firmware_version, "last_error": link.last_error,
-            }
-            if frame is not None:
-                link_values.update({
-                    "firmware_failsafe": str(frame.failsafe_active),
-                    "firmware_rejected_commands": str(frame.rejected_commands),
-                    "pump_pwm": str(frame.pump_pwm),
-                    "pump_voltage_v_from_pwm": f"{pump_voltage_for_pwm(frame.pump_pwm):.2f}"})
-            if not link.connected:
-                level, msg = ERROR, f"link {link.state}"
-            elif frame is not None and frame.failsafe_active:
-                level, msg = WARN, "firmware failsafe active"
-            else:
-                level, msg = OK, "streaming"
-            out.append(DiagStatus("vbs_driver: link", level, msg, link_values))
+            return driver_diagnostics(self, link)
 
-            new_rejects = st.rejected_count - self._diag_rejected
-            self._diag_rejected = st.rejected_count
-            if self.failsafe_active:
-                level, msg = WARN, (f"failsafe: ballast commands stale > "
-                                    f"{self.params['command_timeout_s']} s, "
-                                    f"action {self.params['failsafe_action']}")
-            elif self.last_ballast_ns is None:
-                level, msg = WARN, "no ballast command yet: holding"
-            elif new_rejects:
-                level, msg = WARN, f"{new_rejects} command(s) rejected: {st.last_reject_reason}"
-            else:
-                level, msg = OK, "commands fresh"
-            out.append(DiagStatus("vbs_driver: commands", level, msg, {
-                "accepted": str(st.accepted_count), "rejected": str(st.rejected_count),
-                "last_reject_reason": st.last_reject_reason,
-                "failsafe_active": str(self.failsafe_active),
-                "failsafe_count": str(self.failsafe_count),
-                "ignored_during_calibration": str(self.ignored_during_calibration),
-                "limited_by": st.limited_by,
-                "wanted_rate_kg_s": f"{st.wanted_rate_kg_s:.5f}",
-                "allocated_rate_kg_s": f"{st.allocated_rate_kg_s:.5f}",
-                "sequencer_phase": self.allocator.sequencer.state.phase.value}))
-
-            names = sorted(st.active_interlocks)
-            out.append(DiagStatus("vbs_driver: interlocks", WARN if names else OK,
-                                  ", ".join(names) if names else "none active",
-                                  {n: ",".join(str(d) for d in sorted(ds))
-                                   for n, ds in st.active_interlocks.items()}))
-
-            c = self.calibration
-            model = self.converter.model
-            out.append(DiagStatus(
-                "vbs_driver: calibration", OK if c.loaded else WARN,
-                ("loaded " + c.path if c.loaded else "no calibration file: profile values")
-                + f" ({c.summary()})",
-                {"file": c.path, "loaded": str(c.loaded),
-                 "pressure_offset_v": f"{model.offset_v:.5f}",
-                 "pulses_per_litre": f"{model.pulses_per_litre:.3f}",
-                 "pump_curve_points": str(len(c.pump_curve_voltage_v)),
-                 "allocator_pump_curve": type(self.allocator.pump).__name__,
-                 **{f"updated_{k}": v for k, v in c.updated.items()},
-                 "running": (procedures.KIND_NAMES[self.procedure.kind]
-                             if self.procedure is not None else "")}))
-
-            if pressure is not None and tank is not None:
-                out.append(DiagStatus("vbs_driver: estimates", OK, "ok", {
-                    "depth_m": f"{pressure.depth_m:.3f}",
-                    "depth_std_m": f"{math.sqrt(pressure.depth_variance_m2):.4f}",
-                    "pressure_pa": f"{pressure.absolute_pa:.1f}",
-                    "water_mass_kg": f"{tank.water_mass_kg:.4f}",
-                    "water_mass_std_kg": f"{math.sqrt(tank.water_mass_variance_kg2):.4f}",
-                    "flow_counter_resets": str(self.converter.flow.counter_resets),
-                    "unattributed_pulses": str(self.converter.flow.unattributed_pulses)}))
+    def take_events(self) -> list[str]:
+        with self._lock:
+            out = list(self.events)
+            self.events.clear()
             return out

@@ -4,9 +4,19 @@ The same code runs for the sim backend (the plant publishes Uno-style raw teleme
 serial backend (the real firmware), so the controller sees identical topics either way.
 
 Pressure chain (paper eq. 8-11), via vbs_sim.sensors:
-  counts (mean of N analogRead samples, eq. 8) -> V = (5/1023) counts (eq. 9)
+  counts (mean of N analogRead samples, eq. 8) -> V (see below)
   -> P_gauge = (V - V_offset) * 0.4 MPa/V (eq. 10) -> P_abs = P_gauge + P_atm
   -> depth H = P_gauge / (rho g) (eq. 11).
+ADC conversion (issue 11). The ATmega328P converts floor(V 2^10 / V_ref) (datasheet; the
+model of vbs_sim.sensors.voltage_to_adc_counts), so a reading stands for the code bin
+[c, c + 1) and its best voltage is the bin centre, V = (c + 0.5) V_ref / 2^10
+(``CONVERSION_BIN_CENTRE``, the default). For the mean of N conversions that the noise
+dithers (noise >= about 0.4 count, as the transducer's 2 mV), E[mean] = V 2^10 / V_ref - 1/2,
+so the same formula is unbiased for the mean too. The paper's eq. 9, V = (5/1023) c
+(``CONVERSION_EQ9``), reads 0.5 count (0.097 m) shallow plus a 0.1 % scale error (+0.06 m at
+60 m): the ~0.05-0.07 m shallow readings seen at the surface and at 10 m. The pressure-zero
+calibration measures V_offset through the same conversion, so what it stores is the
+transducer's true zero voltage, consistent with the conversion in use.
 Variance: per sample, quantisation (1 count^2 / 12) plus transducer noise; the mean of N
 samples divides it by N when the noise dithers the quantiser (noise >= 0.5 count), else the
 quantisation term stays (an undithered average does not beat the step); plus the variance
@@ -31,6 +41,12 @@ from vbs_sim.tank import BallastTank
 from vbs_sim import sensors
 
 U32_MODULUS = 2 ** 32      # flow_pulses is the firmware's uint32 counter
+I32_MODULUS = 2 ** 32      # net_flow_pulses is the firmware's int32 counter
+CONVERSION_BIN_CENTRE = "bin_centre"   # V = (c + 0.5) V_ref / 2^bits (unbiased, issue 11)
+CONVERSION_EQ9 = "eq9"                 # V = V_ref / 1023 c (the paper's eq. 9)
+CONVERSIONS = (CONVERSION_BIN_CENTRE, CONVERSION_EQ9)
+INITIAL_AT_UNO_BOOT = "uno_boot"       # initial water = the tank when the Uno's counts began
+INITIAL_AT_DRIVER_START = "driver_start"   # initial water = the tank at the first frame
 
 
 @dataclass(frozen=True)
@@ -81,10 +97,41 @@ class SensorModel:
     tank: BallastTank              # air cushion relations (eq. 4) and relief valve
     tank_empty_water_mass_kg: float
     tank_full_water_mass_kg: float
+    adc_bits: int = 10             # ATmega328P: 10-bit conversions
+    conversion: str = CONVERSION_BIN_CENTRE
+
+    def __post_init__(self) -> None:
+        if self.conversion not in CONVERSIONS:
+            raise ValueError(f"adc_conversion = {self.conversion!r}: allowed {CONVERSIONS}")
 
     @property
     def volts_per_count(self) -> float:
-        return sensors.adc_to_voltage(1.0, self.vref_v, self.counts_max)  # eq. 9
+        if self.conversion == CONVERSION_EQ9:
+            return sensors.adc_to_voltage(1.0, self.vref_v, self.counts_max)  # eq. 9
+        return self.vref_v / (1 << self.adc_bits)
+
+    def counts_to_voltage(self, counts: float) -> float:
+        """[V] the transducer output a (mean) reading stands for (see the module doc)."""
+        if self.conversion == CONVERSION_EQ9:
+            return sensors.adc_to_voltage(counts, self.vref_v, self.counts_max)   # eq. 9
+        return (counts + 0.5) * self.vref_v / (1 << self.adc_bits)
+
+    def counts_at_depth(self, depth_m: float) -> float:
+        """The mean reading the conversion turns into ``depth_m`` [counts] (its inverse)."""
+        gauge = depth_m * self.water_density_kgpm3 * self.gravity_mps2
+        v = sensors.pressure_to_voltage_v(gauge, self.offset_v, self.slope_mpa_per_v)
+        if self.conversion == CONVERSION_EQ9:
+            return v * self.counts_max / self.vref_v
+        return v * (1 << self.adc_bits) / self.vref_v - 0.5
+
+    def reading_in_range(self, pressure_adc: float, samples: int, max_depth_m: float,
+                         margin_m: float) -> bool:
+        """A reading the transducer can give: at least one sample, not saturated, between
+        ``margin_m`` above its zero and ``max_depth_m + margin_m``."""
+        top = (1 << self.adc_bits) - 1
+        return (samples > 0 and math.isfinite(pressure_adc) and 0.0 < pressure_adc < top
+                and self.counts_at_depth(-margin_m) <= pressure_adc
+                <= self.counts_at_depth(max_depth_m + margin_m))
 
     @property
     def pulse_mass_kg(self) -> float:
@@ -117,7 +164,7 @@ class TankEstimate:
 
 def convert_pressure(model: SensorModel, pressure_adc: float, samples: int) -> PressureEstimate:
     """Eq. 8-11 with the variance of the result (see the module doc)."""
-    v = sensors.adc_to_voltage(pressure_adc, model.vref_v, model.counts_max)        # eq. 9
+    v = model.counts_to_voltage(pressure_adc)          # eq. 9 / bin centre (module doc)
     gauge = sensors.voltage_to_pressure_pa(v, model.offset_v, model.slope_mpa_per_v)  # eq. 10
     n = max(1, int(samples))
     q = model.volts_per_count
@@ -135,30 +182,57 @@ def convert_pressure(model: SensorModel, pressure_adc: float, samples: int) -> P
 
 
 class FlowIntegrator:
-    """Tank water mass from cumulative flow pulses, with a variance that grows per pulse."""
+    """Tank water mass from the flow count, with a variance that grows per pulse.
+
+    Protocol 2 Unos sign every pulse themselves (``net_flow_pulses``: + while the fill path
+    is open or the pump fills, - while the drain path is open or the pump drains, since
+    boot): once a frame has shown a non-zero signed count, each frame's change of it is the
+    water moved, and pulses with both paths closed (the Uno gives them no sign) add
+    uncertainty only. Before that (a protocol 1 Uno, a replayed old bag) the unsigned pulses
+    take the direction of the frame's actuator state as before.
+
+    Recovery (``initial_at = "uno_boot"``, the default): ``initial_water_mass_kg`` is the tank
+    when the Uno's counts began (its boot), so the first frame sets the estimate to
+    initial + net_flow_pulses x pulse mass: a driver that respawns while the Uno kept
+    running finds the water the Uno moved meanwhile (its own link-loss drain too). With
+    ``"driver_start"`` the initial value is the tank at the driver's first frame.
+    """
 
     def __init__(self, model: SensorModel, initial_water_mass_kg: float,
-                 initial_variance_kg2: float, pulse_sigma_fraction: float):
+                 initial_variance_kg2: float, pulse_sigma_fraction: float,
+                 initial_at: str = INITIAL_AT_UNO_BOOT):
         if not math.isfinite(initial_water_mass_kg) or initial_water_mass_kg < 0.0:
             raise ValueError(f"initial_water_mass_kg must be >= 0 kg, got {initial_water_mass_kg}")
+        if initial_at not in (INITIAL_AT_UNO_BOOT, INITIAL_AT_DRIVER_START):
+            raise ValueError(f"initial_water_at = {initial_at!r}: allowed "
+                             f"{INITIAL_AT_UNO_BOOT}, {INITIAL_AT_DRIVER_START}")
         self.model = model
         self.water_mass_kg = float(initial_water_mass_kg)
         self.variance_kg2 = float(initial_variance_kg2)
         self.pulse_sigma_fraction = pulse_sigma_fraction
+        self.initial_at = initial_at
         self.air_content = model.tank.sealed_air_content  # K = p V_air^n (eq. 4)
         self._last_pulses: int | None = None
+        self._last_net: int | None = None
+        self._last_uno_ms: int | None = None
         self._last_direction = 0
+        self.signed = False            # the Uno signs its pulses (protocol 2)
         self.counter_resets = 0        # firmware rebooted (counter went backwards)
         self.unattributed_pulses = 0   # pulses with no pump and no open valve to explain them
+        self.recovered_kg = 0.0        # water the Uno had moved before the first frame
+        self.last_pulses = 0           # pulses counted in the last frame
+        self.last_moved_kg = 0.0       # signed water the last frame moved [kg]
 
     def reset(self, water_mass_kg: float, variance_kg2: float) -> None:
         self.water_mass_kg, self.variance_kg2 = float(water_mass_kg), float(variance_kg2)
 
     def continue_from(self, previous: FlowIntegrator) -> None:
         """Count on from where ``previous`` stopped (a converter rebuilt with a new sensor
-        model after a calibration): its last pulse counter value and the tank's air content
+        model after a calibration): its last counter values and the tank's air content
         (the next frame's pulses are the ones since its last frame)."""
-        self._last_pulses = previous._last_pulses
+        self._last_pulses, self._last_net = previous._last_pulses, previous._last_net
+        self._last_uno_ms, self.signed = previous._last_uno_ms, previous.signed
+        self._last_direction = previous._last_direction
         self.air_content = previous.air_content
 
     def air_pressure_pa(self) -> float:
@@ -177,31 +251,61 @@ class FlowIntegrator:
             return -1
         return 0
 
+    def _deltas(self, frame: RawTelemetry) -> tuple[int, int]:
+        """(unsigned pulses, signed pulses) since the last frame; the first frame recovers
+        what the Uno counted before it."""
+        pulses, net = int(frame.flow_pulses), int(frame.net_flow_pulses)
+        if net:
+            self.signed = True
+        if self._last_pulses is None:
+            self._last_pulses, self._last_net = pulses, net
+            self._last_uno_ms = frame.uno_time_ms
+            return 0, (net if self.initial_at == INITIAL_AT_UNO_BOOT else 0)
+        delta = (pulses - self._last_pulses) % U32_MODULUS
+        dnet = (net - self._last_net + I32_MODULUS // 2) % I32_MODULUS - I32_MODULUS // 2
+        rebooted = delta > U32_MODULUS // 2 or (
+            self._last_uno_ms is not None and frame.uno_time_ms + 1000 < self._last_uno_ms)
+        if rebooted:        # the board restarted: its counters began again at 0
+            self.counter_resets += 1
+            delta, dnet = pulses, net
+        self._last_pulses, self._last_net = pulses, net
+        self._last_uno_ms = frame.uno_time_ms
+        return delta, dnet
+
     def update(self, frame: RawTelemetry, sea_pressure_pa: float) -> TankEstimate:
         m = self.model
-        pulses = int(frame.flow_pulses)
-        if self._last_pulses is None:
-            delta = 0
-        else:
-            delta = (pulses - self._last_pulses) % U32_MODULUS
-            if delta > U32_MODULUS // 2:   # counter went back: the board restarted from 0
-                self.counter_resets += 1
-                delta = pulses
-        self._last_pulses = pulses
+        first = self._last_pulses is None
+        delta, dnet = self._deltas(frame)
+        before = self.water_mass_kg
+        sigma2 = (self.pulse_sigma_fraction * m.pulse_mass_kg) ** 2
+        if first and dnet:
+            self.recovered_kg = dnet * m.pulse_mass_kg
+            self.water_mass_kg += self.recovered_kg
+            self.variance_kg2 += abs(dnet) * sigma2
         direction = self._direction(frame, sea_pressure_pa)
-        if direction == 0 and delta:
-            direction = self._last_direction   # pump just stopped: pulses of the last run
-            if direction == 0:
-                self.unattributed_pulses += delta
+        if self.signed and not first:
+            self.water_mass_kg += dnet * m.pulse_mass_kg
+            self.variance_kg2 += abs(dnet) * sigma2
+            unsigned = max(0, delta - abs(dnet))   # counted with both paths closed
+            self.variance_kg2 += (unsigned * m.pulse_mass_kg) ** 2
+            if dnet:
+                direction = 1 if dnet > 0 else -1
+        else:
+            if direction == 0 and delta:
+                direction = self._last_direction   # pump just stopped: pulses of the last run
+                if direction == 0:
+                    self.unattributed_pulses += delta
+            if delta and direction:
+                self.water_mass_kg += direction * delta * m.pulse_mass_kg
+                self.variance_kg2 += delta * sigma2
+            elif delta:  # unknown direction: count the pulses as uncertainty only
+                self.variance_kg2 += (delta * m.pulse_mass_kg) ** 2
         if direction:
             self._last_direction = direction
-        if delta and direction:
-            self.water_mass_kg += direction * delta * m.pulse_mass_kg
-            self.variance_kg2 += delta * (self.pulse_sigma_fraction * m.pulse_mass_kg) ** 2
-        elif delta:  # unknown direction: count the pulses as uncertainty only
-            self.variance_kg2 += (delta * m.pulse_mass_kg) ** 2
         capacity = m.tank.max_water_volume_m3 * m.water_density_kgpm3
         self.water_mass_kg = min(max(self.water_mass_kg, 0.0), capacity)
+        self.last_pulses = delta
+        self.last_moved_kg = 0.0 if first else self.water_mass_kg - before
         volume = self.water_mass_kg / m.water_density_kgpm3
         self.air_content, vented = m.tank.vent(volume, self.air_content, sea_pressure_pa)
         return TankEstimate(
@@ -219,14 +323,25 @@ class FlowIntegrator:
 
 
 class TelemetryConverter:
-    """One frame in, pressure + depth + tank estimates out."""
+    """One frame in, pressure + depth + tank estimates out.
 
-    def __init__(self, model: SensorModel, flow: FlowIntegrator):
+    ``in_range`` says whether the frame's reading is one the transducer can give
+    (``SensorModel.reading_in_range`` with ``max_depth_m`` and ``margin_m``); for one that is
+    not (no samples, the ADC saturated, the sim Uno's 0-count first frame before protocol
+    2) the tank estimate uses the last in-range pressure and the caller should not publish
+    the depth."""
+
+    def __init__(self, model: SensorModel, flow: FlowIntegrator,
+                 max_depth_m: float = math.inf, margin_m: float = 1.0):
         self.model = model
         self.flow = flow
+        self.max_depth_m = max_depth_m
+        self.margin_m = margin_m
         self.frames = 0
         self.last_seq: int | None = None
         self.dropped_frames = 0        # gaps in the telemetry sequence numbers
+        self.in_range = True           # the last frame's reading
+        self.last_valid: PressureEstimate | None = None
 
     def convert(self, frame: RawTelemetry) -> tuple[PressureEstimate, TankEstimate]:
         if self.last_seq is not None and frame.seq > self.last_seq + 1:
@@ -234,5 +349,13 @@ class TelemetryConverter:
         self.last_seq = frame.seq
         self.frames += 1
         pressure = convert_pressure(self.model, frame.pressure_adc, frame.pressure_adc_samples)
-        tank = self.flow.update(frame, pressure.absolute_pa)
+        self.in_range = self.model.reading_in_range(
+            frame.pressure_adc, frame.pressure_adc_samples, self.max_depth_m, self.margin_m)
+        if self.in_range:
+            self.last_valid = pressure
+            sea_pa = pressure.absolute_pa
+        else:
+            sea_pa = (self.last_valid.absolute_pa if self.last_valid is not None
+                      else self.model.atmospheric_pressure_pa)
+        tank = self.flow.update(frame, sea_pa)
         return pressure, tank

@@ -29,6 +29,11 @@ EMERGENCY_SURFACE = "emergency_surface"  # std_srvs/srv/Trigger
 GO_TO_DEPTH = "go_to_depth"              # vbs_interfaces/action/GoToDepth
 # driver
 CALIBRATE = "calibrate"                  # vbs_interfaces/srv/Calibrate
+CLEAR_FAILSAFE = "clear_failsafe"        # std_srvs/srv/Trigger: release latched failsafes
+# actuator-level interface of the driver (stacks with their own depth loop)
+BALLAST_PERCENT_COMMAND = "ballast/percent_command"      # std_msgs/Float64, 0-100 %, 50 neutral
+BALLAST_WATER_SETPOINT = "ballast/water_mass_setpoint"   # std_msgs/Float64 [kg] tank water
+BALLAST_PERCENT = "ballast/percent"      # std_msgs/Float64: the tank's water on that scale
 # global
 DIAGNOSTICS = "/diagnostics"             # diagnostic_msgs/DiagnosticArray
 CLOCK = "/clock"                         # rosgraph_msgs/Clock, when the plant drives sim time

@@ -13,10 +13,21 @@ from vbs_sim.calibration import DEFAULT_CALIBRATION_FILE
 from vbs_sim.parameters import ParameterError, ParamSpec, specs_of
 from vbs_sim.profile import DEFAULT_PROFILE
 
+from vbs_drivers.failsafes import FailsafeConfig
 from vbs_drivers.limits import AllocatorTuning
+from vbs_drivers.recovery import NoReturnConfig
+from vbs_drivers.telemetry import (
+    CONVERSION_BIN_CENTRE,
+    CONVERSIONS,
+    INITIAL_AT_DRIVER_START,
+    INITIAL_AT_UNO_BOOT,
+)
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("backend", "sim", choices=("sim", "serial"), doc="actuator/sensor backend"),
+    ParamSpec("autostart", True,
+              doc="configure and activate by itself at start; false: a lifecycle manager "
+                  "drives the transitions (configure, activate)"),
     ParamSpec("profile", DEFAULT_PROFILE, doc="vbs_sim profile name or YAML path"),
     ParamSpec("frame_id", "odom", doc="frame of the depth pose (REP-103 ENU, z = -depth)"),
     ParamSpec("port", "/dev/ttyACM0", doc="serial backend: device (a real Uno or a pty)"),
@@ -28,7 +39,14 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("failsafe_action", "drain", choices=("hold", "drain"),
               doc="when stale: hold (pump off, valves closed) or drain (rise)"),
     ParamSpec("initial_water_mass_kg", -1.0, "kg", -1.0, 1.0e4,
-              doc="tank water at start; < 0: the profile's (neutral) value"),
+              doc="tank water when the Uno booted (initial_water_at); < 0: the profile's "
+                  "(neutral) value"),
+    ParamSpec("initial_water_at", INITIAL_AT_UNO_BOOT,
+              choices=(INITIAL_AT_UNO_BOOT, INITIAL_AT_DRIVER_START),
+              doc="uno_boot: water = initial + the Uno's signed net_flow_pulses x pulse mass "
+                  "(a respawned driver recovers); driver_start: initial = the tank now"),
+    ParamSpec("adc_conversion", CONVERSION_BIN_CENTRE, choices=CONVERSIONS,
+              doc="counts -> V: bin_centre (c + 0.5) Vref/1024, unbiased; eq9: 5/1023 c"),
     ParamSpec("initial_water_mass_std_kg", 0.05, "kg", 0.0, 10.0,
               doc="1-sigma of that initial value"),
     ParamSpec("flow_pulse_sigma_fraction", 0.05, "-", 0.0, 1.0,
@@ -40,6 +58,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("link_timeout_s", 1.0, "s, wall", 0.05, 60.0,
               doc="without telemetry for this long the link is stale"),
     *specs_of(AllocatorTuning, "limits."),
+    *specs_of(FailsafeConfig, "failsafe."),
+    *specs_of(NoReturnConfig, "no_return."),
     ParamSpec("serial.banner_timeout_s", 5.0, "s", 0.1, 60.0,
               doc="wait for the firmware's ready banner (the Uno resets on open)"),
     ParamSpec("serial.response_timeout_s", 0.5, "s", 0.01, 10.0,
