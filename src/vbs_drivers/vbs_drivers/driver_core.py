@@ -394,16 +394,18 @@ class DriverCore(CalibrationRunner):
                     out = StampedCommand(cmd, self.last_ballast_ns, limited, pulse)
             if out is not None:
                 self._last_cmd = out.command
+            limited = out.limited_by if out is not None else self.allocator.status.limited_by
             return TelemetryOutput(stamp_ns, pressure, tank, out,
-                                   self._actuators(frame, reading), valid,
+                                   self._actuators(frame, reading, limited), valid,
                                    self.scale.mass_to_percent(tank.water_mass_kg))
 
-    def _actuators(self, frame: RawTelemetry, reading: TankReading) -> ActuatorEstimate:
+    def _actuators(self, frame: RawTelemetry, reading: TankReading, limited_by: str
+                   ) -> ActuatorEstimate:
         applied = self._last_cmd or IDLE
         st = self.allocator.status
         return ActuatorEstimate(
             applied, self._pump_power_w(applied, reading), self.pump_energy_j,
-            st.limited_by, self.failsafe_active, st.rejected_count,
+            limited_by, self.failsafe_active, st.rejected_count,
             st.pulse_active or frame.pulse_state != 0, st.last_step_id or 0,
             st.last_step_mass_kg, self.failsafe_reason, frame.autonomy_state,
             frame.guard_level, self.authority.owner, self.recovery.state.margin_m)
