@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from vbs_sim.plant import ActuatorCommand
+from vbs_uno.guard import GuardConfig
 
 from vbs_drivers.telemetry import RawTelemetry
 
@@ -44,6 +45,11 @@ class LinkHealth:
     last_error: str = ""
     firmware_version: str = ""
     seconds_since_frame: float = float("inf")   # [s] wall time since the last frame
+    # the firmware's depth guard (serial backend: read with G after the banner)
+    guard_config: GuardConfig | None = None      # as the firmware reports it
+    guard_crc: int | None = None                 # the banner's CRC-8 of it
+    guard_crc_match: bool | None = None          # == the CRC of the profile's; None: unchecked
+    pulses_sent: int = 0
 
 
 class Backend(abc.ABC):
