@@ -21,7 +21,13 @@ from vbs_sim.parameters import validate
 from vbs_sim.plant import Plant
 from vbs_sim.profile import load_profile
 
-from vbs_interfaces.msg import ActuatorState, BallastCommand, PumpCommand, ValveCommand
+from vbs_interfaces.msg import (
+    ActuatorState,
+    BallastCommand,
+    PumpCommand,
+    TankState,
+    ValveCommand,
+)
 
 PROFILE = load_profile("standalone_vbs")
 LIMITS = DriverLimits.from_profile(PROFILE)
@@ -247,3 +253,41 @@ def test_a_mass_step_reaches_the_plant_topics_as_one_timed_pulse(ros, start_pyth
                                         for s in states), 5)
     finally:
         uno.stop()
+
+
+@pytest.mark.ros
+def test_a_mass_step_moves_the_plants_water_through_the_uno_twin(ros, start_python, tmp_path):
+    """The whole path: driver -> pulse_ms -> the plant node's SimulatedUno (protocol 2 twin,
+    millisecond pulse edges) -> vbs_sim physics; the plant's true tank water moves by the
+    step (real time, the plant at 30 m, neutral)."""
+    plant = start_python("-m", "vbs_sim.nodes.plant_node", "--ros-args",
+                         "-p", "initial_depth_m:=30.0", "-p", "seed:=3", name="plant")
+    driver = start_driver(start_python, tmp_path)
+    truth = ros.collect(TankState, "plant/tank")
+    states = ros.collect(ActuatorState, "actuators/state")
+    ballast = ros.node.create_publisher(BallastCommand, "ballast/command", 10)
+    assert ros.wait_for(lambda: ballast.get_subscription_count() > 0 and len(states) > 5,
+                        30), plant.output() + driver.output()
+
+    def hold_step(mass_kg: float, step_id: int, seconds: float) -> None:
+        for _ in range(int(seconds / 0.1)):
+            m = BallastCommand(mode=BallastCommand.MODE_MASS_STEP, mass_step_kg=mass_kg,
+                               step_id=step_id, source="/test_harness")
+            m.header.stamp = ros.node.get_clock().now().to_msg()
+            ballast.publish(m)
+            ros.wait_for(lambda: False, 0.1)
+
+    hold_step(0.0, 0, 1.0)                      # step 0 of 0 kg: the owner, holding
+    results = []
+    for step_id, mass_kg in ((1, 0.010), (2, -0.005), (3, 0.003)):
+        before = truth[-1].water_mass_kg
+        hold_step(mass_kg, step_id, 1.5)
+        moved = truth[-1].water_mass_kg - before
+        done = next(s for s in reversed(states) if s.last_step_id == step_id)
+        results.append((mass_kg, moved, done.last_step_mass_kg))
+    print("mass steps through the twin (asked, moved, reported) [kg]:", results)
+    for mass_kg, moved, reported in results:
+        # the model error of the sizing test (2 %) + 1 ms of flow (~0.1 g) + the tank
+        # moving meanwhile (the vehicle drifts a few cm: the passive rate changes little)
+        assert moved == pytest.approx(mass_kg, abs=0.03 * abs(mass_kg) + 2e-4), results
+        assert reported == pytest.approx(moved, abs=0.03 * abs(mass_kg) + 2e-4), results

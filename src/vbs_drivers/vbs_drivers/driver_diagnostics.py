@@ -28,6 +28,8 @@ OK, WARN, ERROR, STALE = 0, 1, 2, 3   # diagnostic_msgs/DiagnosticStatus levels
 AUTONOMY_NAMES = {0: "HOST", 1: "LINK_LOSS_DRAIN", 2: "GUARD_DRAIN", 3: "SAFE_HOLD"}
 GUARD_NAMES = {0: "OK", 1: "WARNING", 2: "CRITICAL"}
 PULSE_NAMES = {0: "NONE", 1: "VALVE", 2: "PUMP"}
+GUARD_LEVELS = {"warn_counts": "warning", "critical_counts": "critical",
+                "fill_floor_counts": "fill_floor", "surface_counts": "surface"}
 
 
 @dataclass(frozen=True)
@@ -49,23 +51,24 @@ def link_status(core: Any, link: LinkHealth) -> DiagStatus:
         "malformed_lines": str(link.malformed_lines), "naks": str(link.naks),
         "timeouts": str(link.timeouts), "unmatched_replies": str(link.unmatched_replies),
         "reconnects": str(link.reconnects), "commands_sent": str(link.commands_sent),
+        "pulses_sent": str(link.pulses_sent),
         "seconds_since_frame": f"{link.seconds_since_frame:.3f}",
         "dropped_frames": str(core.converter.dropped_frames),
         "firmware_version": link.firmware_version, "last_error": link.last_error,
     }
-    guard_match = getattr(link, "guard_crc_match", None)   # serial backend (protocol 2)
-    guard = getattr(link, "guard_config", None)
+    guard_match = link.guard_crc_match           # serial backend (protocol 2, G command)
+    guard = link.guard_config
     if guard is not None:
         model = core.converter.model
-        for name in ("warn_counts", "critical_counts", "fill_floor_counts", "surface_counts"):
+        for name, label in GUARD_LEVELS.items():   # as depths, read as the driver reads
             counts = getattr(guard, name)
             values[f"guard_{name}"] = str(counts)
             depth = (model.counts_to_voltage(counts) - model.offset_v) * \
                 model.slope_mpa_per_v * 1e6 / (model.water_density_kgpm3 * model.gravity_mps2)
-            values[f"guard_{name.removesuffix('_counts')}_depth_m"] = f"{depth:.2f}"
+            values[f"guard_{label}_depth_m"] = f"{depth:.2f}"
         values["guard_persist_ms"] = str(guard.persist_ms)
         values["guard_dry_ms"] = str(guard.dry_ms)
-    if getattr(link, "guard_crc", None) is not None:
+    if link.guard_crc is not None:
         values["guard_crc"] = f"0x{link.guard_crc:02x}"
     values["guard_crc_match"] = "unchecked" if guard_match is None else str(guard_match)
     autonomy = 0
@@ -81,10 +84,12 @@ def link_status(core: Any, link: LinkHealth) -> DiagStatus:
             "uno_pulse": PULSE_NAMES.get(frame.pulse_state, str(frame.pulse_state)),
             "uno_net_flow_pulses": str(frame.net_flow_pulses),
             "uno_uptime_s": f"{frame.uno_time_ms / 1000.0:.1f}"})
-    if not link.connected:
+    if guard_match is False:
+        level, msg = ERROR, ("firmware guard configuration CRC differs from the profile's: "
+                             "built for another vehicle, the driver will not arm"
+                             + ("" if link.connected else f"; link {link.state}"))
+    elif not link.connected:
         level, msg = ERROR, f"link {link.state}"
-    elif guard_match is False:
-        level, msg = ERROR, "firmware guard configuration CRC differs from the profile's"
     elif autonomy:
         level, msg = WARN, f"Uno autonomy: {AUTONOMY_NAMES.get(autonomy, autonomy)}"
     elif frame is not None and frame.failsafe_active:

@@ -35,16 +35,12 @@ from vbs_sim.plant import ActuatorCommand
 from vbs_sim.tank import BallastTank
 from vbs_sim.valves import HydraulicCircuit
 from vbs_uno.board import PUMP_SUPPLY_MV, pump_pwm_for_mv, pump_voltage_for_pwm
+from vbs_uno.protocol import PULSE_MS_MAX, PULSE_MS_MIN, VALVE_SETTLE_MS
 
 from vbs_drivers.backends.base import Pulse
 from vbs_drivers.interlocks import TankReading, pump_head_pa
 from vbs_drivers.limits import DriverLimits
 
-# The Uno's pulse limits (protocol 2: vbs_uno.protocol.PULSE_MS_MIN/MAX, VALVE_SETTLE_MS).
-# Stated here until protocol v2 is on main; then imported from vbs_uno.protocol.
-PULSE_MS_MIN = 1
-PULSE_MS_MAX = 5000
-VALVE_SETTLE_MS = 50
 MS_PER_S = 1000.0
 MV_PER_V = 1000.0
 

@@ -21,6 +21,7 @@ class SimBackend(Backend):
         self._on_frame: FrameCallback | None = None
         self._frames = 0
         self._sent = 0
+        self._pulses = 0
         self._last_wall = float("nan")
         self._lock = threading.Lock()
 
@@ -37,9 +38,10 @@ class SimBackend(Backend):
 
     def send(self, command: ActuatorCommand, pulse: Pulse | None = None) -> None:
         # the node publishes pump/command and valves/command itself (a pulse as the
-        # message's pulse_ms); nothing else to do
+        # message's pulse_ms); here only the counts
         with self._lock:
             self._sent += 1
+            self._pulses += pulse is not None
 
     def close(self) -> None:
         self._on_frame = None   # no thread, no port: just stop delivering
@@ -47,8 +49,8 @@ class SimBackend(Backend):
     def health(self) -> LinkHealth:
         with self._lock:
             since = self._clock() - self._last_wall if self._frames else float("inf")
-            frames, sent = self._frames, self._sent
+            frames, sent, pulses = self._frames, self._sent, self._pulses
         connected = since <= self.link_timeout_s
         state = "streaming" if connected else ("no_telemetry" if frames == 0 else "stale")
         return LinkHealth(backend=self.kind, connected=connected, state=state, frames=frames,
-                          commands_sent=sent, seconds_since_frame=since)
+                          commands_sent=sent, seconds_since_frame=since, pulses_sent=pulses)

@@ -66,10 +66,7 @@ class DriverIO:
             valves.fill_valve_open = pulse.direction > 0
             valves.drain_valve_open = pulse.direction < 0
             valves.pulse_ms = int(pulse.duration_ms)
-        if pulse is None:
-            self.backend.send(cmd)
-        else:
-            self.backend.send(cmd, pulse)
+        self.backend.send(cmd, pulse)
         # valves first: a subscriber applying them in arrival order never sees the pump on
         # against a closed path
         self.valve_pub.publish(valves)

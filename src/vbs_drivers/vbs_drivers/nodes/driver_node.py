@@ -46,6 +46,7 @@ from std_srvs.srv import Trigger
 from vbs_sim.calibration import load_calibration, resolve_calibration_path
 from vbs_sim.nodes.common import declare_parameters, run_node, stamp_to_ns
 from vbs_sim.profile import load_profile
+from vbs_sim.uno_guard import guard_config
 from vbs_uno.protocol import FIRMWARE_VERSION
 
 from vbs_drivers.allocator import BallastRequest
@@ -77,6 +78,7 @@ class DriverNode(DriverIO, LifecycleNode):
         self.profile = load_profile(self.params["profile"])
         self.calibration_path = str(resolve_calibration_path(self.params["calibration_file"]))
         load_calibration(self.calibration_path)        # a broken file: refused at start
+        self.expected_guard = guard_config(self.profile)   # what the firmware must be built with
         self.core: DriverCore | None = None
         self.backend = None
         self._managed: list = []
@@ -120,7 +122,7 @@ class DriverNode(DriverIO, LifecycleNode):
             add(self.create_subscription(UnoTelemetry, topics.UNO_TELEMETRY, self._on_uno_msg,
                                          QOS_DEPTH))
         else:
-            self.backend = SerialBackend(SerialConfig.from_params(p),
+            self.backend = SerialBackend(SerialConfig.from_params(p, self.expected_guard),
                                          clock_ns=lambda: self.get_clock().now().nanoseconds)
             self.telemetry_pub = self.create_publisher(UnoTelemetry, topics.UNO_TELEMETRY,
                                                        QOS_DEPTH)
@@ -164,8 +166,7 @@ class DriverNode(DriverIO, LifecycleNode):
         return ""
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        if self.backend is not None and getattr(self.backend.health(), "guard_crc_match",
-                                                None) is False:
+        if self.backend is not None and self.backend.health().guard_crc_match is False:
             return self._fail("activate refused: the firmware's guard configuration CRC "
                               "differs from the profile's (firmware built for another "
                               "vehicle; /diagnostics 'vbs_driver: link')")
