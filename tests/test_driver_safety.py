@@ -10,6 +10,8 @@ import math
 
 import pytest
 from vbs_drivers.allocator import BallastRequest, Mode
+from vbs_drivers.backends.base import LinkHealth
+from vbs_drivers.calibration_procedures import KIND_PUMP_CURVE
 from vbs_drivers.driver_core import FAILSAFE, NS_PER_S, UNO_DRAIN, DriverCore
 from vbs_drivers.failsafes import (
     DEPTH_FROZEN,
@@ -23,7 +25,7 @@ from vbs_drivers.failsafes import (
 from vbs_drivers.interlocks import NO_RETURN
 from vbs_drivers.nodes.driver_params import CHECKS, PARAMETERS
 from vbs_drivers.telemetry import RawTelemetry
-from vbs_sim.calibration import Calibration
+from vbs_sim.calibration import Calibration, CalibrationError
 from vbs_sim.parameters import validate
 from vbs_sim.profile import load_profile
 from vbs_uno.board import pump_pwm_for_voltage
@@ -326,7 +328,6 @@ def test_not_armed_holds_and_answers_every_frame():
 
 
 def _health():
-    from vbs_drivers.backends.base import LinkHealth
     return LinkHealth(backend="sim", connected=True, state="streaming", frames=1)
 
 
@@ -339,3 +340,10 @@ def test_every_diagnostic_status_is_reported():
                      "vbs_driver: interlocks", "vbs_driver: no_return",
                      "vbs_driver: calibration", "vbs_driver: estimates"]
     assert dataclasses.is_dataclass(core.diagnostics(_health())[0])
+
+
+def test_no_calibration_before_activate():
+    core = make_core()
+    core.disarm()
+    with pytest.raises(CalibrationError, match="not active"):
+        core.start_calibration(KIND_PUMP_CURVE, 0.0, 1.0)

@@ -24,6 +24,9 @@ class CalibrationRunner:
             if self.procedure is not None and not self.procedure.done:
                 raise CalibrationError(f"a {procedures.KIND_NAMES[self.procedure.kind]} "
                                        "calibration is already running")
+            if not self.armed:      # the procedures run the pump: nothing before activate
+                raise CalibrationError("the driver is not active (lifecycle): activate it "
+                                       "before calibrating")
             model = self.converter.model
             if kind == procedures.KIND_PRESSURE_ZERO:
                 proc = procedures.PressureZero(model, self.allocator, duration_s or

@@ -52,7 +52,8 @@ from vbs_uno.protocol import FIRMWARE_VERSION
 from vbs_drivers.allocator import BallastRequest
 from vbs_drivers.backends.serial_backend import SerialBackend, SerialConfig
 from vbs_drivers.backends.sim_backend import SimBackend
-from vbs_drivers.driver_core import DriverCore
+from vbs_drivers.driver_core import DriverCore, limits_overrides
+from vbs_drivers.limits import DriverLimits
 from vbs_drivers.nodes import driver_params
 from vbs_drivers.nodes.driver_io import DriverIO
 from vbs_drivers.telemetry import RawTelemetry
@@ -79,6 +80,7 @@ class DriverNode(DriverIO, LifecycleNode):
         self.calibration_path = str(resolve_calibration_path(self.params["calibration_file"]))
         load_calibration(self.calibration_path)        # a broken file: refused at start
         self.expected_guard = guard_config(self.profile)   # what the firmware must be built with
+        DriverLimits.from_profile(self.profile, limits_overrides(self.params))   # checked now
         self.core: DriverCore | None = None
         self.backend = None
         self._managed: list = []
@@ -106,7 +108,10 @@ class DriverNode(DriverIO, LifecycleNode):
     # -- lifecycle ---------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         p = self.params
-        self.core = DriverCore(self.profile, p, load_calibration(self.calibration_path))
+        try:
+            self.core = DriverCore(self.profile, p, load_calibration(self.calibration_path))
+        except ValueError as exc:      # a calibration file changed since the start, ...
+            return self._fail(f"configure: {exc}")
         self.core.disarm()
         self.create_outputs()
         add = self._managed.append
