@@ -48,6 +48,7 @@ CONFIG_DIR = Path(__file__).parent / "config"
 ALL_NODES = ("recorder", "plant", "driver", "depth_controller", "mission")
 STATE_DIR = "state"          # in the run folder: <node>.json for nodes with a state_file
 STATE_FILE_PARAM = "state_file"
+AUTOSTART_PARAM = "autostart"   # a lifecycle node that would configure/activate itself
 
 
 @dataclass
@@ -125,10 +126,13 @@ def build_parameters(args, run_dir: Path) -> dict:
         mode["/**/driver"] = {"ros__parameters": {"backend": "serial", "port": pty}}
     elif args.backend:
         mode["/**/driver"] = {"ros__parameters": {"backend": args.backend}}
-    for name, spec in NODE_SPECS.items():   # each node's own file to resume from
-        if any(p.name == STATE_FILE_PARAM for p in spec.parameters):
-            mode.setdefault(f"/**/{name}", {"ros__parameters": {}})["ros__parameters"][
-                STATE_FILE_PARAM] = str(run_dir / STATE_DIR / f"{name}.json")
+    for name, spec in NODE_SPECS.items():
+        node_mode = mode.setdefault(f"/**/{name}", {"ros__parameters": {}})["ros__parameters"]
+        declared = {p.name for p in spec.parameters}
+        if STATE_FILE_PARAM in declared:     # each node's own file to resume from
+            node_mode[STATE_FILE_PARAM] = str(run_dir / STATE_DIR / f"{name}.json")
+        if spec.lifecycle and AUTOSTART_PARAM in declared:   # the launcher drives it
+            node_mode[AUTOSTART_PARAM] = False
     if args.backend in (None, "sim", "hil"):
         # a simulated unit has no calibration of its own: keep a real unit's file
         # (~/.config/vbs/calibration.yaml) out of simulated runs

@@ -3,8 +3,9 @@ the policy per node, respawn with backoff), every death and restart in the run l
 (``logs/supervisor.log`` and the terminal) and on ``/diagnostics`` (the ``vbs: supervisor``
 status of nodes/supervisor_node.py, a small rclpy node in the launcher's own process, which
 also configures and activates lifecycle nodes after every (re)spawn), Ctrl-C / SIGTERM
-handling, and the clean shutdown: every node but the recorder first (SIGINT, then SIGKILL
-after a grace time), then the recorder so it sees the end; a bag a killed recorder left
+handling, and the clean shutdown: active lifecycle nodes deactivated (they hold safe), every
+node but the recorder stopped (SIGINT, then SIGKILL after a grace time), then the recorder
+so it sees the end; a bag a killed recorder left
 unrepaired is repaired last.
 """
 from __future__ import annotations
@@ -118,6 +119,8 @@ class SupervisedGraph:
         assert self.supervisor is not None
         self.supervisor.stopping = True
         self.output.say(f"shutting down: {self.stop_reason or 'done'}")
+        if self.ros is not None and not self._hurry:
+            self.ros.deactivate()       # lifecycle nodes hold safe before they are stopped
         running = self.supervisor.running()
         hurry = lambda: self._hurry  # noqa: E731
         stop({n: p for n, p in running.items() if n != "recorder"}, self.output.say, hurry)

@@ -41,6 +41,17 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m vbs_bringup.fault_matrix " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     results = []
+    try:
+        _run(cases, out, domains, args, command, results)
+    except KeyboardInterrupt:
+        print(f"[faults] interrupted after {len(results)} case(s)", flush=True)
+        return 130
+    print(f"[faults] {sum(r['passed'] for r in results)}/{len(results)} passed; table: "
+          f"{out / 'fault_matrix.md'}", flush=True)
+    return 0 if all(r["passed"] for r in results) else 1
+
+
+def _run(cases, out: Path, domains: list[int], args, command: str, results: list) -> None:
     for i, case in enumerate(cases):
         print(f"[faults] {i + 1}/{len(cases)} {case.name} (domain {domains[i % len(domains)]})",
               flush=True)
@@ -52,9 +63,6 @@ def main(argv: list[str] | None = None) -> int:
               f"{'PASS' if r['passed'] else 'FAIL: ' + r['why']}", flush=True)
         (out / "results.yaml").write_text(yaml.safe_dump(results, sort_keys=False))
         write_table(results, out / "fault_matrix.md", command, args.rtf)
-    print(f"[faults] {sum(r['passed'] for r in results)}/{len(results)} passed; table: "
-          f"{out / 'fault_matrix.md'}", flush=True)
-    return 0 if all(r["passed"] for r in results) else 1
 
 
 if __name__ == "__main__":

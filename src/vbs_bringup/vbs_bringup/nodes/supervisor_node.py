@@ -192,6 +192,26 @@ class SupervisorNode:
             self.supervisor.children[name].managed = managed
             self.supervisor.note(name, "lifecycle", text, level)
 
+    def deactivate(self, timeout_s: float = 3.0) -> None:
+        """On the way out: every active managed node deactivated (it holds safe) before the
+        processes are stopped; best effort, each within timeout_s."""
+        for name, child in self.supervisor.children.items():
+            if child.managed != "active" or child.proc is None or child.proc.poll() is not None:
+                continue
+            client = self.node.create_client(ChangeState, f"{self.namespace}/{name}/change_state")
+            try:
+                if client.wait_for_service(timeout_sec=timeout_s):
+                    future = client.call_async(ChangeState.Request(
+                        transition=Transition(id=Transition.TRANSITION_DEACTIVATE)))
+                    deadline = time.monotonic() + timeout_s
+                    while not future.done() and time.monotonic() < deadline:
+                        time.sleep(0.02)
+                    ok = future.done() and future.result().success
+                    self.supervisor.note(name, "lifecycle", f"{name} deactivated (holds safe)"
+                                         if ok else f"{name}: deactivate not confirmed")
+            finally:
+                self.node.destroy_client(client)
+
     # --- end ------------------------------------------------------------------------------
     def close(self) -> None:
         self.publish()
