@@ -216,3 +216,61 @@ def test_a_refused_activation_is_an_error_on_diagnostics(tmp_path, ros):
         assert "activate failed" in status.message and "activate failed" in values["peer.lifecycle"]
     finally:
         graph.shutdown()
+
+
+def _pids(marker: str, node: str) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmd = (entry / "cmdline").read_bytes().decode(errors="replace")
+            except OSError:
+                continue
+            if marker in cmd and f"__node:={node}" in cmd:
+                out.append(int(entry.name))
+    return out
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_killed_mission_resumes_its_leg_and_the_run_ends_cleanly(start_process, tmp_path):
+    """The mission dies mid-run (SIGKILL): vehicle control goes on, the mission is respawned
+    and resumes at the leg it ran from its state file, and the run ends as usual."""
+    import json
+
+    launcher = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--mission",
+                              "short_test", "--sim-time", "--runs-dir", str(tmp_path),
+                              "--run-name", "m", "--no-summary"], name="launch-m")
+    assert launcher.wait_for_output("leg 2/3", 120), launcher.output()[-3000:]
+    marker = str(tmp_path / "m" / "params.yaml")
+    for pid in _pids(marker, "mission"):
+        os.kill(pid, signal.SIGKILL)
+    assert launcher.proc.wait(timeout=300) == 0, launcher.output()[-3000:]
+    out = launcher.output()
+    assert "mission died (killed by SIGKILL)" in out and "respawned mission" in out
+    assert "resuming mission 'short_test' at leg 2/3" in out
+    for node in ("driver", "depth_controller", "plant", "recorder"):
+        assert f"{node} died" not in out, f"{node} must not be touched by the mission's death"
+    legs = json.loads((tmp_path / "m" / "mission.json").read_text())["legs"]
+    assert [leg["leg"] for leg in legs] == [1, 2, 3] and all(leg["success"] for leg in legs)
+    log = (tmp_path / "m" / "logs" / "supervisor.log").read_text()
+    assert "WARN  mission: died" in log and "mission: ended: mission finished (exit 0)" in log
+
+
+@pytest.mark.ros
+def test_the_plant_dying_ends_the_run_and_stops_every_node(start_process, tmp_path):
+    launcher = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--real-time",
+                              "--nodes", "plant,driver", "--runs-dir", str(tmp_path),
+                              "--run-name", "p", "--no-summary"], name="launch-p")
+    assert launcher.wait_for_output("driver configured and activated", 60), launcher.output()
+    marker = str(tmp_path / "p" / "params.yaml")
+    for pid in _pids(marker, "plant"):
+        os.kill(pid, signal.SIGKILL)
+    assert launcher.proc.wait(timeout=60) == 1, launcher.output()
+    out = launcher.output()
+    assert "plant died (killed by SIGKILL)" in out and "the run ends" in out
+    assert "driver deactivated (holds safe)" in out
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and _pids(marker, "driver"):
+        time.sleep(0.1)
+    assert _pids(marker, "driver") == []
