@@ -21,7 +21,7 @@ from vbs_bringup.bag.repair import bag_is_complete
 from vbs_bringup.bag.writer import repair_bag
 from vbs_bringup.nodes.supervisor_node import SupervisorNode
 from vbs_bringup.processes import Output, spawn, stop
-from vbs_bringup.supervision import POLICIES, Event, Policy, Supervisor
+from vbs_bringup.supervision import DEFAULT_POLICY, POLICIES, Event, Policy, Supervisor
 
 LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
 
@@ -43,7 +43,7 @@ class SupervisedGraph:
         self.use_sim_time = use_sim_time
         self.domain_id = domain_id
         policies = policies or POLICIES
-        self.policies = {n: policies[n] for n in self.specs}
+        self.policies = {n: policies.get(n, DEFAULT_POLICY) for n in self.specs}
         log_dir.mkdir(parents=True, exist_ok=True)
         self.output = Output(log_dir)
         self._run_log = open(log_dir / "supervisor.log", "a", buffering=1)  # closed in shutdown

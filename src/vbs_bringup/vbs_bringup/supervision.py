@@ -12,6 +12,7 @@ The policy of the default graph (``POLICIES``):
 | depth_controller | respawn with backoff | vehicle control; resumes the active goal or holds depth from its `state_file` |
 | recorder | respawn with backoff, `resume:=true` | records only: the new one repairs the killed file and continues the bag in the next split file |
 | mission | respawn with backoff | plans only; resumes its leg from its `state_file`. Its exit 0/1 (all legs done / a leg failed) is the normal end of the run |
+| any other (``DEFAULT_POLICY``) | respawn with backoff | not vehicle control (WARN while down) |
 
 Backoff: ``backoff_initial_s``, doubled at every death up to ``backoff_max_s``, back to the
 initial value once a process ran ``stable_s``. A process that refuses its configuration
@@ -56,6 +57,7 @@ class Policy:
             raise ValueError("backoff: need 0 < backoff_initial_s <= backoff_max_s")
 
 
+DEFAULT_POLICY = Policy(RESPAWN)   # a node with no policy of its own (a viewer): respawned, WARN
 POLICIES: dict[str, Policy] = {
     "plant": Policy(END_RUN, vehicle_control=True),
     "driver": Policy(RESPAWN, vehicle_control=True),
