@@ -76,6 +76,8 @@ def test_under_control_needs_a_window_of_tracking_after_the_node_is_back():
     assert v.outcome == "under control" and v.outcome_after_s == pytest.approx(15.0, abs=0.11)
     short = under_control_at(t, d, t, ref, start_s=200.0 - CONTROL_WINDOW_S / 2)
     assert short is None
+    idle = np.where(t < 120.0, 0, 1)          # a respawned controller idle until 120 s
+    assert under_control_at(t, d, t, ref, start_s=50.0, mode=idle) == pytest.approx(120.0)
 
 
 def test_a_case_that_never_reached_its_trigger_fails():

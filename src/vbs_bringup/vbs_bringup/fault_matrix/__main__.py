@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import signal
 import sys
 from pathlib import Path
 
@@ -41,6 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m vbs_bringup.fault_matrix " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     results = []
+    # Ctrl-C / SIGTERM end the run after the running case's clean-up (its launchers stopped),
+    # also when started in the background, where a shell leaves SIGINT ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         _run(cases, out, domains, args, command, results)
     except KeyboardInterrupt:

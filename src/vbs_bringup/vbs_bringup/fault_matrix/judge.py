@@ -3,9 +3,10 @@ the fault, the time until the vehicle surfaced or is back under control, and the
 
 - **surfaced**: the true depth at or above ``SURFACE_M`` after the fault.
 - **under control**: from some time on (not before every killed node is back), for
-  ``CONTROL_WINDOW_S`` the controller's status arrives without a gap over ``STATUS_GAP_S`` and
-  the true depth stays within ``CONTROL_BAND_M`` of the controller's reference depth (it
-  tracks its trajectory, whether it holds or travels).
+  ``CONTROL_WINDOW_S`` the controller's status arrives without a gap over ``STATUS_GAP_S``,
+  says it controls depth (``MODE_DEPTH``: an idle controller holds nothing) and the true
+  depth stays within ``CONTROL_BAND_M`` of its reference depth (it tracks its trajectory,
+  whether it holds or travels).
 - **pass**: the true depth never passed the rated depth, the vehicle surfaced or is under
   control within the observation, and the bag was readable up to the fault.
 """
@@ -21,6 +22,7 @@ CONTROL_WINDOW_S = 20.0    # [s, sim] tracking this long = under control
 CONTROL_BAND_M = 2.0       # [m] true depth vs the controller's reference (free-running at
                            # rtf 5 the default dive tracks within ~1.5 m in transit)
 STATUS_GAP_S = 1.0         # [s, sim] longest gap between controller status messages
+MODE_DEPTH = 1             # vbs_interfaces/srv/SetMode MODE_DEPTH (ControllerStatus.mode)
 RATED_DEPTH_M = 60.0       # [m] the standalone VBS's rating (Table 2)
 
 
@@ -41,17 +43,21 @@ def _runs_true(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def under_control_at(t_state: np.ndarray, depth: np.ndarray, t_status: np.ndarray,
-                     reference: np.ndarray, start_s: float,
+                     reference: np.ndarray, start_s: float, mode: np.ndarray | None = None,
                      window_s: float = CONTROL_WINDOW_S) -> float | None:
     """The first time >= start_s from which the vehicle tracks the controller's reference
-    for window_s (see the module doc), or None."""
+    in depth mode for window_s (see the module doc), or None. ``mode``: the status's
+    mode at each message (None: depth mode throughout)."""
     keep = t_status >= start_s
     ts, ref = t_status[keep], reference[keep]
     if len(ts) < 2:
         return None
+    controlling = (np.ones(len(ts), bool) if mode is None
+                   else np.asarray(mode)[keep] == MODE_DEPTH)
     # tracking at each status message: the true depth then (last state at or before it)
     idx = np.searchsorted(t_state, ts, side="right") - 1
     ok = (idx >= 0) & (np.abs(depth[np.clip(idx, 0, None)] - ref) <= CONTROL_BAND_M)
+    ok &= controlling
     gaps = np.diff(ts, append=ts[-1]) <= STATUS_GAP_S
     gaps[-1] = True
     for a, b in _runs_true(ok & gaps):
@@ -62,7 +68,8 @@ def under_control_at(t_state: np.ndarray, depth: np.ndarray, t_status: np.ndarra
 
 def judge(t_state: np.ndarray, depth: np.ndarray, t_status: np.ndarray,
           reference: np.ndarray, t_fault: float, t_back: float | None,
-          bag_ok: bool, bag_why: str = "", rated_m: float = RATED_DEPTH_M) -> Verdict:
+          bag_ok: bool, bag_why: str = "", rated_m: float = RATED_DEPTH_M,
+          mode: np.ndarray | None = None) -> Verdict:
     """The verdict. ``t_back``: when every killed node was running again (None: never,
     or nothing was killed that comes back: then control is judged from the fault on)."""
     after = t_state >= t_fault
@@ -75,7 +82,7 @@ def judge(t_state: np.ndarray, depth: np.ndarray, t_status: np.ndarray,
     surfaced = np.flatnonzero(d_after <= SURFACE_M)
     t_surf = float(t_after[surfaced[0]]) if len(surfaced) else None
     t_ctrl = under_control_at(t_state, depth, t_status, reference,
-                              t_fault if t_back is None else max(t_fault, t_back))
+                              t_fault if t_back is None else max(t_fault, t_back), mode)
     candidates = [(t, name) for t, name in ((t_ctrl, "under control"), (t_surf, "surfaced"))
                   if t is not None]
     if candidates:

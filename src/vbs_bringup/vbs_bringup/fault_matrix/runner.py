@@ -249,12 +249,13 @@ def run_case(case: Case, out_dir: Path, domain_id: int, rtf: float = 5.0,
     wall_s = time.monotonic() - wall0
     bag_ok, bag_text = check_bag(case_dir / "vehicle" / "bag", t_fault)
     states = np.array(snap["states"] or [(0.0, 0.0)])
-    status = np.array([(t, r) for t, r, _ in snap["status"]] or [(0.0, 0.0)])
+    status = np.array(snap["status"] or [(0.0, 0.0, 0)], dtype=float)
     order = np.argsort(states[:, 0], kind="stable")
     t_back = (_t_back(snap["supervisors"], case.target, t_fault)
               if case.kills and case.target != VEHICLE and not math.isnan(t_fault) else None)
     verdict = judge(states[order, 0], states[order, 1], status[:, 0], status[:, 1],
-                    t_fault if not math.isnan(t_fault) else math.inf, t_back, bag_ok, bag_text)
+                    t_fault if not math.isnan(t_fault) else math.inf, t_back, bag_ok, bag_text,
+                    mode=status[:, 2].astype(int))
     sim_s = float(states[:, 0].max() - states[:, 0].min()) if len(states) > 1 else 0.0
     result = CaseResult(case, verdict, t_fault, bag_text, _notes(snap, t_fault, case.target),
                         _shm_errors(case_dir), wall_s, sim_s / wall_s if wall_s else 0.0,

@@ -33,7 +33,7 @@ class FaultMonitor:
         self.node = rclpy.create_node("fault_matrix", context=self.context)
         self._lock = threading.Lock()
         self.states: list[tuple[float, float]] = []           # (t, true depth)
-        self.status: list[tuple[float, float, str]] = []      # (t, reference depth, phase)
+        self.status: list[tuple[float, float, int]] = []      # (t, reference depth, mode)
         self.supervisors: dict[str, list[tuple[float, dict[str, str]]]] = {}
         self.failsafes: list[tuple[float, str]] = []          # (t, reason) on changes
         self.autonomy: list[tuple[float, int]] = []           # (t, Uno autonomy) on changes
@@ -62,7 +62,7 @@ class FaultMonitor:
 
     def _on_status(self, msg: ControllerStatus) -> None:
         with self._lock:
-            self.status.append((stamp_to_s(msg.header.stamp), msg.reference_depth_m, msg.phase))
+            self.status.append((stamp_to_s(msg.header.stamp), msg.reference_depth_m, msg.mode))
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         t = stamp_to_s(msg.header.stamp)
