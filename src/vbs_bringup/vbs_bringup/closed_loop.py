@@ -1,13 +1,19 @@
-"""Closed-loop scenario simulation: the real plant, the driver's sensor conversion and
-allocator, the estimator and a controller, at the node's rates, with disturbances. It
-composes all three layers below (vbs_sim, vbs_drivers, vbs_control), so it lives here.
+"""Closed-loop scenario simulation: the real plant, the Uno's oversampled reading, the
+driver's sensor conversion and allocator, and the depth controller's own logic
+(vbs_control.depth_loop.DepthLoop: the node's code paths, goals, idles, cancels), at the
+node's rates, with disturbances. It composes all three layers below (vbs_sim, vbs_drivers,
+vbs_control), so it lives here.
 
 Loop per control period (the telemetry period, 0.1 s by default):
-  plant (vbs_sim.Plant, RK4 at plant_dt_s) -> ADC counts + flow pulses (vbs_sim.sensors)
+  plant (vbs_sim.Plant, RK4 at plant_dt_s) -> ADC counts (mean of ``oversample``
+  conversions, the sim Uno's 16 by default) + flow pulses (vbs_sim.sensors)
   -> the driver's conversion (vbs_drivers.telemetry: eq. 8-11, flow integration)
-  -> DepthEstimator (predict with the commanded rate, update with depth and water mass)
-  -> controller.update -> BallastRequest -> BallastAllocator (interlocks, pump curve,
+  -> DepthLoop.on_tank / on_depth (the estimator from its first sample, the mode and goal
+  logic, the controller) -> BallastRequest -> BallastAllocator (interlocks, pump curve,
   valve sequencing) -> ActuatorCommand held on the plant for the next period.
+A mission is a list of timed ``Action``s (goal, cancel, idle, setpoint, emergency) given to
+the loop exactly as the node gives it the action server's requests; ``run_scenario`` is
+the one-goal case (a goal at ``idle_s`` after start-up: 0 = the bench's classic dive).
 Disturbances the plant gets (through its public hook, vbs_sim.disturbance) and the
 controller does not know: a density change at a given time, a vertical force (a current-like
 drag pulse), sensor noise scaling; the controller's model may be wrong in mass and drag
@@ -23,9 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from vbs_control.bounds import min_time_between_depths
-from vbs_control.controllers import make_controller
-from vbs_control.controllers.base import PHASE_SAFE
-from vbs_control.estimator import DepthEstimator
+from vbs_control.depth_loop import CMD_EMERGENCY, CMD_IDLE, MODE_EMERGENCY, MODE_IDLE, DepthLoop
 from vbs_control.metrics import LegMetrics, leg_metrics
 from vbs_control.model import VehicleModel
 from vbs_drivers.allocator import BallastAllocator, BallastRequest, Mode
@@ -39,6 +43,9 @@ from vbs_sim.disturbance import Disturbance
 from vbs_sim.parameters import defaults
 from vbs_sim.plant import Plant
 from vbs_sim.profile import VehicleProfile, load_profile
+from vbs_uno.board import OVERSAMPLE
+
+from vbs_control import goal_events as ge
 
 FRESH_WATER_DENSITY_KGPM3 = 1000.0   # [kg/m^3] fresh water at ~4-20 degC
 
@@ -58,6 +65,22 @@ class Scenario:
     disturbance_period_s: float = 60.0     # its period (a sinusoid) [s]
     hold_s: float = 120.0                  # simulated time after the bound's arrival [s]
     seed: int = 1
+    idle_s: float = 0.0                    # at the surface (or start depth) before the goal [s]
+    oversample: int = OVERSAMPLE           # conversions per reading (the sim Uno's)
+    first_frame_zero: bool = False         # the first frame carries 0 ADC counts (-19.9 m)
+    energy_mode: int = ge.ENERGY_MODE_DEFAULT
+
+
+@dataclass(frozen=True)
+class Action:
+    """One command to the loop at t_s: "goal" (spec), "cancel" (the active goal), "idle",
+    "emergency", "setpoint" (depth_m)."""
+
+    t_s: float
+    kind: str
+    spec: ge.GoalSpec | None = None
+    depth_m: float = 0.0
+    goal_id: str = ""
 
 
 @dataclass
@@ -79,6 +102,11 @@ class ScenarioRun:
     drain_valve: np.ndarray
     tank_pressure_pa: np.ndarray
     metrics: LegMetrics
+    results: dict = None           # goal id -> vbs_control.goal_events.GoalResult
+    events: list = None            # every GoalEvent in order
+    estimated_bias_kg: np.ndarray = None
+    phase: list = None
+    pump_energy_j: np.ndarray = None   # cumulative (the plant's truth) [J]
 
 
 class ScenarioDisturbance(Disturbance):
@@ -127,27 +155,46 @@ def _profiles(scn: Scenario, profile_name: str) -> tuple[VehicleProfile, Vehicle
     return nominal, true
 
 
-def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
-                 profile_name: str = "standalone_vbs", duration_s: float | None = None,
-                 period_s: float = 0.1, plant_dt_s: float = 0.1,
-                 safe_mode_at_s: float | None = None, floor_depth_m: float | None = None,
-                 controller_overrides: dict | None = None,
-                 estimator_overrides: dict | None = None) -> ScenarioRun:
-    """Simulate one leg (start at rest, neutral, at start_depth_m; setpoint target_depth_m)."""
+def _apply(loop: DepthLoop, action: Action, n_goals: int) -> str:
+    if action.kind == "goal":
+        gid = action.goal_id or f"g{n_goals}"
+        reason = loop.start_goal(gid, action.spec)
+        return "" if reason else gid
+    if action.kind == "cancel":
+        if loop.goal is not None:
+            loop.cancel_goal(loop.goal.goal_id)
+    elif action.kind == "idle":
+        loop.set_mode(MODE_IDLE)
+    elif action.kind == "emergency":
+        loop.set_mode(MODE_EMERGENCY)
+    elif action.kind == "setpoint":
+        loop.set_setpoint(action.depth_m)
+    else:
+        raise ValueError(f"closed_loop: unknown action {action.kind!r}")
+    return ""
+
+
+def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = None,
+             controller: str = "cascaded_pid", *, profile_name: str = "standalone_vbs",
+             period_s: float = 0.1, plant_dt_s: float = 0.1,
+             floor_depth_m: float | None = None, controller_overrides: dict | None = None,
+             estimator_overrides: dict | None = None, loop_config=None,
+             leg_target_m: float | None = None, leg_start_s: float = 0.0) -> ScenarioRun:
+    """Run ``actions`` (sorted by time) on the closed loop for duration_s; the plant starts
+    at rest and neutral at scn.start_depth_m. ``metrics`` is the leg from leg_start_s with
+    target leg_target_m (default: the last goal's)."""
+    scn = scn or Scenario("mission", 0.0, 0.0)
     nominal, true = _profiles(scn, profile_name)
     if floor_depth_m is not None:
         true = load_profile(profile_name, {**({"sea.density_kgpm3": true.sea.density_kgpm3}),
                                            "sea.floor_depth_m": floor_depth_m})
-    if duration_s is None:
-        duration_s = 1.6 * _bound_time_s(profile_name, true.sea.density_kgpm3,
-                                         scn.start_depth_m, scn.target_depth_m) + scn.hold_s
     model = VehicleModel.from_profile(nominal, mass_scale=scn.mass_scale,
                                       drag_scale=scn.drag_scale)
-    est_cfg = dict(estimator_overrides or {})   # EstimatorConfig's defaults otherwise
     overrides = dict(controller_overrides or {})
     if floor_depth_m is not None:
         overrides.setdefault("floor_depth_m", floor_depth_m)
-    ctrl = make_controller(controller, nominal, model=model, **overrides)
+    loop = DepthLoop(nominal, controller, control=overrides, model=model,
+                     estimator=dict(estimator_overrides or {}), config=loop_config)
 
     w0 = true.neutral_water_mass_kg
     plant = Plant(true, initial_depth_m=scn.start_depth_m, initial_water_mass_kg=w0,
@@ -159,23 +206,34 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
     flow = FlowIntegrator(smodel, w0, driver["initial_water_mass_std_kg"] ** 2,
                           driver["flow_pulse_sigma_fraction"])
     conv = TelemetryConverter(smodel, flow)
-    est = DepthEstimator(model=model, initial_depth_m=scn.start_depth_m,
-                         initial_water_mass_kg=w0, **est_cfg)
-    ctrl.reset(scn.start_depth_m)
 
     n = int(round(duration_s / period_s))
     sub = max(1, int(round(period_s / plant_dt_s)))
     h = period_s / sub
     cols = {k: np.empty(n) for k in ("t", "z", "ref", "ez", "ew", "w", "u", "mw", "b", "p",
-                                     "fv", "dv", "pt")}
-    cmd = plant_cmd = None
-    rate_cmd = 0.0
+                                     "fv", "dv", "pt", "bias", "e")}
+    phases: list[str] = []
+    pending = sorted(actions, key=lambda a: a.t_s)
+    events: list = []
+    cmd = None
     seq = 0
+    n_goals = 0
+    energy = 0.0
+    goal_targets: list[float] = []
     for i in range(n):
         st = plant.state
+        while pending and pending[0].t_s <= st.t_s + 1e-9:
+            action = pending.pop(0)
+            if action.kind == "goal":
+                n_goals += 1
+                if _apply(loop, action, n_goals):
+                    goal_targets.append(action.spec.target_depth_m)
+            else:
+                _apply(loop, action, n_goals)
+        counts = 0.0 if (i == 0 and scn.first_frame_zero) else float(np.mean(
+            [plant.sensor_adc_counts() for _ in range(scn.oversample)]))
         frame = RawTelemetry(stamp_s=st.t_s, seq=seq, uno_time_ms=int(st.t_s * 1000),
-                             pressure_adc=plant.sensor_adc_counts(),
-                             pressure_adc_samples=true.sensor.adc.oversample,
+                             pressure_adc=counts, pressure_adc_samples=scn.oversample,
                              flow_pulses=st.flow_pulses,
                              pump_pwm=0, pump_direction=cmd.pump_direction if cmd else 0,
                              fill_valve_open=bool(cmd and cmd.fill_valve_open),
@@ -183,19 +241,19 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
                              failsafe_active=False, rejected_commands=0)
         seq += 1
         pressure, tank = conv.convert(frame)
-        est.predict(period_s if i else 0.0, rate_cmd)
-        est.update_depth(pressure.depth_m, max(pressure.depth_variance_m2, 1e-6))
-        est.update_water_mass(tank.water_mass_kg, max(tank.water_mass_variance_kg2, 1e-8))
-        if safe_mode_at_s is not None and st.t_s >= safe_mode_at_s:
-            ctrl.set_safe_mode(True)
-        out = ctrl.update(st.t_s, est.state, scn.target_depth_m)
-        if out.phase == PHASE_SAFE:
+        loop.on_tank(tank.water_mass_kg, tank.water_mass_variance_kg2)
+        command = loop.on_depth(st.t_s, pressure.depth_m, pressure.depth_variance_m2)
+        events.extend(loop.pop_events())
+        if command.mode == CMD_EMERGENCY:
             request = BallastRequest(Mode.EMERGENCY_SURFACE)
+        elif command.mode == CMD_IDLE:
+            request = BallastRequest(Mode.IDLE)
         else:
-            request = BallastRequest(Mode.RATE, rate_kg_s=out.rate_kg_s)
+            request = BallastRequest(Mode.RATE, rate_kg_s=command.rate_kg_s)
         reading = TankReading(tank.water_mass_kg, pressure.absolute_pa, tank.air_pressure_pa)
         cmd, _ = alloc.allocate(request, reading, st.t_s)
-        rate_cmd = alloc.status.allocated_rate_kg_s
+        loop.on_actuators(energy, (cmd.pump_voltage_v, cmd.pump_direction,
+                                   cmd.fill_valve_open, cmd.drain_valve_open))
         plant_cmd = cmd
         power = 0.0
         for _ in range(sub):
@@ -203,19 +261,53 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
             power += s2.pump_power_w / sub
             # the sequencer's settle time is shorter than a period: re-evaluate mid-period
             plant_cmd, _ = alloc.update(reading, s2.t_s)
+        energy += power * period_s
         cmd = plant_cmd
         s2 = plant.state
-        e = est.state
-        row = (s2.t_s, s2.depth_m, out.reference_depth_m, e.depth_m, e.velocity_mps,
-               s2.heave_velocity_mps, out.rate_kg_s, s2.water_mass_kg, s2.net_buoyancy_kg,
-               power, float(cmd.fill_valve_open), float(cmd.drain_valve_open),
-               s2.tank_air_pressure_pa)
+        e = loop.estimator.state
+        out = loop.last_output
+        row = (s2.t_s, s2.depth_m, out.reference_depth_m if out else math.nan, e.depth_m,
+               e.velocity_mps, s2.heave_velocity_mps, command.rate_kg_s, s2.water_mass_kg,
+               s2.net_buoyancy_kg, power, float(cmd.fill_valve_open),
+               float(cmd.drain_valve_open), s2.tank_air_pressure_pa, e.buoyancy_bias_kg,
+               energy)
         for key, value in zip(cols, row, strict=True):
             cols[key][i] = value
-    setpoint = np.full(n, float(scn.target_depth_m))
-    metrics = leg_metrics(cols["t"], cols["z"], setpoint, pump_power_w=cols["p"],
-                          fill_valve=cols["fv"], drain_valve=cols["dv"],
-                          tank_pressure_pa=cols["pt"])
+        phases.append(loop.phase)
+    target = leg_target_m if leg_target_m is not None else (
+        goal_targets[-1] if goal_targets else scn.target_depth_m)
+    target = loop._clip(target)[0]
+    setpoint = np.full(n, float(target))
+    sel = cols["t"] >= leg_start_s - 1e-9
+    metrics = leg_metrics(cols["t"][sel], cols["z"][sel], setpoint[sel],
+                          pump_power_w=cols["p"][sel], fill_valve=cols["fv"][sel],
+                          drain_valve=cols["dv"][sel], tank_pressure_pa=cols["pt"][sel])
     return ScenarioRun(scn, controller, cols["t"], cols["z"], setpoint, cols["ref"], cols["ez"],
                        cols["ew"], cols["w"], cols["u"], cols["mw"], cols["b"], cols["p"],
-                       cols["fv"], cols["dv"], cols["pt"], metrics)
+                       cols["fv"], cols["dv"], cols["pt"], metrics, dict(loop.results), events,
+                       cols["bias"], phases, cols["e"])
+
+
+def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
+                 profile_name: str = "standalone_vbs", duration_s: float | None = None,
+                 period_s: float = 0.1, plant_dt_s: float = 0.1,
+                 safe_mode_at_s: float | None = None, floor_depth_m: float | None = None,
+                 controller_overrides: dict | None = None,
+                 estimator_overrides: dict | None = None) -> ScenarioRun:
+    """One leg: the plant at rest and neutral at start_depth_m, idle (the loop running,
+    ballast held) for scn.idle_s, then a GoToDepth goal to target_depth_m (tolerance 0.5 m,
+    held until the end). Metrics from the goal's start."""
+    _, true = _profiles(scn, profile_name)
+    if duration_s is None:
+        duration_s = scn.idle_s + 1.6 * _bound_time_s(
+            profile_name, true.sea.density_kgpm3, scn.start_depth_m,
+            scn.target_depth_m) + scn.hold_s
+    spec = ge.GoalSpec(scn.target_depth_m, hold_time_s=1e6, tolerance_m=0.5, timeout_s=1e6,
+                       energy_mode=scn.energy_mode)
+    actions = [Action(scn.idle_s, "goal", spec, goal_id="goal")]
+    if safe_mode_at_s is not None:
+        actions.append(Action(safe_mode_at_s, "emergency"))
+    return simulate(actions, duration_s, scn, controller, profile_name=profile_name,
+                    period_s=period_s, plant_dt_s=plant_dt_s, floor_depth_m=floor_depth_m,
+                    controller_overrides=controller_overrides,
+                    estimator_overrides=estimator_overrides, leg_start_s=scn.idle_s)

@@ -50,6 +50,11 @@ class ControllerConfig:
     fill_margin_counts: float = param(0.0, "-", 0.0, 5.0,
                                       doc="no fill request within this many depth ADC counts "
                                           "of the rated depth")
+    rated_margin_m: float = param(0.5, "m", 0.0, 20.0,
+                                  doc="deepest setpoint this far above the rated depth (room "
+                                      "for the hold's excursion)")
+    economy_speed_mps: float = param(0.2, "m/s", 0.01, 2.0,
+                                     doc="speed cap of the economy energy mode")
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     hold: HoldConfig = field(default_factory=HoldConfig)
 

@@ -13,10 +13,24 @@ Process model (eq. 17-18, nominal parameters of the controller's VehicleModel):
   measured flow), d(delta)/dt = noise.
 Measurements: depth from the pressure sensor (eq. 8-11, quantised), water mass from the
 flow-sensor count (m_w follows the count; the count's offset is carried by delta, see
-update_water_mass). At the surface the body cannot rise further: the estimate is clamped to
-z >= 0, w >= 0 and, while it floats light, the model's acceleration is zero (known limit: a
-vehicle filling at the surface, whose reading stays at the sensor's zero, teaches delta a
-negative value of ~0.1 kg that the random walk then unlearns).
+update_water_mass).
+
+Surface (the sensor reads the hull top's depth and clamps at its zero: above the surface
+the port is in air, and the 10-bit reading at zero gauge is ~0.05 m above zero from the
+ADC truncation): a reading at or above ``surface_band_m`` says "at the surface or above",
+nothing more, so
+- the filter starts from the first valid sample (depth = max(reading, 0), at rest), and a
+  reading outside [min_valid_depth_m, max_valid_depth_m] (e.g. a frame of 0 ADC counts,
+  -19.9 m) is refused and counted, never fused;
+- PINNED: a light or neutral estimate (dB <= 0) at the surface reading the sensor's zero
+  floats: its depth is the partial-emergence waterline of dB (VehicleModel.emerged_depth_m,
+  <= 0), its velocity 0, and the buoyancy bias is FROZEN (its value and variance kept, no
+  correlation with depth or water) because nothing at the surface observes it. The tank
+  water still follows the flow count, so dB = m_w - m_w_neutral + delta moves as water is
+  pumped; the hull leaves the surface (unpinned) when that dB turns heavy or a reading
+  shows it submerged beyond the band;
+- unpinned, a reading below zero is the clamped sensor: it is fused as 0 (the hull top at
+  the surface), so the truncation offset never teaches the bias a lightness.
 """
 from __future__ import annotations
 
@@ -51,6 +65,15 @@ class EstimatorConfig:
     initial_bias_var_kg2: float = param(0.25, "kg^2", 0.0, 10.0, lo_open=True,
                                         doc="prior variance of the buoyancy bias")
     surface_depth_m: float = 0.0             # depth at which the body floats [m]
+    surface_band_m: float = param(0.15, "m", 0.0, 2.0,
+                                  doc="a reading shallower than this is the sensor at its "
+                                      "zero (surface)")
+    min_valid_depth_m: float = param(-1.0, "m", -100.0, 0.0,
+                                     doc="readings shallower than this are refused (out of "
+                                         "the transducer's range)")
+    max_valid_depth_m: float = param(200.0, "m", 1.0, 12000.0,
+                                     doc="readings deeper than this are refused")
+    pin_speed_mps: float = 0.05              # pinned only below this downward speed [m/s]
 
     def __post_init__(self):
         check_fields(self, "estimator.")
@@ -72,6 +95,7 @@ class EstimatorState:
     depth_var_m2: float
     velocity_var_m2ps2: float
     net_buoyancy_var_kg2: float
+    pinned: bool = False           # floating at the surface, bias frozen
 
 
 class DepthEstimator:
@@ -97,6 +121,32 @@ class DepthEstimator:
         c = self.cfg
         self.P = np.diag([c.initial_depth_var_m2, c.initial_velocity_var_m2ps2,
                           c.initial_water_var_kg2, c.initial_bias_var_kg2])
+        self.started = False               # a valid depth sample has been fused
+        self.pinned = False                # floating at the surface (module docstring)
+        self.rejected_depth_samples = 0    # readings outside the valid range
+        self._frozen_bias = (bias_kg, c.initial_bias_var_kg2)
+
+    # -- the surface ----------------------------------------------------------------------
+    def _pin(self) -> None:
+        self.pinned = True
+        self._frozen_bias = (float(self.x[_DELTA]), float(self.P[_DELTA, _DELTA]))
+        self._apply_pin()
+
+    def _apply_pin(self) -> None:
+        """Floating: waterline of dB, at rest, bias as frozen, no correlations of them."""
+        bias, bias_var = self._frozen_bias
+        self.x[_DELTA] = bias
+        self.x[_Z] = self.model.emerged_depth_m(self._net_buoyancy(self.x))
+        self.x[_W] = 0.0
+        for i, var in ((_Z, self.cfg.initial_depth_var_m2 * 1e-2),
+                       (_W, self.cfg.initial_velocity_var_m2ps2 * 1e-2), (_DELTA, bias_var)):
+            self.P[i, :] = 0.0
+            self.P[:, i] = 0.0
+            self.P[i, i] = var
+
+    def _unpin(self) -> None:
+        self.pinned = False
+        self.x[_Z] = max(self.x[_Z], self.cfg.surface_depth_m)
 
     # -- model ------------------------------------------------------------------------
     def _net_buoyancy(self, x: np.ndarray) -> float:
@@ -105,6 +155,9 @@ class DepthEstimator:
     def predict(self, dt_s: float, rate_kg_s: float) -> None:
         """Propagate by dt_s with the ballast flow rate_kg_s (+ into the tank) over it."""
         if dt_s <= 0.0:
+            return
+        if self.pinned:
+            self._predict_pinned(dt_s, rate_kg_s)
             return
         m = self.model
         x = self.x
@@ -143,6 +196,19 @@ class DepthEstimator:
         self.x = x_new
         self.P = F @ self.P @ F.T + Q
 
+    def _predict_pinned(self, dt_s: float, rate_kg_s: float) -> None:
+        """Floating: only the tank water moves (and its variance grows); the hull leaves
+        the surface when the water makes it heavy."""
+        c = self.cfg
+        self.x[_MW] += dt_s * rate_kg_s
+        rate_sd = c.rate_noise_frac * abs(rate_kg_s) + c.rate_noise_kgps
+        self.P[_MW, _MW] += (rate_sd * dt_s) ** 2
+        if self._net_buoyancy(self.x) > 0.0:
+            self._apply_pin()
+            self._unpin()
+        else:
+            self._apply_pin()
+
     # -- measurements -----------------------------------------------------------------
     def _update_scalar(self, index: int, value: float, variance: float, name: str) -> None:
         if not variance > 0.0:
@@ -158,8 +224,32 @@ class DepthEstimator:
         self.P = i_kh @ self.P @ i_kh.T + variance * np.outer(gain, gain)   # Joseph form
 
     def update_depth(self, depth_m: float, variance_m2: float) -> None:
-        """Depth from the pressure sensor (eq. 11) with its variance [m^2]."""
-        self._update_scalar(_Z, depth_m, variance_m2, "depth")
+        """Depth from the pressure sensor (eq. 11) with its variance [m^2]; the surface
+        and the first sample as the module docstring says."""
+        if not variance_m2 > 0.0:
+            raise ValueError(f"estimator: depth variance must be > 0, got {variance_m2}")
+        c = self.cfg
+        if not (np.isfinite(depth_m) and c.min_valid_depth_m <= depth_m <= c.max_valid_depth_m):
+            self.rejected_depth_samples += 1
+            return
+        at_zero = depth_m <= c.surface_band_m
+        if not self.started:
+            self.started = True
+            self.x[_Z], self.x[_W] = max(depth_m, c.surface_depth_m), 0.0
+            self.P[_Z, :] = self.P[:, _Z] = 0.0
+            self.P[_Z, _Z] = variance_m2
+        b = self._net_buoyancy(self.x)
+        if self.pinned:
+            if at_zero and b <= 0.0:
+                self._apply_pin()
+                return                       # the reading says only "at the surface"
+            self._unpin()
+        elif (at_zero and b <= 0.0 and self.x[_Z] <= c.surface_band_m
+              and self.x[_W] <= c.pin_speed_mps):
+            self._pin()
+            return
+        # the sensor clamps at its zero: a reading above the surface is the surface
+        self._update_scalar(_Z, max(depth_m, c.surface_depth_m), variance_m2, "depth")
 
     def update_water_mass(self, mass_kg: float, variance_kg2: float) -> None:
         """Tank water mass from the flow-sensor count with its variance [kg^2].
@@ -178,12 +268,16 @@ class DepthEstimator:
         if not np.isfinite(mass_kg):
             return
         quant = self.model.flow_pulse_mass_kg ** 2 / 12.0
+        added = 0.0
         if self._water_var_last is not None and variance_kg2 > self._water_var_last:
-            self.P[_DELTA, _DELTA] += variance_kg2 - self._water_var_last
+            added += variance_kg2 - self._water_var_last
         if self._water_last is not None and mass_kg != self._water_last:
             # the count moved: where the true mass sits inside the last pulse is new (the
             # filter had averaged the old one into delta)
-            self.P[_DELTA, _DELTA] += quant
+            added += quant
+        self.P[_DELTA, _DELTA] += added
+        if self.pinned:                      # frozen, but the count's offset still grows
+            self._frozen_bias = (self._frozen_bias[0], self._frozen_bias[1] + added)
         self._water_var_last, self._water_last = variance_kg2, mass_kg
         # flow the prediction did not know of (water passes while a valve opens and closes
         # with no pump rate commanded): process noise of m_w sized by the innovation itself
@@ -191,6 +285,8 @@ class DepthEstimator:
         if innovation * innovation > quant:
             self.P[_MW, _MW] += innovation * innovation
         self._update_scalar(_MW, mass_kg, max(quant, _MIN_WATER_VAR_KG2), "water mass")
+        if self.pinned:
+            self._apply_pin()               # the bias stays frozen; dB follows the water
 
     @property
     def state(self) -> EstimatorState:
@@ -201,5 +297,5 @@ class DepthEstimator:
             net_buoyancy_kg=float(self._net_buoyancy(self.x)),
             water_mass_kg=float(self.x[_MW]), buoyancy_bias_kg=float(self.x[_DELTA]),
             depth_var_m2=float(P[_Z, _Z]), velocity_var_m2ps2=float(P[_W, _W]),
-            net_buoyancy_var_kg2=float(var_b),
+            net_buoyancy_var_kg2=float(var_b), pinned=self.pinned,
         )

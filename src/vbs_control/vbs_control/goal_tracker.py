@@ -32,6 +32,7 @@ class GoalTracker:
         self.timeout_s = timeout_s
         self.start_t_s = start_t_s
         self.start_energy_j = start_energy_j
+        self.start_depth_m = start_depth_m
         self.direction = 1.0 if target_depth_m >= start_depth_m else -1.0  # + = descending
         self.arrival_time_s = math.nan      # since goal start
         self.overshoot_m = 0.0

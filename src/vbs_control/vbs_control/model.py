@@ -16,7 +16,12 @@ from dataclasses import dataclass, replace
 
 from vbs_sim.calibrated_pump import CalibratedPump
 from vbs_sim.calibration import Calibration
-from vbs_sim.heave import HeaveParams, eq17_acceleration_mps2, terminal_velocity_mps
+from vbs_sim.heave import (
+    HeaveParams,
+    cap_fraction,
+    eq17_acceleration_mps2,
+    terminal_velocity_mps,
+)
 from vbs_sim.limits import VehicleLimits
 from vbs_sim.profile import VehicleProfile
 from vbs_sim.pump import Pump, pump_model
@@ -64,7 +69,8 @@ class VehicleModel:
                               projected_area_m2=hull.projected_area_m2,
                               density_kgpm3=rho,
                               gravity_mps2=profile.sea.gravity_mps2,
-                              displaced_volume_m3=hull.displaced_volume_m3),
+                              displaced_volume_m3=hull.displaced_volume_m3,
+                              vertical_extent_m=profile.vertical_extent_m),
             dry_mass_kg=hull.dry_mass_kg,
             atmospheric_pressure_pa=profile.sea.atmospheric_pressure_pa,
             limits=VehicleLimits.from_profile(profile),
@@ -115,6 +121,21 @@ class VehicleModel:
     def terminal_velocity_mps(self, net_buoyancy_kg: float) -> float:
         """Eq. 17 with dw/dt = 0: w = sign(dB) sqrt(g |dB| / k) (vbs_sim.heave)."""
         return terminal_velocity_mps(net_buoyancy_kg, self.heave)
+
+    def emerged_depth_m(self, net_buoyancy_kg: float) -> float:
+        """Depth of the hull top where a light body floats (<= 0) [m]: partial emergence
+        (vbs_sim.heave.submerged_volume_m3) takes the cap volume |dB| / rho out of the
+        water, cap_fraction(-z / H) = |dB| / (rho V_di); 0 when neutral or heavy, -H when
+        lighter than the whole displacement (bisection on the monotone cap fraction)."""
+        h, v = self.heave.vertical_extent_m, self.heave.displaced_volume_m3
+        if net_buoyancy_kg >= 0.0 or h <= 0.0 or v <= 0.0:
+            return 0.0
+        frac = min(-net_buoyancy_kg / (self.density_kgpm3 * v), 1.0)
+        lo, hi = 0.0, 1.0
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if cap_fraction(mid) < frac else (lo, mid)
+        return -h * 0.5 * (lo + hi)
 
     def buoyancy_for_velocity_kg(self, velocity_mps: float) -> float:
         """Inverse of terminal_velocity_mps: dB = k |w| w / g."""
@@ -194,6 +215,17 @@ class VehicleModel:
         q_in, _, _ = self.circuit.flows(0.0, 0, direction > 0, direction < 0, p_sea, p_tank,
                                         self.density_kgpm3)
         return max(direction * q_in, 0.0) * self.density_kgpm3
+
+    def applied_rate_kgps(self, voltage_v: float, direction: int, fill_open: bool,
+                          drain_open: bool, depth_m: float, water_mass_kg: float) -> float:
+        """Flow into the tank [kg/s] (+ fills) that an applied pump/valve state gives here:
+        the pump curve and the passive valve flow (vbs_sim.valves), what the driver's
+        ActuatorState reports it is doing."""
+        q_in, _, _ = self.circuit.flows(voltage_v, direction, fill_open, drain_open,
+                                        self.sea_pressure_pa(depth_m),
+                                        self.tank_pressure_pa(water_mass_kg),
+                                        self.density_kgpm3)
+        return q_in * self.density_kgpm3
 
     def pulse_quantum_kg(self, direction: int, depth_m: float, water_mass_kg: float,
                          period_s: float) -> float:

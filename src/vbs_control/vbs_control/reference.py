@@ -18,6 +18,7 @@ it never asks for more than the hardware can do:
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from vbs_sim.parameters import check_fields, param
@@ -68,6 +69,10 @@ class ReferenceTrajectory:
     def __init__(self, model: VehicleModel, config: ReferenceConfig | None = None):
         self.model = model
         self.cfg = config or ReferenceConfig()
+        # set by the controller: a speed cap of the energy mode [m/s] (0 = cfg.max_speed_mps)
+        # and the admissible heaviness by depth (vbs_control.recovery; None = the tank only)
+        self.speed_cap_mps = 0.0
+        self.heavy_cap: Callable[[float], float] | None = None
         self.reset(0.0)
 
     def reset(self, depth_m: float, velocity_mps: float = 0.0,
@@ -146,8 +151,9 @@ class ReferenceTrajectory:
         v_curve = (3.0 * u_b * m.gravity_mps2 * d_pred / (2.0 * m.drag_k_kgpm)) ** (1.0 / 3.0)
         v_lin = omega / 3.0 * d
         v_max = m.terminal_velocity_mps(b_max_kg)
-        if self.cfg.max_speed_mps > 0.0:
-            v_max = min(v_max, self.cfg.max_speed_mps)
+        cap = self.speed_cap_mps or self.cfg.max_speed_mps
+        if cap > 0.0:
+            v_max = min(v_max, cap)
         return s * min(v_curve, v_lin, v_max)
 
     def step(self, dt_s: float, target_depth_m: float, bias_kg: float = 0.0) -> ReferencePoint:
@@ -162,7 +168,10 @@ class ReferenceTrajectory:
         g = m.gravity_mps2
         inertia = m.inertia_kg
         k = m.drag_k_kgpm
+        b_hi_tank = b_hi
         for _ in range(n_sub):
+            if self.heavy_cap is not None:   # no heavier than a drain can still undo here
+                b_hi = min(b_hi_tank, max(self.heavy_cap(self.z), 0.0))
             water = self.b - bias_kg + m.neutral_water_mass_kg
             drain, fill = self.rate_limits_kgps(self.z, water)
             direction = 1 if target_depth_m >= self.z else -1

@@ -14,6 +14,13 @@ the same for every strategy:
   small |rate| becomes on/off with hysteresis (on above ``on_fraction`` of the 9 V flow,
   off below ``off_fraction``) and a minimum dwell in each state;
 - safe mode: drain at the maximum rate (emergency surface), reference following the estimate;
+- no-return: with a heaviness cap (``set_heavy_cap``, vbs_control.recovery) the reference
+  and the fill are never heavier than an emergency drain from the present depth can stop
+  above the rated depth, and the deepest setpoint is the rated depth less ``rated_margin_m``;
+- energy mode (``set_energy_mode``): economy caps the reference's speed at
+  ``economy_speed_mps`` (less water moved, eq. 19's dB smaller);
+- ``stopping_depth_m``: where braking at the reference's braking rate from the present
+  state stops (a canceled goal holds there);
 - the hold (hold.py): once the reference has stopped at the setpoint and the vehicle is
   close and slow, the ballast is moved in short manoeuvres to the mass that keeps the
   vehicle in a narrow limit cycle, valves closed in between (phase "hold", still a rate
@@ -24,6 +31,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -63,7 +71,18 @@ class DepthController(ABC):
         self.reference = ReferenceTrajectory(model, config.reference)
         self.hold = HoldRegulator(model, config.hold)
         self._safe = False
+        self.heavy_cap: Callable[[float], float] | None = None
+        self.economy = False
         self.reset()
+
+    def set_heavy_cap(self, cap: Callable[[float], float] | None) -> None:
+        """cap(depth) -> the largest net buoyancy [kg] to plan there (None: tank only)."""
+        self.heavy_cap = cap
+        self.reference.heavy_cap = cap
+
+    def set_energy_mode(self, economy: bool) -> None:
+        self.economy = bool(economy)
+        self.reference.speed_cap_mps = self.cfg.economy_speed_mps if economy else 0.0
 
     # -- public API -----------------------------------------------------------------------
     def reset(self, depth_m: float = 0.0, velocity_mps: float = 0.0,
@@ -85,7 +104,7 @@ class DepthController(ABC):
         return self._safe
 
     def setpoint_limits_m(self) -> tuple[float, float]:
-        deepest = self.model.rated_depth_m
+        deepest = self.model.rated_depth_m - self.cfg.rated_margin_m
         floor = self.cfg.floor_depth_m or (self.model.floor_depth_m or 0.0)
         if floor > 0.0:
             deepest = min(deepest, floor - self.cfg.floor_margin_m)
@@ -100,6 +119,9 @@ class DepthController(ABC):
         m_w = getattr(estimate, "water_mass_kg", b + self.model.neutral_water_mass_kg)
         bias = getattr(estimate, "buoyancy_bias_kg", 0.0)
         drain_max, fill_max = self._rate_limits(z, m_w)
+        if (self.heavy_cap is not None and not self._holding
+                and b >= self.heavy_cap(z)):
+            fill_max = 0.0                       # as heavy as a drain can still undo here
         if self._safe:
             self.reference.reset(z, w, b)
             self._reset_strategy()
@@ -153,6 +175,8 @@ class DepthController(ABC):
         m, margin = self.model, self.cfg.tank_margin_kg
         n = m.neutral_water_mass_kg
         b_lim = (m.water_min_kg + margin - n + bias, m.water_max_kg - margin - n + bias)
+        if self.heavy_cap is not None:
+            b_lim = (b_lim[0], min(b_lim[1], max(self.heavy_cap(z), 0.0)))
         # the hold regulates to the setpoint itself (at rest, neutral): the reference's
         # nominal model cannot fill below the rated depth and would lead it astray there
         cmd = self.hold.update(dt, z, w, b, m_w, self._hold_target_m, drain_max, fill_max,
@@ -160,6 +184,29 @@ class DepthController(ABC):
         u = cmd.rate_kg_s
         self._pump_dir = (u > 0.0) - (u < 0.0)
         return ControlOutput(u, ref.depth_m, ref.velocity_mps, False, PHASE_HOLD, u)
+
+    def stopping_depth_m(self, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
+                         water_mass_kg: float, dt_s: float = 0.1,
+                         max_time_s: float = 600.0) -> float:
+        """Depth where braking from this state stops [m]: eq. 17-18 with the net buoyancy
+        moved against the motion at the reference's braking rate (drain to stop a descent,
+        fill to stop an ascent) until the velocity changes sign (a canceled goal holds
+        there). At rest: the present depth."""
+        m = self.model
+        z, w, b, mw = depth_m, velocity_mps, net_buoyancy_kg, water_mass_kg
+        s = 1.0 if w > 0.0 else -1.0
+        lo, hi = self.setpoint_limits_m()
+        t = 0.0
+        while w * s > 0.0 and t < max_time_s:
+            u = self.reference._brake_rate_at(z, mw, -int(s))
+            b -= s * u * dt_s
+            mw -= s * u * dt_s
+            w += m.acceleration_mps2(w, b) * dt_s
+            z += w * dt_s
+            t += dt_s
+            if z <= lo and s < 0.0:
+                break
+        return min(max(z, lo), hi)
 
     # -- shared pieces ------------------------------------------------------------------
     def _rate_limits(self, depth_m: float, water_mass_kg: float) -> tuple[float, float]:

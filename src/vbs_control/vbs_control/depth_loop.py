@@ -1,0 +1,454 @@
+"""The depth controller without ROS: estimator feeding, modes, GoToDepth goals (accept,
+preempt, cancel, succeed, abort), the no-return cap, the leak warning, energy per leg and the
+respawn state. The depth_controller node is a thin adapter over one ``DepthLoop``, and
+``vbs_bringup.closed_loop`` (the bench) runs the same object, so a benchmark meets every
+code path the graph does (the first sample, idles at the surface, goals at any time).
+
+Per depth sample (``on_depth``): predict the estimator with the rate commanded over the last
+period, fuse the reading, then in depth mode run the controller towards the setpoint and
+track the active goal. Water mass (``on_tank``) and the driver's energy (``on_actuators``)
+arrive in between.
+
+Goals, preemption, cancel and idle (what the GoToDepth action promises):
+- a goal may arrive at any time: before the first depth sample (its clock starts then), at
+  the surface after any idle, mid-travel or during a hold of another goal. From idle the
+  controller starts from the estimate; from depth mode it keeps its state (reference,
+  integrators) and only the setpoint moves, so a preempting goal continues smoothly;
+- the target is clipped to the setpoint limits: the surface and the rated depth less
+  ``rated_margin_m`` (room for the hold's excursion; the sea floor less its margin); the
+  goal then holds the clipped depth and its feedback/result message says so;
+- a newer goal (or a ``depth_setpoint`` message) PREEMPTS the active goal (its result:
+  not successful, "preempted"); an emergency surface ABORTS it;
+- CANCEL brakes: the setpoint becomes the depth where braking at the reference's braking
+  rate from the present state stops (``DepthController.stopping_depth_m``), phase "brake",
+  then the hold keeps that depth; the vehicle never goes on to the old target;
+- after success the goal's depth stays held (depth mode) until another command; IDLE (the
+  set_mode service) closes the valves and holds the ballast: the vehicle drifts.
+"""
+from __future__ import annotations
+
+import collections
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from vbs_sim.parameters import check_fields, param, specs_of
+
+from . import goal_events as ge
+from .controllers import make_controller
+from .controllers.base import PHASE_HOLD, PHASE_SAFE, ControlOutput
+from .estimator import DepthEstimator
+from .goal_tracker import GoalTracker
+from .leg_energy import LegEnergy
+from .loop_state import STATE_PERIOD_S, LoopState, read_state, write_state
+from .recovery import heaviness_cap
+
+MODE_IDLE, MODE_DEPTH, MODE_EMERGENCY = 0, 1, 2      # vbs_interfaces/srv/SetMode MODE_*
+MODE_NAMES = {MODE_IDLE: "idle", MODE_DEPTH: "depth", MODE_EMERGENCY: "emergency_surface"}
+# vbs_interfaces/msg/BallastCommand MODE_*
+CMD_IDLE, CMD_RATE, CMD_EMERGENCY, CMD_MASS_STEP = 0, 1, 3, 4
+PHASE_IDLE, PHASE_BRAKE = "idle", "brake"
+ESTIMATOR_PREFIX = "estimator."
+LEAK_SAMPLE_S = 1.0                 # [s] between samples of the bias for the leak check
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The loop's own parameters (the node's, unprefixed)."""
+
+    default_tolerance_m: float = param(0.5, "m", 0.01, 10.0,
+                                       doc="arrival band of a goal that gives none")
+    default_timeout_s: float = param(900.0, "s", 1.0, 1e6,
+                                     doc="timeout of a goal that gives none")
+    energy_mode: str = param("fast", "-", choices=("fast", "economy"),
+                             doc="energy mode of goals that give none (economy: slower, "
+                                 "less pump energy)")
+    recovery_delay_s: float = param(2.0, "s", 0.0, 60.0,
+                                    doc="emergency drain starts this late (the Uno watchdog) "
+                                        "in the no-return cap")
+    leak_warn_kg: float = param(0.15, "kg", 0.01, 5.0,
+                                doc="leak WARN when the buoyancy bias grows heavier by this")
+    leak_window_s: float = param(120.0, "s", 10.0, 3600.0,
+                                 doc="... within this time")
+
+    def __post_init__(self):
+        check_fields(self)
+
+
+LOOP_SPECS = specs_of(LoopConfig)
+
+
+@dataclass(frozen=True)
+class LoopCommand:
+    """What to send the driver (vbs_interfaces/msg/BallastCommand)."""
+
+    mode: int
+    rate_kg_s: float = 0.0
+    mass_step_kg: float = 0.0
+    step_id: int = 0
+
+
+@dataclass
+class _Goal:
+    goal_id: str
+    spec: ge.GoalSpec
+    target_m: float                  # clipped to the setpoint limits
+    tolerance_m: float
+    energy_mode: int
+    tracker: GoalTracker
+    start_energy_j: float
+    note: str = ""                   # e.g. "target clipped to ..."
+    peak_buoyancy_kg: float = 0.0    # largest net buoyancy in the travel direction [kg]
+    arrived_sent: bool = False
+
+
+class DepthLoop:
+    """One vehicle's depth controller (see the module docstring)."""
+
+    def __init__(self, profile, strategy: str = "cascaded_pid", *,
+                 control: Mapping[str, Any] | None = None,
+                 estimator: Mapping[str, Any] | None = None,
+                 config: LoopConfig | None = None, model=None,
+                 state_file: str | None = None, heavy_cap: bool = True):
+        self.profile = profile
+        self.strategy = strategy
+        self.cfg = config or LoopConfig()
+        self.controller = make_controller(strategy, profile, model=model, **dict(control or {}))
+        self.model = self.controller.model
+        self.estimator = DepthEstimator(model=self.model, **dict(estimator or {}))
+        self.cap = heaviness_cap(profile, delay_s=self.cfg.recovery_delay_s) if heavy_cap else None
+        if self.cap is not None:
+            self.controller.set_heavy_cap(self.cap.cap_at)
+        self.energy = LegEnergy.from_profile(profile, self.model)
+        self.rated_depth_m = float(self.model.rated_depth_m)
+        self.mode = MODE_IDLE
+        self.setpoint_m = 0.0
+        self.braking = False
+        self.last_t_s: float | None = None
+        self.last_rate_kg_s = 0.0
+        self.pump_energy_j = 0.0
+        self.applied: tuple | None = None   # (voltage, direction, fill, drain) applied
+        self.last_output: ControlOutput | None = None
+        self.goal: _Goal | None = None
+        self.results: dict[str, ge.GoalResult] = {}
+        self._events: list[ge.GoalEvent] = []
+        self._reset_pending = False
+        self._economy_default = self.cfg.energy_mode == "economy"
+        self.controller.set_energy_mode(self._economy_default)
+        self._bias_history: collections.deque = collections.deque()
+        self._last_bias_sample_s = -math.inf
+        self.leak_drift_kg = 0.0
+        self.state_file = state_file or None
+        self._last_state_s = -math.inf
+        self._restored = read_state(self.state_file) if self.state_file else None
+        self._fresh_start = self.state_file is not None
+
+    @classmethod
+    def from_parameters(cls, profile, values: Mapping[str, Any], **kwargs) -> DepthLoop:
+        """From the node's flat parameters (nodes/depth_controller_params): the loop's
+        own, ``estimator.*`` and the controller's (everything else but profile/strategy)."""
+        own = {s.name for s in LOOP_SPECS}
+        skip = {"profile", "strategy", "state_file", "diagnostics_period_s"}
+        return cls(profile, values.get("strategy", "cascaded_pid"),
+                   control={k: v for k, v in values.items() if k not in own | skip
+                            and not k.startswith(ESTIMATOR_PREFIX)},
+                   estimator={k.removeprefix(ESTIMATOR_PREFIX): v for k, v in values.items()
+                              if k.startswith(ESTIMATOR_PREFIX)},
+                   config=LoopConfig(**{k: v for k, v in values.items() if k in own}),
+                   state_file=values.get("state_file") or None, **kwargs)
+
+    # --- sensor path ----------------------------------------------------------------------
+    def on_depth(self, t_s: float, depth_m: float, variance_m2: float) -> LoopCommand:
+        """One control step per depth sample (+ down, its variance): the command to send."""
+        if self.last_t_s is not None and t_s > self.last_t_s:
+            # the flow over the last period: what the driver reported applying (the
+            # sequencer opens the valve before the pump starts, a deadband may keep it
+            # off), else what was asked
+            rate = self.last_rate_kg_s if self.applied is None else self._applied_rate()
+            self.estimator.predict(t_s - self.last_t_s, rate)
+        self.last_t_s = t_s
+        started = self.estimator.started
+        self.estimator.update_depth(depth_m, max(variance_m2, 1e-6))
+        est = self.estimator.state
+        if self.estimator.started and not started:
+            self._on_first_sample(t_s, est)
+        if self._reset_pending and self.estimator.started:
+            self._reset_controller(est)
+        out = None
+        if self.mode == MODE_DEPTH and self.estimator.started:
+            out = self.controller.update(t_s, est, self.setpoint_m)
+            if self.braking and out.phase == PHASE_HOLD:
+                self.braking = False
+            command = (LoopCommand(CMD_EMERGENCY) if out.phase == PHASE_SAFE
+                       else LoopCommand(CMD_RATE, float(out.rate_kg_s)))
+        elif self.mode == MODE_EMERGENCY:
+            command = LoopCommand(CMD_EMERGENCY)
+        else:
+            command = LoopCommand(CMD_IDLE)
+        self.last_rate_kg_s = command.rate_kg_s
+        self.last_output = out
+        self._track_goal(t_s, est)
+        self._watch_leak(t_s, est)
+        if self.state_file and t_s - self._last_state_s >= STATE_PERIOD_S:
+            self._save_state()
+        return command
+
+    def on_tank(self, water_mass_kg: float, variance_kg2: float) -> None:
+        self.estimator.update_water_mass(water_mass_kg, max(variance_kg2, 1e-8))
+
+    def on_actuators(self, pump_energy_j: float, applied: tuple | None = None) -> None:
+        """The driver's ActuatorState: its pump energy estimate [J] and what it applies,
+        (pump voltage [V], direction, fill open, drain open)."""
+        self.pump_energy_j = float(pump_energy_j)
+        if applied is not None:
+            self.applied = applied
+
+    def _applied_rate(self) -> float:
+        est = self.estimator.state
+        voltage, direction, fill_open, drain_open = self.applied
+        return self.model.applied_rate_kgps(voltage, direction, fill_open, drain_open,
+                                            max(est.depth_m, 0.0), est.water_mass_kg)
+
+    # --- commands -------------------------------------------------------------------------
+    def set_setpoint(self, depth_m: float) -> str:
+        """The plain setpoint topic: '' or why it is refused. Preempts an active goal."""
+        if math.isnan(depth_m) or not 0.0 <= depth_m <= self.rated_depth_m:
+            return f"setpoint {depth_m} m refused: outside [0, {self.rated_depth_m}] m"
+        if self.mode == MODE_EMERGENCY:
+            return "setpoint refused: emergency surface is latched (set_mode idle first)"
+        self._end_goal(ge.EVENT_PREEMPTED, "preempted by a depth_setpoint")
+        self._depth_mode(self._clip(depth_m)[0])
+        return ""
+
+    def set_mode(self, mode: int) -> str:
+        """The set_mode service: '' or why it is refused."""
+        if mode not in MODE_NAMES:
+            return f"unknown mode {mode}"
+        if mode == MODE_DEPTH:
+            self._depth_mode(self.setpoint_m if self.mode == MODE_DEPTH
+                             else self._clip(self.estimator.state.depth_m)[0])
+            return ""
+        if mode == MODE_EMERGENCY:
+            self._end_goal(ge.EVENT_ABORTED, "emergency surface")
+        else:
+            self._end_goal(ge.EVENT_ABORTED, "controller set idle")
+        self.mode = mode
+        self.braking = False
+        self.controller.set_safe_mode(mode == MODE_EMERGENCY)
+        self._save_state()
+        return ""
+
+    # --- goals ----------------------------------------------------------------------------
+    def check_goal(self, spec: ge.GoalSpec) -> str:
+        """'' if a goal can be accepted, else why not."""
+        if math.isnan(spec.target_depth_m) or not 0.0 <= spec.target_depth_m <= \
+                self.rated_depth_m:
+            return (f"goal {spec.target_depth_m} m rejected: outside [0, "
+                    f"{self.rated_depth_m}] m")
+        if self.mode == MODE_EMERGENCY:
+            return "goal rejected: emergency surface is latched"
+        if spec.energy_mode not in (ge.ENERGY_MODE_DEFAULT, ge.ENERGY_MODE_FAST,
+                                    ge.ENERGY_MODE_ECONOMY):
+            return f"goal rejected: unknown energy_mode {spec.energy_mode}"
+        return ""
+
+    def start_goal(self, goal_id: str, spec: ge.GoalSpec) -> str:
+        """Accept and start a goal (preempting the active one): '' or why it is refused."""
+        reason = self.check_goal(spec)
+        if reason:
+            return reason
+        self._end_goal(ge.EVENT_PREEMPTED, f"preempted by goal {goal_id}")
+        target, note = self._clip(spec.target_depth_m)
+        mode = spec.energy_mode or (ge.ENERGY_MODE_ECONOMY if self._economy_default
+                                    else ge.ENERGY_MODE_FAST)
+        tolerance = spec.tolerance_m or self.cfg.default_tolerance_m
+        timeout = spec.timeout_s or self.cfg.default_timeout_s
+        start_t = self.last_t_s if self.estimator.started else math.nan
+        depth = self.estimator.state.depth_m
+        self.goal = _Goal(goal_id, spec, target, tolerance, mode,
+                          GoalTracker(target, tolerance, spec.hold_time_s, timeout,
+                                      start_t if start_t is not None else math.nan,
+                                      depth, self.pump_energy_j),
+                          self.pump_energy_j, note)
+        self.controller.set_energy_mode(mode == ge.ENERGY_MODE_ECONOMY)
+        self._depth_mode(target)
+        self._emit(ge.EVENT_ACCEPTED, self.goal, note or "accepted")
+        return ""
+
+    def cancel_goal(self, goal_id: str) -> bool:
+        """Cancel: brake and hold where the vehicle comes to rest (module docstring)."""
+        if self.goal is None or self.goal.goal_id != goal_id:
+            return False
+        est = self.estimator.state
+        stop = self.controller.stopping_depth_m(est.depth_m, est.velocity_mps,
+                                                est.net_buoyancy_kg, est.water_mass_kg)
+        self._end_goal(ge.EVENT_CANCELED, f"canceled at {est.depth_m:.2f} m: braking to "
+                                          f"hold {stop:.2f} m")
+        self.setpoint_m = stop
+        self.braking = True
+        self._save_state()
+        return True
+
+    def pop_events(self) -> list[ge.GoalEvent]:
+        events, self._events = self._events, []
+        return events
+
+    def feedback(self) -> tuple[str, GoalTracker, str] | None:
+        """(goal id, its tracker, a note) of the active goal, or None."""
+        g = self.goal
+        return None if g is None else (g.goal_id, g.tracker, g.note)
+
+    # --- what the node publishes ----------------------------------------------------------
+    @property
+    def phase(self) -> str:
+        if self.mode == MODE_EMERGENCY:
+            return PHASE_SAFE
+        if self.mode != MODE_DEPTH:
+            return PHASE_IDLE
+        if self.braking:
+            return PHASE_BRAKE
+        return self.last_output.phase if self.last_output is not None else PHASE_IDLE
+
+    @property
+    def economy(self) -> bool:
+        return self.controller.economy
+
+    def no_return(self) -> tuple[float, float]:
+        """(no-return depth of the present excess, margin to it) [m]; inf when light."""
+        est = self.estimator.state
+        excess = max(est.net_buoyancy_kg, 0.0)
+        if self.cap is None or excess <= 0.0:
+            return math.inf, math.inf
+        return (self.cap.no_return_depth_m(excess), self.cap.margin_m(est.depth_m, excess))
+
+    @property
+    def leak_warning(self) -> str:
+        if self.leak_drift_kg > self.cfg.leak_warn_kg:
+            return (f"possible leak: the buoyancy the estimator sees grew {self.leak_drift_kg:.2f}"
+                    f" kg heavier than the ballast count within {self.cfg.leak_window_s:.0f} s")
+        return ""
+
+    # --- internals ------------------------------------------------------------------------
+    def _clip(self, depth_m: float) -> tuple[float, str]:
+        lo, hi = self.controller.setpoint_limits_m()
+        target = min(max(depth_m, lo), hi)
+        note = ""
+        if target < depth_m - 1e-9:
+            note = (f"target {depth_m:.2f} m clipped to {target:.2f} m (rated depth "
+                    f"{self.rated_depth_m:.1f} m less the {self.controller.cfg.rated_margin_m:.2f}"
+                    f" m hold margin, or the sea floor's)")
+        return target, note
+
+    def _depth_mode(self, depth_m: float) -> None:
+        if self.mode != MODE_DEPTH:
+            self.controller.set_safe_mode(False)
+            if self.estimator.started:
+                self._reset_controller(self.estimator.state)
+            else:
+                self._reset_pending = True
+        self.mode = MODE_DEPTH
+        self.setpoint_m = depth_m
+        self.braking = False
+        self._save_state()
+
+    def _reset_controller(self, est) -> None:
+        self.controller.reset(est.depth_m, est.velocity_mps, est.net_buoyancy_kg)
+        self._reset_pending = False
+
+    def _on_first_sample(self, t_s: float, est) -> None:
+        """Respawn: resume the saved setpoint, or hold the depth found if submerged."""
+        if self.goal is not None and math.isnan(self.goal.tracker.start_t_s):
+            self.goal.tracker.start_t_s = t_s
+        if not self._fresh_start or self.mode != MODE_IDLE:
+            return
+        self._fresh_start = False
+        saved = self._restored
+        if saved is not None:
+            self.estimator.x[3] = saved.buoyancy_bias_kg
+            self.controller.set_energy_mode(saved.energy_economy)
+            if saved.mode == MODE_DEPTH:
+                self._depth_mode(saved.setpoint_m)
+                if saved.goal_id:
+                    self._events.append(self._event(
+                        ge.EVENT_ABORTED, saved.goal_id, saved.goal_target_m, t_s, est,
+                        "controller restarted; holding the goal's setpoint"))
+            elif saved.mode == MODE_EMERGENCY:
+                self.set_mode(MODE_EMERGENCY)
+        elif not est.pinned and est.depth_m > self.estimator.cfg.surface_band_m:
+            self._depth_mode(self._clip(est.depth_m)[0])
+
+    def _track_goal(self, t_s: float, est) -> None:
+        g = self.goal
+        if g is None:
+            return
+        tr = g.tracker
+        if math.isnan(tr.start_t_s):
+            tr.start_t_s = t_s
+        if not est.pinned:
+            g.peak_buoyancy_kg = max(g.peak_buoyancy_kg, tr.direction * est.net_buoyancy_kg)
+        outcome = tr.update(t_s, est.depth_m, self.pump_energy_j)
+        if not g.arrived_sent and not math.isnan(tr.arrival_time_s):
+            g.arrived_sent = True
+            self._emit(ge.EVENT_ARRIVED, g, "arrived")
+        if outcome.done:
+            msg = outcome.message + (f"; {g.note}" if g.note else "")
+            self._end_goal(ge.EVENT_SUCCEEDED if outcome.success else ge.EVENT_ABORTED, msg)
+
+    def _end_goal(self, event: int, message: str) -> None:
+        g = self.goal
+        if g is None:
+            return
+        self.goal = None
+        tr = g.tracker
+        e19, e20 = self._leg_energies(g)
+        self._emit(event, g, message)
+        self.results[g.goal_id] = ge.GoalResult(
+            g.goal_id, event, event == ge.EVENT_SUCCEEDED, message, tr.depth_m, tr.error_m,
+            tr.arrival_time_s, tr.elapsed_s, tr.overshoot_m, tr.energy_j, tr.start_t_s,
+            tr.start_t_s + tr.arrival_time_s, tr.start_depth_m, e19, e20)
+
+    def _leg_energies(self, g: _Goal) -> tuple[float, float]:
+        tr = g.tracker
+        distance = abs(g.target_m - tr.start_depth_m)
+        e19 = self.energy.eq19_pump_j(tr.start_depth_m, g.target_m, g.peak_buoyancy_kg)
+        arrival = tr.arrival_time_s if not math.isnan(tr.arrival_time_s) else tr.elapsed_s
+        speed = distance / arrival if arrival > 0.0 else math.nan
+        return e19, self.energy.eq20_j(distance, speed)
+
+    def _emit(self, event: int, g: _Goal, message: str) -> None:
+        tr = g.tracker
+        e19, e20 = self._leg_energies(g)
+        t = self.last_t_s if self.last_t_s is not None else math.nan
+        self._events.append(ge.GoalEvent(
+            g.goal_id, event, t, g.target_m, g.tolerance_m, g.spec.hold_time_s, g.energy_mode,
+            tr.start_t_s, tr.start_t_s + tr.arrival_time_s, tr.start_depth_m, tr.depth_m,
+            tr.overshoot_m, tr.energy_j, e19, e20, message))
+
+    def _event(self, event, goal_id, target, t_s, est, message) -> ge.GoalEvent:
+        return ge.GoalEvent(goal_id, event, t_s, target, 0.0, 0.0, ge.ENERGY_MODE_DEFAULT,
+                            math.nan, math.nan, est.depth_m, est.depth_m, 0.0, 0.0, 0.0, 0.0,
+                            message)
+
+    def _watch_leak(self, t_s: float, est) -> None:
+        """Drift of the buoyancy bias towards heavy within the window (submerged only)."""
+        if est.pinned or t_s - self._last_bias_sample_s < LEAK_SAMPLE_S:
+            return
+        self._last_bias_sample_s = t_s
+        h = self._bias_history
+        h.append((t_s, est.buoyancy_bias_kg))
+        while h and h[0][0] < t_s - self.cfg.leak_window_s:
+            h.popleft()
+        self.leak_drift_kg = est.buoyancy_bias_kg - min(b for _, b in h)
+
+    def _save_state(self) -> None:
+        if not self.state_file:
+            return
+        g = self.goal
+        t = self.last_t_s if self.last_t_s is not None else math.nan
+        write_state(self.state_file, LoopState(
+            self.mode, self.setpoint_m, self.controller.economy,
+            float(self.estimator.state.buoyancy_bias_kg), t,
+            g.goal_id if g else "", g.target_m if g else math.nan))
+        self._last_state_s = t if math.isfinite(t) else -math.inf
+
