@@ -40,14 +40,16 @@ from vbs_drivers.nodes import driver_params
 from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry, TelemetryConverter
 from vbs_sim.calibration import Calibration
 from vbs_sim.disturbance import Disturbance
+from vbs_sim.nodes import plant_params
 from vbs_sim.parameters import defaults
 from vbs_sim.plant import Plant
 from vbs_sim.profile import VehicleProfile, load_profile
-from vbs_uno.board import OVERSAMPLE
 
 from vbs_control import goal_events as ge
 
 FRESH_WATER_DENSITY_KGPM3 = 1000.0   # [kg/m^3] fresh water at ~4-20 degC
+# conversions per reading of the graph's sim Uno (the plant node's default)
+OVERSAMPLE = defaults(plant_params.PARAMETERS)["uno_oversample"]
 
 
 @dataclass(frozen=True)

@@ -89,20 +89,6 @@ class LoopCommand:
     step_id: int = 0
 
 
-@dataclass
-class _Goal:
-    goal_id: str
-    spec: ge.GoalSpec
-    target_m: float                  # clipped to the setpoint limits
-    tolerance_m: float
-    energy_mode: int
-    tracker: GoalTracker
-    start_energy_j: float
-    note: str = ""                   # e.g. "target clipped to ..."
-    peak_buoyancy_kg: float = 0.0    # largest net buoyancy in the travel direction [kg]
-    arrived_sent: bool = False
-
-
 class DepthLoop:
     """One vehicle's depth controller (see the module docstring)."""
 
@@ -130,7 +116,7 @@ class DepthLoop:
         self.pump_energy_j = 0.0
         self.applied: tuple | None = None   # (voltage, direction, fill, drain) applied
         self.last_output: ControlOutput | None = None
-        self.goal: _Goal | None = None
+        self.goal: ge.ActiveGoal | None = None
         self.results: dict[str, ge.GoalResult] = {}
         self._events: list[ge.GoalEvent] = []
         self._reset_pending = False
@@ -266,7 +252,7 @@ class DepthLoop:
         timeout = spec.timeout_s or self.cfg.default_timeout_s
         start_t = self.last_t_s if self.estimator.started else math.nan
         depth = self.estimator.state.depth_m
-        self.goal = _Goal(goal_id, spec, target, tolerance, mode,
+        self.goal = ge.ActiveGoal(goal_id, spec, target, tolerance, mode,
                           GoalTracker(target, tolerance, spec.hold_time_s, timeout,
                                       start_t if start_t is not None else math.nan,
                                       depth, self.pump_energy_j),
@@ -370,9 +356,11 @@ class DepthLoop:
             if saved.mode == MODE_DEPTH:
                 self._depth_mode(saved.setpoint_m)
                 if saved.goal_id:
-                    self._events.append(self._event(
-                        ge.EVENT_ABORTED, saved.goal_id, saved.goal_target_m, t_s, est,
-                        "controller restarted; holding the goal's setpoint"))
+                    self._events.append(ge.GoalEvent(
+                        saved.goal_id, ge.EVENT_ABORTED, t_s, saved.goal_target_m, 0.0, 0.0,
+                        ge.ENERGY_MODE_DEFAULT, math.nan, math.nan, est.depth_m, est.depth_m,
+                        0.0, 0.0, 0.0, 0.0, "controller restarted; holding the goal's "
+                        "setpoint"))
             elif saved.mode == MODE_EMERGENCY:
                 self.set_mode(MODE_EMERGENCY)
         elif not est.pinned and est.depth_m > self.estimator.cfg.surface_band_m:
@@ -400,35 +388,12 @@ class DepthLoop:
         if g is None:
             return
         self.goal = None
-        tr = g.tracker
-        e19, e20 = self._leg_energies(g)
         self._emit(event, g, message)
-        self.results[g.goal_id] = ge.GoalResult(
-            g.goal_id, event, event == ge.EVENT_SUCCEEDED, message, tr.depth_m, tr.error_m,
-            tr.arrival_time_s, tr.elapsed_s, tr.overshoot_m, tr.energy_j, tr.start_t_s,
-            tr.start_t_s + tr.arrival_time_s, tr.start_depth_m, e19, e20)
+        self.results[g.goal_id] = ge.result_of(g, event, message, self.energy)
 
-    def _leg_energies(self, g: _Goal) -> tuple[float, float]:
-        tr = g.tracker
-        distance = abs(g.target_m - tr.start_depth_m)
-        e19 = self.energy.eq19_pump_j(tr.start_depth_m, g.target_m, g.peak_buoyancy_kg)
-        arrival = tr.arrival_time_s if not math.isnan(tr.arrival_time_s) else tr.elapsed_s
-        speed = distance / arrival if arrival > 0.0 else math.nan
-        return e19, self.energy.eq20_j(distance, speed)
-
-    def _emit(self, event: int, g: _Goal, message: str) -> None:
-        tr = g.tracker
-        e19, e20 = self._leg_energies(g)
+    def _emit(self, event: int, g: ge.ActiveGoal, message: str) -> None:
         t = self.last_t_s if self.last_t_s is not None else math.nan
-        self._events.append(ge.GoalEvent(
-            g.goal_id, event, t, g.target_m, g.tolerance_m, g.spec.hold_time_s, g.energy_mode,
-            tr.start_t_s, tr.start_t_s + tr.arrival_time_s, tr.start_depth_m, tr.depth_m,
-            tr.overshoot_m, tr.energy_j, e19, e20, message))
-
-    def _event(self, event, goal_id, target, t_s, est, message) -> ge.GoalEvent:
-        return ge.GoalEvent(goal_id, event, t_s, target, 0.0, 0.0, ge.ENERGY_MODE_DEFAULT,
-                            math.nan, math.nan, est.depth_m, est.depth_m, 0.0, 0.0, 0.0, 0.0,
-                            message)
+        self._events.append(ge.event_of(g, event, t, message, self.energy))
 
     def _watch_leak(self, t_s: float, est) -> None:
         """Drift of the buoyancy bias towards heavy within the window (submerged only)."""

@@ -6,6 +6,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .goal_tracker import GoalTracker
+from .leg_energy import LegEnergy
+
 # vbs_interfaces/msg/GoalEvent EVENT_*
 EVENT_ACCEPTED = 0
 EVENT_ARRIVED = 1          # first time within tolerance
@@ -85,3 +88,48 @@ class GoalResult:
     @property
     def arrived(self) -> bool:
         return not math.isnan(self.arrival_t_s)
+
+
+@dataclass
+class ActiveGoal:
+    """The goal the controller is executing (depth_loop.DepthLoop.goal)."""
+
+    goal_id: str
+    spec: GoalSpec
+    target_m: float                  # clipped to the setpoint limits
+    tolerance_m: float
+    energy_mode: int
+    tracker: GoalTracker
+    start_energy_j: float
+    note: str = ""                   # e.g. "target clipped to ..."
+    peak_buoyancy_kg: float = 0.0    # largest net buoyancy in the travel direction [kg]
+    arrived_sent: bool = False
+
+
+def leg_energies(g: ActiveGoal, energy: LegEnergy) -> tuple[float, float]:
+    """(eq. 19 with the real pump curve, eq. 20) of the goal so far [J] (leg_energy)."""
+    tr = g.tracker
+    distance = abs(g.target_m - tr.start_depth_m)
+    e19 = energy.eq19_pump_j(tr.start_depth_m, g.target_m, g.peak_buoyancy_kg)
+    arrival = tr.arrival_time_s if not math.isnan(tr.arrival_time_s) else tr.elapsed_s
+    speed = distance / arrival if arrival > 0.0 else math.nan
+    return e19, energy.eq20_j(distance, speed)
+
+
+def event_of(g: ActiveGoal, event: int, t_s: float, message: str,
+             energy: LegEnergy) -> GoalEvent:
+    tr = g.tracker
+    e19, e20 = leg_energies(g, energy)
+    return GoalEvent(g.goal_id, event, t_s, g.target_m, g.tolerance_m, g.spec.hold_time_s,
+                     g.energy_mode, tr.start_t_s, tr.start_t_s + tr.arrival_time_s,
+                     tr.start_depth_m, tr.depth_m, tr.overshoot_m, tr.energy_j, e19, e20,
+                     message)
+
+
+def result_of(g: ActiveGoal, event: int, message: str, energy: LegEnergy) -> GoalResult:
+    tr = g.tracker
+    e19, e20 = leg_energies(g, energy)
+    return GoalResult(g.goal_id, event, event == EVENT_SUCCEEDED, message, tr.depth_m,
+                      tr.error_m, tr.arrival_time_s, tr.elapsed_s, tr.overshoot_m, tr.energy_j,
+                      tr.start_t_s, tr.start_t_s + tr.arrival_time_s, tr.start_depth_m, e19,
+                      e20)

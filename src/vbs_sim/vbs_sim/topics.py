@@ -23,6 +23,7 @@ TANK = "tank"                            # vbs_interfaces/TankState from the flo
 ACTUATOR_STATE = "actuators/state"       # vbs_interfaces/ActuatorState, applied + est. energy
 # controller
 CONTROLLER_STATUS = "controller/status"  # vbs_interfaces/ControllerStatus
+CONTROLLER_GOALS = "controller/goals"    # vbs_interfaces/GoalEvent, every GoToDepth goal's life
 DEPTH_SETPOINT = "depth_setpoint"        # std_msgs/Float64 [m], + down
 SET_MODE = "set_mode"                    # vbs_interfaces/srv/SetMode
 EMERGENCY_SURFACE = "emergency_surface"  # std_srvs/srv/Trigger
