@@ -19,9 +19,12 @@ Goals, preemption, cancel and idle (what the GoToDepth action promises):
   goal then holds the clipped depth and its feedback/result message says so;
 - a newer goal (or a ``depth_setpoint`` message) PREEMPTS the active goal (its result:
   not successful, "preempted"); an emergency surface ABORTS it;
-- CANCEL brakes: the setpoint becomes the depth where braking at the reference's braking
-  rate from the present state stops (``DepthController.stopping_depth_m``), phase "brake",
-  then the hold keeps that depth; the vehicle never goes on to the old target;
+- CANCEL brakes: the pump at its maximum rate against the motion (draining to stop a
+  descent, filling to stop an ascent: the shortest stop the hydraulics allow) until the
+  vehicle is slower than BRAKE_END_SPEED_MPS or neutral, phase "brake"; then the setpoint
+  becomes the depth where braking on from there stops (``stopping_depth_m``, never beyond
+  the canceled target) and the controller holds it; the vehicle never goes on to the old
+  target. At rest, cancel holds the present depth;
 - after success the goal's depth stays held (depth mode) until another command; IDLE (the
   set_mode service) closes the valves and holds the ballast: the vehicle drifts.
 """
@@ -50,6 +53,7 @@ MODE_NAMES = {MODE_IDLE: "idle", MODE_DEPTH: "depth", MODE_EMERGENCY: "emergency
 CMD_IDLE, CMD_RATE, CMD_EMERGENCY, CMD_MASS_STEP = 0, 1, 3, 4
 PHASE_IDLE, PHASE_BRAKE = "idle", "brake"
 ESTIMATOR_PREFIX = "estimator."
+BRAKE_END_SPEED_MPS = 0.05          # [m/s] a cancel's full-rate brake ends below this speed
 LEAK_SAMPLE_S = 1.0                 # [s] between samples of the bias for the leak check
 
 
@@ -111,6 +115,7 @@ class DepthLoop:
         self.mode = MODE_IDLE
         self.setpoint_m = 0.0
         self.braking = False
+        self._brake_dir = 0                 # +1 / -1: braking a descent / an ascent
         self.last_t_s: float | None = None
         self.last_rate_kg_s = 0.0
         self.pump_energy_j = 0.0
@@ -162,6 +167,13 @@ class DepthLoop:
         if self._reset_pending and self.estimator.started:
             self._reset_controller(est)
         out = None
+        if self._brake_dir and self.mode == MODE_DEPTH:
+            command = self._brake(est)
+            if command is not None:
+                self.last_rate_kg_s, self.last_output = command.rate_kg_s, None
+                self._track_goal(t_s, est)
+                self._watch_leak(t_s, est)
+                return command
         if self.mode == MODE_DEPTH and self.estimator.started:
             out = self.controller.update(t_s, est, self.setpoint_m)
             if self.braking and out.phase == PHASE_HOLD:
@@ -220,7 +232,7 @@ class DepthLoop:
         else:
             self._end_goal(ge.EVENT_ABORTED, "controller set idle")
         self.mode = mode
-        self.braking = False
+        self.braking, self._brake_dir = False, 0
         self.controller.set_safe_mode(mode == MODE_EMERGENCY)
         self._save_state()
         return ""
@@ -269,12 +281,35 @@ class DepthLoop:
         est = self.estimator.state
         stop = self.controller.stopping_depth_m(est.depth_m, est.velocity_mps,
                                                 est.net_buoyancy_kg, est.water_mass_kg)
-        self._end_goal(ge.EVENT_CANCELED, f"canceled at {est.depth_m:.2f} m: braking to "
-                                          f"hold {stop:.2f} m")
+        # never beyond the canceled target: its plan already stops there
+        lo, hi = sorted((self.goal.tracker.start_depth_m, self.goal.target_m))
+        if lo <= est.depth_m <= hi:
+            stop = min(stop, self.goal.target_m) if self.goal.tracker.direction > 0 \
+                else max(stop, self.goal.target_m)
+        self._end_goal(ge.EVENT_CANCELED, f"canceled at {est.depth_m:.2f} m: braking, then "
+                                          f"holding where it stops (~{stop:.2f} m)")
         self.setpoint_m = stop
         self.braking = True
+        moving = abs(est.velocity_mps) > BRAKE_END_SPEED_MPS
+        self._brake_dir = (1 if est.velocity_mps > 0.0 else -1) if moving else 0
         self._save_state()
         return True
+
+    def _brake(self, est) -> LoopCommand | None:
+        """Cancel's first part: the pump at its maximum against the motion (the shortest
+        stop the hydraulics allow) until the vehicle is slow or neutral; then the
+        controller, reset on the estimate, holds where braking from there stops."""
+        s = self._brake_dir
+        if s * est.velocity_mps > BRAKE_END_SPEED_MPS and s * est.net_buoyancy_kg > 0.0:
+            drain, fill = self.controller._rate_limits(max(est.depth_m, 0.0),
+                                                       est.water_mass_kg)
+            return LoopCommand(CMD_RATE, -s * (drain if s > 0 else fill))
+        self._brake_dir = 0
+        self.setpoint_m = self._clip(self.controller.stopping_depth_m(
+            est.depth_m, est.velocity_mps, est.net_buoyancy_kg, est.water_mass_kg))[0]
+        self._reset_controller(est)
+        self._save_state()
+        return None
 
     def pop_events(self) -> list[ge.GoalEvent]:
         events, self._events = self._events, []
@@ -336,6 +371,7 @@ class DepthLoop:
         self.mode = MODE_DEPTH
         self.setpoint_m = depth_m
         self.braking = False
+        self._brake_dir = 0
         self._save_state()
 
     def _reset_controller(self, est) -> None:
