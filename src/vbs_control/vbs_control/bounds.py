@@ -92,9 +92,12 @@ class _Sim:
 
 
 def min_time_between_depths(model: VehicleModel, start_depth_m: float, target_depth_m: float,
-                            *, dt_s: float = 0.25) -> BoundResult:
+                            *, dt_s: float = 0.25, start_velocity_mps: float = 0.0,
+                            start_buoyancy_kg: float = 0.0) -> BoundResult:
     """Minimum time to go from rest and neutral at start_depth_m to rest and neutral at
-    target_depth_m (the time-optimal bang-bang ballast profile on ``model``).
+    target_depth_m (the time-optimal bang-bang ballast profile on ``model``); from a moving
+    state with ``start_velocity_mps`` / ``start_buoyancy_kg`` (a goal that preempts another
+    mid-travel) the same three arcs are shot from there.
 
     ``model`` should be the TRUE vehicle (the plant's profile), not a controller's model.
     dt_s: integration step of the shooting [s]; 0.25 s keeps the RK4 error of the arrival
@@ -104,13 +107,14 @@ def min_time_between_depths(model: VehicleModel, start_depth_m: float, target_de
         raise ValueError(f"min_time_between_depths: depths must be >= 0 m, got "
                          f"{start_depth_m} -> {target_depth_m}")
     distance = target_depth_m - start_depth_m
-    if abs(distance) < 1e-9:
+    if abs(distance) < 1e-9 and start_velocity_mps == 0.0 and start_buoyancy_kg == 0.0:
         empty = np.zeros(1)
         return BoundResult(0.0, (0.0, 0.0, 0.0), 0, 0.0, (0.0, 0.0, 0.0), empty,
                            empty + start_depth_m, empty, empty, empty)
     s = 1 if distance > 0 else -1
     sim = _Sim(model, dt_s)
-    y0 = (float(start_depth_m), 0.0, model.neutral_water_mass_kg)
+    y0 = (float(start_depth_m), float(start_velocity_mps),
+          model.neutral_water_mass_kg + float(start_buoyancy_kg))
     scale = np.array([1.0, 0.02, 0.01])   # [m, m/s, kg]: residuals of similar weight
 
     def arcs_of(p):
