@@ -72,6 +72,7 @@ class Client:
         from rclpy.action import ActionClient
         from rclpy.executors import MultiThreadedExecutor
         from rclpy.parameter import Parameter
+
         from vbs_interfaces.action import GoToDepth
         from vbs_interfaces.msg import GoalEvent, VehicleState
 
