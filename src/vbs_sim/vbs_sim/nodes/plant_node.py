@@ -34,7 +34,8 @@ from vbs_sim.nodes.common import (
 from vbs_sim.plant import Plant
 from vbs_sim.profile import load_profile
 from vbs_sim.simulated_uno import SimulatedUno, UnoConfig
-from vbs_sim.uno_stage import UnoStage
+from vbs_sim.uno_guard import guard_config
+from vbs_sim.uno_stage import UnoStage, advance_plant
 
 FRAME_ID = "vbs"
 
@@ -94,17 +95,18 @@ class PlantNode(Node):
         return SimulatedUno(UnoConfig(
             oversample=self.cfg["uno_oversample"], pump_supply_v=self.cfg["uno_pump_supply_v"],
             watchdog_s=self.cfg["uno_watchdog_s"],
-            pump_min_v=profile.pump.min_voltage_v, pump_max_v=profile.pump.max_voltage_v))
+            guard=guard_config(profile)), self.plant)   # boots: first reading before frame 1
 
     # --- commands from the driver ---------------------------------------------------
     def on_pump(self, msg: PumpCommand):
-        self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s)
+        self.uno.command_pump(msg.direction, msg.voltage_v, self.t_s, msg.pulse_ms)
         with self.answered:
             self.pump_stamp_s = max(self.pump_stamp_s, stamp_to_s(msg.header.stamp))
             self.answered.notify_all()
 
     def on_valves(self, msg: ValveCommand):
-        self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s)
+        self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s,
+                                msg.pulse_ms)
         with self.answered:
             self.valve_stamp_s = max(self.valve_stamp_s, stamp_to_s(msg.header.stamp))
             self.answered.notify_all()
@@ -156,10 +158,9 @@ class PlantNode(Node):
         self.publish_frame()
 
     def advance(self, dt_s: float):
-        n = max(1, round(dt_s / self.cfg["physics_dt_s"]))
-        for _ in range(n):
-            cmd = self.uno.actuator_command(self.t_s)
-            self.plant.step(dt_s / n, cmd)
+        """dt_s of physics in equal steps, each split where the Uno changes an output by
+        itself (a pulse edge: a 12 ms valve pulse lets 12 ms of flow through)."""
+        advance_plant(self.plant, self.uno, self.t_s, dt_s, self.cfg["physics_dt_s"])
         self.t_s += dt_s
         self.uno.sample(self.plant, dt_s)
 
@@ -202,7 +203,7 @@ class PlantNode(Node):
         wall = time.monotonic() - self.wall_start
         level, message = DiagnosticStatus.OK, "simulating"
         if self.uno.failsafe_active:
-            level, message = DiagnosticStatus.WARN, "Uno watchdog failsafe"
+            level, message = DiagnosticStatus.WARN, f"Uno autonomy: {self.uno.autonomy_name}"
         status = diagnostic_status("vbs: plant", level, message, (
             ("sim_time_s", f"{self.t_s:.2f}"),
             ("real_time_factor", f"{self.t_s / wall:.2f}" if wall > 0 else "nan"),
