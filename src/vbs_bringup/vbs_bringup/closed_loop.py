@@ -29,7 +29,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from vbs_control.bounds import min_time_between_depths
-from vbs_control.depth_loop import CMD_EMERGENCY, CMD_IDLE, MODE_EMERGENCY, MODE_IDLE, DepthLoop
+from vbs_control.depth_loop import (
+    CMD_EMERGENCY,
+    CMD_IDLE,
+    CMD_MASS_STEP,
+    MODE_EMERGENCY,
+    MODE_IDLE,
+    DepthLoop,
+)
 from vbs_control.metrics import LegMetrics, leg_metrics
 from vbs_control.model import VehicleModel
 from vbs_drivers.allocator import BallastAllocator, BallastRequest, Mode
@@ -37,6 +44,7 @@ from vbs_drivers.driver_core import sensor_model
 from vbs_drivers.interlocks import TankReading
 from vbs_drivers.limits import DriverLimits
 from vbs_drivers.nodes import driver_params
+from vbs_drivers.pulses import pulse_phases
 from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry, TelemetryConverter
 from vbs_sim.calibration import Calibration
 from vbs_sim.disturbance import Disturbance
@@ -218,6 +226,8 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
     pending = sorted(actions, key=lambda a: a.t_s)
     events: list = []
     cmd = None
+    outputs = (0, False, False)   # what the Uno's outputs did over the last period (telemetry)
+    pulse_queue: list = []
     seq = 0
     n_goals = 0
     energy = 0.0
@@ -237,9 +247,8 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
         frame = RawTelemetry(stamp_s=st.t_s, seq=seq, uno_time_ms=int(st.t_s * 1000),
                              pressure_adc=counts, pressure_adc_samples=scn.oversample,
                              flow_pulses=st.flow_pulses,
-                             pump_pwm=0, pump_direction=cmd.pump_direction if cmd else 0,
-                             fill_valve_open=bool(cmd and cmd.fill_valve_open),
-                             drain_valve_open=bool(cmd and cmd.drain_valve_open),
+                             pump_pwm=0, pump_direction=outputs[0],
+                             fill_valve_open=outputs[1], drain_valve_open=outputs[2],
                              failsafe_active=False, rejected_commands=0)
         seq += 1
         pressure, tank = conv.convert(frame)
@@ -250,28 +259,57 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
             request = BallastRequest(Mode.EMERGENCY_SURFACE)
         elif command.mode == CMD_IDLE:
             request = BallastRequest(Mode.IDLE)
+        elif command.mode == CMD_MASS_STEP:
+            request = BallastRequest(Mode.MASS_STEP, mass_step_kg=command.mass_step_kg,
+                                     step_id=command.step_id)
         else:
             request = BallastRequest(Mode.RATE, rate_kg_s=command.rate_kg_s)
         reading = TankReading(tank.water_mass_kg, pressure.absolute_pa, tank.air_pressure_pa)
         cmd, _ = alloc.allocate(request, reading, st.t_s)
+        pulse = alloc.take_pulse()
+        if pulse is not None:                  # the Uno times it in ms (vbs_drivers.pulses)
+            pulse_queue = list(pulse_phases(pulse))
+        if cmd.pump_direction or cmd.fill_valve_open or cmd.drain_valve_open:
+            pulse_queue = []                   # a non-idle command cancels a running pulse
+        status = alloc.status
         loop.on_actuators(energy, (cmd.pump_voltage_v, cmd.pump_direction,
-                                   cmd.fill_valve_open, cmd.drain_valve_open))
+                                   cmd.fill_valve_open, cmd.drain_valve_open),
+                          (status.last_step_id or 0, status.last_step_mass_kg))
         plant_cmd = cmd
         power = 0.0
+        fill_seen, drain_seen = cmd.fill_valve_open, cmd.drain_valve_open
+        pump_seen = cmd.pump_direction
         for _ in range(sub):
-            s2 = plant.step(h, plant_cmd)
-            power += s2.pump_power_w / sub
+            left = h
+            while pulse_queue and left > 1e-12:     # pulse phases first, at their timing
+                dur, phase_cmd = pulse_queue[0]
+                step = min(dur, left)
+                s2 = plant.step(step, phase_cmd)
+                power += s2.pump_power_w * step / period_s
+                fill_seen |= phase_cmd.fill_valve_open
+                drain_seen |= phase_cmd.drain_valve_open
+                pump_seen = pump_seen or phase_cmd.pump_direction
+                left -= step
+                if dur - step > 1e-12:
+                    pulse_queue[0] = (dur - step, phase_cmd)
+                else:
+                    pulse_queue.pop(0)
+            if left > 1e-12:
+                s2 = plant.step(left, plant_cmd)
+                power += s2.pump_power_w * left / period_s
             # the sequencer's settle time is shorter than a period: re-evaluate mid-period
             plant_cmd, _ = alloc.update(reading, s2.t_s)
         energy += power * period_s
         cmd = plant_cmd
+        outputs = (pump_seen or cmd.pump_direction, bool(fill_seen), bool(drain_seen))
         s2 = plant.state
         e = loop.estimator.state
         out = loop.last_output
         row = (s2.t_s, s2.depth_m, out.reference_depth_m if out else math.nan, e.depth_m,
                e.velocity_mps, s2.heave_velocity_mps, command.rate_kg_s, s2.water_mass_kg,
-               s2.net_buoyancy_kg, power, float(cmd.fill_valve_open),
-               float(cmd.drain_valve_open), s2.tank_air_pressure_pa, e.buoyancy_bias_kg,
+               s2.net_buoyancy_kg, power, float(fill_seen or cmd.fill_valve_open),
+               float(drain_seen or cmd.drain_valve_open), s2.tank_air_pressure_pa,
+               e.buoyancy_bias_kg,
                energy)
         for key, value in zip(cols, row, strict=True):
             cols[key][i] = value

@@ -75,6 +75,9 @@ class LoopConfig:
                                 doc="leak WARN when the buoyancy bias grows heavier by this")
     leak_window_s: float = param(120.0, "s", 10.0, 3600.0,
                                  doc="... within this time")
+    hold_mass_steps: bool = param(True, "-",
+                                  doc="the hold moves ballast by MODE_MASS_STEP pulses "
+                                      "(gram level); false: rate commands")
 
     def __post_init__(self):
         check_fields(self)
@@ -110,6 +113,10 @@ class DepthLoop:
         self.cap = heaviness_cap(profile, delay_s=self.cfg.recovery_delay_s) if heavy_cap else None
         if self.cap is not None:
             self.controller.set_heavy_cap(self.cap.cap_at)
+        self.controller.set_mass_steps(self.cfg.hold_mass_steps)
+        self._step_id = 0                   # BallastCommand.step_id of the last step sent
+        self._step_mass_kg = 0.0
+        self._steps_seen: int | None = None  # ActuatorState.last_step_id accounted for
         self.energy = LegEnergy.from_profile(profile, self.model)
         self.rated_depth_m = float(self.model.rated_depth_m)
         self.mode = MODE_IDLE
@@ -178,8 +185,16 @@ class DepthLoop:
             out = self.controller.update(t_s, est, self.setpoint_m)
             if self.braking and out.phase == PHASE_HOLD:
                 self.braking = False
-            command = (LoopCommand(CMD_EMERGENCY) if out.phase == PHASE_SAFE
-                       else LoopCommand(CMD_RATE, float(out.rate_kg_s)))
+            if out.phase == PHASE_SAFE:
+                command = LoopCommand(CMD_EMERGENCY)
+            elif out.phase == PHASE_HOLD and self.controller.mass_steps:
+                if out.mass_step_kg:
+                    self._step_id += 1
+                    self._step_mass_kg = float(out.mass_step_kg)
+                # repeated between steps: the driver holds the ballast (valves closed)
+                command = LoopCommand(CMD_MASS_STEP, 0.0, self._step_mass_kg, self._step_id)
+            else:
+                command = LoopCommand(CMD_RATE, float(out.rate_kg_s))
         elif self.mode == MODE_EMERGENCY:
             command = LoopCommand(CMD_EMERGENCY)
         else:
@@ -195,12 +210,22 @@ class DepthLoop:
     def on_tank(self, water_mass_kg: float, variance_kg2: float) -> None:
         self.estimator.update_water_mass(water_mass_kg, max(variance_kg2, 1e-8))
 
-    def on_actuators(self, pump_energy_j: float, applied: tuple | None = None) -> None:
-        """The driver's ActuatorState: its pump energy estimate [J] and what it applies,
-        (pump voltage [V], direction, fill open, drain open)."""
+    def on_actuators(self, pump_energy_j: float, applied: tuple | None = None,
+                     step: tuple[int, float] | None = None) -> None:
+        """The driver's ActuatorState: its pump energy estimate [J], what it applies
+        (pump voltage [V], direction, fill open, drain open) and the last mass step it
+        carried out (last_step_id, last_step_mass_kg: added to the tank water once)."""
         self.pump_energy_j = float(pump_energy_j)
         if applied is not None:
             self.applied = applied
+        if step is not None:
+            step_id, mass_kg = int(step[0]), float(step[1])
+            if self._steps_seen is None:
+                self._steps_seen = step_id        # what a previous life of ours sent:
+                self._step_id = max(self._step_id, step_id)   # go on numbering from it
+            elif step_id != self._steps_seen:
+                self._steps_seen = step_id
+                self.estimator.add_water_step(mass_kg)
 
     def _applied_rate(self) -> float:
         est = self.estimator.state

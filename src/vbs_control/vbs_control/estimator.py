@@ -122,6 +122,7 @@ class DepthEstimator:
         self.P = np.diag([c.initial_depth_var_m2, c.initial_velocity_var_m2ps2,
                           c.initial_water_var_kg2, c.initial_bias_var_kg2])
         self.started = False               # a valid depth sample has been fused
+        self._steps_pending = False        # mass steps the flow count has not resolved
         self.pinned = False                # floating at the surface (module docstring)
         self.rejected_depth_samples = 0    # readings outside the valid range
         self._frozen_bias = (bias_kg, c.initial_bias_var_kg2)
@@ -282,11 +283,31 @@ class DepthEstimator:
         # flow the prediction did not know of (water passes while a valve opens and closes
         # with no pump rate commanded): process noise of m_w sized by the innovation itself
         innovation = mass_kg - self.x[_MW]
-        if innovation * innovation > quant:
-            self.P[_MW, _MW] += innovation * innovation
-        self._update_scalar(_MW, mass_kg, max(quant, _MIN_WATER_VAR_KG2), "water mass")
+        pulse = self.model.flow_pulse_mass_kg
+        if self._steps_pending and abs(innovation) <= pulse:
+            # a gram-level step (add_water_step) the count cannot resolve: the count only
+            # bounds the water to within one pulse of it, so it is no news while the
+            # estimate stays inside that interval
+            pass
+        else:
+            self._steps_pending = False
+            if innovation * innovation > quant:
+                self.P[_MW, _MW] += innovation * innovation
+            self._update_scalar(_MW, mass_kg, max(quant, _MIN_WATER_VAR_KG2), "water mass")
         if self.pinned:
             self._apply_pin()               # the bias stays frozen; dB follows the water
+
+    def add_water_step(self, mass_kg: float, relative_sd: float = 0.1) -> None:
+        """A mass step the driver carried out (BallastCommand.MODE_MASS_STEP, its model
+        estimate, + fills): a known input to the tank water, uncertain by ``relative_sd``
+        of itself (the flow count, 2.3 g a pulse, cannot resolve a gram-level step)."""
+        if not np.isfinite(mass_kg) or mass_kg == 0.0:
+            return
+        self.x[_MW] += mass_kg
+        self.P[_MW, _MW] += (relative_sd * mass_kg) ** 2
+        self._steps_pending = True
+        if self.pinned:
+            self._apply_pin()
 
     @property
     def state(self) -> EstimatorState:

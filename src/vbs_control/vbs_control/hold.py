@@ -25,6 +25,13 @@ moving away from the setpoint; with a resolution r (a = g r / (m + m_a)) the per
    does not re-plan it mid-way), with the flow that still passes while the valve closes
    accounted for; a fill at depth that overshoots by most of its ~20 g quantum drains back
    once. Then the valves stay closed for at least ``dwell_s``.
+3. Gram-level steps (``step_mode``, the driver's BallastCommand.MODE_MASS_STEP): the
+   manoeuvre is ONE timed pulse of exactly dB_new - dB_est that the Uno times in
+   milliseconds (a 1 ms valve pulse moves ~0.1 g at 60 m), so the plan's resolution is
+   ``step_resolution_kg`` instead of the rate path's quanta, no fill overshoots and no
+   drain-back is needed; the estimator adds the step the driver reports (its model
+   estimate: the flow sensor cannot resolve it) to the tank water. Between steps the valves
+   stay closed at least ``dwell_s`` (the step moved, the depth tells what it did).
 """
 from __future__ import annotations
 
@@ -64,6 +71,11 @@ class HoldConfig:
     max_speed_factor: float = param(2.0, "-", 1.0, 20.0,
                                     doc="hold only below this x the speed one step stops in "
                                         "band_m")
+    step_resolution_kg: float = param(0.001, "kg", 1e-5, 0.1,
+                                      doc="smallest planned change with MASS_STEP pulses")
+    step_max_sd_kg: float = param(0.004, "kg", 1e-4, 1.0,
+                                  doc="MASS_STEP: plan only once the dB estimate's standard "
+                                      "deviation is below this")
 
     def __post_init__(self):
         check_fields(self, "hold.")
@@ -74,6 +86,7 @@ class HoldCommand:
     rate_kg_s: float              # ballast rate to request now, + fills [kg/s]
     target_water_mass_kg: float   # water mass the manoeuvre aims at (or now, if none) [kg]
     mass_error_kg: float          # target - water mass now [kg]
+    step_kg: float = 0.0          # step_mode: a new mass step to send now, + fills [kg]
 
 
 class HoldRegulator:
@@ -82,6 +95,7 @@ class HoldRegulator:
     def __init__(self, model: VehicleModel, config: HoldConfig | None = None):
         self.model = model
         self.cfg = config or HoldConfig()
+        self.step_mode = False               # gram-level MASS_STEP pulses (docstring, 3)
         self.reset()
 
     def reset(self) -> None:
@@ -119,9 +133,13 @@ class HoldRegulator:
         return c.max_speed_factor**2 * resolution_kg / c.min_room_fraction
 
     def planned_buoyancy_kg(self, error_m: float, velocity_mps: float, net_buoyancy_kg: float,
-                            resolution_kg: float) -> float | None:
-        """Net buoyancy of the next manoeuvre, or None while none is needed (docstring, 1)."""
+                            resolution_kg: float, max_buoyancy_kg: float | None = None
+                            ) -> float | None:
+        """Net buoyancy of the next manoeuvre, or None while none is needed (docstring, 1).
+        ``max_buoyancy_kg``: the largest |dB| planned (default from the resolution)."""
         m, c = self.model, self.cfg
+        b_max = self.max_buoyancy_kg(resolution_kg) if max_buoyancy_kg is None \
+            else max_buoyancy_kg
         g, inertia, k = m.gravity_mps2, m.inertia_kg, m.drag_k_kgpm
         e, w, band = error_m, velocity_mps, c.band_m
         a = m.acceleration_mps2(w, net_buoyancy_kg)                          # eq. 17
@@ -131,7 +149,7 @@ class HoldRegulator:
             a_req = max(w * w / (2.0 * room) - 0.5 * k * w * w / inertia, 0.0)
             if -s * a >= a_req:
                 return None                       # the present buoyancy stops it in time
-            b_stop = -s * min(inertia * a_req / g, self.max_buoyancy_kg(resolution_kg))
+            b_stop = -s * min(inertia * a_req / g, b_max)
             if abs(b_stop - net_buoyancy_kg) >= resolution_kg or abs(e) <= band:
                 return b_stop
             # outside the band, creeping away too slowly for a resolution step: see below
@@ -148,11 +166,17 @@ class HoldRegulator:
 
     def update(self, dt_s: float, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
                water_mass_kg: float, target_depth_m: float, drain_max_kgps: float,
-               fill_max_kgps: float, b_limits_kg: tuple[float, float]) -> HoldCommand:
+               fill_max_kgps: float, b_limits_kg: tuple[float, float],
+               net_buoyancy_sd_kg: float = 0.0) -> HoldCommand:
         """One control period: (rate to request, target mass, mass error)."""
         m, c = self.model, self.cfg
         limits = {1: fill_max_kgps, -1: drain_max_kgps}
         self._idle_s += dt_s
+        if self.step_mode:
+            if net_buoyancy_sd_kg > c.step_max_sd_kg:   # not converged yet (e.g. a respawn)
+                return HoldCommand(0.0, water_mass_kg, 0.0)
+            return self._step_update(depth_m, velocity_mps, net_buoyancy_kg, water_mass_kg,
+                                     target_depth_m, dt_s, limits, b_limits_kg)
         if self._target is None and self._idle_s >= c.dwell_s:
             res = self.resolution_kg(depth_m, water_mass_kg, dt_s)
             b_new = self.planned_buoyancy_kg(depth_m - target_depth_m, velocity_mps,
@@ -194,6 +218,25 @@ class HoldRegulator:
             self._dir, self._settle = 0, SETTLE_PERIODS
             return HoldCommand(0.0, self._target, error)
         return HoldCommand(d * rate, self._target, error)
+
+    def _step_update(self, depth_m, velocity_mps, net_buoyancy_kg, water_mass_kg,
+                     target_depth_m, dt_s, limits, b_limits_kg) -> HoldCommand:
+        """Step mode: one planned mass step, then valves closed for dwell_s."""
+        if self._idle_s < self.cfg.dwell_s:
+            return HoldCommand(0.0, water_mass_kg, 0.0)
+        res = self.cfg.step_resolution_kg
+        b_new = self.planned_buoyancy_kg(
+            depth_m - target_depth_m, velocity_mps, net_buoyancy_kg, res,
+            self.max_buoyancy_kg(self.resolution_kg(depth_m, water_mass_kg, dt_s)))
+        if b_new is None:
+            return HoldCommand(0.0, water_mass_kg, 0.0)
+        dm = min(max(b_new, b_limits_kg[0]), b_limits_kg[1]) - net_buoyancy_kg
+        d = 1 if dm > 0.0 else -1
+        if limits[d] <= 0.0 or abs(dm) < res:
+            return HoldCommand(0.0, water_mass_kg, 0.0)
+        self._idle_s = 0.0
+        self.manoeuvres += 1
+        return HoldCommand(0.0, water_mass_kg + dm, dm, step_kg=dm)
 
     def _rate(self, direction: int, remaining_kg: float, depth_m: float, water_mass_kg: float,
               limit_kgps: float) -> float:

@@ -55,6 +55,7 @@ class ControlOutput:
     saturated: bool                 # the command was clipped by an actuator limit
     phase: str                      # "transit" | "hold" | "safe"
     unclipped_rate_kg_s: float = 0.0  # what the feedback asked for before limits [kg/s]
+    mass_step_kg: float = 0.0       # hold with mass steps: a new step to send now [kg]
 
 
 class DepthController(ABC):
@@ -79,6 +80,14 @@ class DepthController(ABC):
         """cap(depth) -> the largest net buoyancy [kg] to plan there (None: tank only)."""
         self.heavy_cap = cap
         self.reference.heavy_cap = cap
+
+    def set_mass_steps(self, enabled: bool) -> None:
+        """The hold moves the ballast by MODE_MASS_STEP pulses (hold.py, 3)."""
+        self.hold.step_mode = bool(enabled)
+
+    @property
+    def mass_steps(self) -> bool:
+        return self.hold.step_mode
 
     def set_energy_mode(self, economy: bool) -> None:
         self.economy = bool(economy)
@@ -144,7 +153,8 @@ class DepthController(ABC):
             self.hold.reset()
         if self._holding:
             self._hold_target_m = target
-            return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max)
+            return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
+                                     math.sqrt(getattr(estimate, "net_buoyancy_var_kg2", 0.0)))
         u_raw = self._feedback(dt, estimate, ref, drain_max, fill_max)
         u = min(max(u_raw, -drain_max), fill_max)
         saturated = u != u_raw
@@ -171,7 +181,8 @@ class DepthController(ABC):
         self.reference.reset(z, w, b)
         self._reset_strategy()
 
-    def _hold_output(self, dt, z, w, b, m_w, bias, ref, drain_max, fill_max) -> ControlOutput:
+    def _hold_output(self, dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
+                     b_sd: float = 0.0) -> ControlOutput:
         m, margin = self.model, self.cfg.tank_margin_kg
         n = m.neutral_water_mass_kg
         b_lim = (m.water_min_kg + margin - n + bias, m.water_max_kg - margin - n + bias)
@@ -180,10 +191,11 @@ class DepthController(ABC):
         # the hold regulates to the setpoint itself (at rest, neutral): the reference's
         # nominal model cannot fill below the rated depth and would lead it astray there
         cmd = self.hold.update(dt, z, w, b, m_w, self._hold_target_m, drain_max, fill_max,
-                               b_lim)
+                               b_lim, b_sd)
         u = cmd.rate_kg_s
         self._pump_dir = (u > 0.0) - (u < 0.0)
-        return ControlOutput(u, ref.depth_m, ref.velocity_mps, False, PHASE_HOLD, u)
+        return ControlOutput(u, ref.depth_m, ref.velocity_mps, False, PHASE_HOLD, u,
+                             cmd.step_kg)
 
     def stopping_depth_m(self, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
                          water_mass_kg: float, dt_s: float = 0.1,

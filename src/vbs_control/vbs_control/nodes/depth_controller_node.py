@@ -108,7 +108,8 @@ class DepthControllerNode(Node):
 
     def on_actuators(self, msg: ActuatorState):
         self.loop.on_actuators(msg.pump_energy_j, (msg.pump_voltage_v, msg.pump_direction,
-                                                   msg.fill_valve_open, msg.drain_valve_open))
+                                                   msg.fill_valve_open, msg.drain_valve_open),
+                               (msg.last_step_id, msg.last_step_mass_kg))
 
     def on_setpoint(self, msg: Float64):
         reason = self.loop.set_setpoint(float(msg.data))
