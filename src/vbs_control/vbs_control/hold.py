@@ -31,7 +31,9 @@ moving away from the setpoint; with a resolution r (a = g r / (m + m_a)) the per
    ``step_resolution_kg`` instead of the rate path's quanta, no fill overshoots and no
    drain-back is needed; the estimator adds the step the driver reports (its model
    estimate: the flow sensor cannot resolve it) to the tank water. Between steps the valves
-   stay closed at least ``dwell_s`` (the step moved, the depth tells what it did).
+   stay closed at least ``step_dwell_s`` (the step moved, the depth tells what it did), and
+   nothing is planned until the dB estimate's standard deviation is below
+   ``step_max_sd_kg`` (a hold entered right after a respawn waits for the filter).
 """
 from __future__ import annotations
 
@@ -73,6 +75,9 @@ class HoldConfig:
                                         "band_m")
     step_resolution_kg: float = param(0.001, "kg", 1e-5, 0.1,
                                       doc="smallest planned change with MASS_STEP pulses")
+    step_dwell_s: float = param(4.0, "s", 0.0, 600.0,
+                                doc="MASS_STEP: valves closed at least this long between "
+                                    "steps (the depth shows what a step did)")
     step_max_sd_kg: float = param(0.004, "kg", 1e-4, 1.0,
                                   doc="MASS_STEP: plan only once the dB estimate's standard "
                                       "deviation is below this")
@@ -221,8 +226,8 @@ class HoldRegulator:
 
     def _step_update(self, depth_m, velocity_mps, net_buoyancy_kg, water_mass_kg,
                      target_depth_m, dt_s, limits, b_limits_kg) -> HoldCommand:
-        """Step mode: one planned mass step, then valves closed for dwell_s."""
-        if self._idle_s < self.cfg.dwell_s:
+        """Step mode: one planned mass step, then valves closed for step_dwell_s."""
+        if self._idle_s < self.cfg.step_dwell_s:
             return HoldCommand(0.0, water_mass_kg, 0.0)
         res = self.cfg.step_resolution_kg
         b_new = self.planned_buoyancy_kg(
