@@ -324,8 +324,17 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
                           drain_valve=cols["dv"][sel], tank_pressure_pa=cols["pt"][sel])
     return ScenarioRun(scn, controller, cols["t"], cols["z"], setpoint, cols["ref"], cols["ez"],
                        cols["ew"], cols["w"], cols["u"], cols["mw"], cols["b"], cols["p"],
-                       cols["fv"], cols["dv"], cols["pt"], metrics, dict(loop.results), events,
+                       cols["fv"], cols["dv"], cols["pt"], metrics, _results(loop), events,
                        cols["bias"], phases, cols["e"])
+
+
+def _results(loop: DepthLoop) -> dict:
+    """Finished goals' results, and the running one's so far (outcome EVENT_ACCEPTED)."""
+    results = dict(loop.results)
+    active = loop.active_result()
+    if active is not None:
+        results[active.goal_id] = active
+    return results
 
 
 def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,

@@ -336,6 +336,12 @@ class DepthLoop:
         self._save_state()
         return None
 
+    def active_result(self) -> ge.GoalResult | None:
+        """The active goal's figures so far (outcome EVENT_ACCEPTED: still running)."""
+        g = self.goal
+        return None if g is None else ge.result_of(g, ge.EVENT_ACCEPTED, "running",
+                                                   self.energy)
+
     def pop_events(self) -> list[ge.GoalEvent]:
         events, self._events = self._events, []
         return events

@@ -72,6 +72,7 @@ class ReferenceTrajectory:
         # set by the controller: a speed cap of the energy mode [m/s] (0 = cfg.max_speed_mps)
         # and the admissible heaviness by depth (vbs_control.recovery; None = the tank only)
         self.speed_cap_mps = 0.0
+        self.buoyancy_cap_kg = 0.0          # |dB| cap of the economy mode (0 = none) [kg]
         self.heavy_cap: Callable[[float], float] | None = None
         self.reset(0.0)
 
@@ -168,6 +169,8 @@ class ReferenceTrajectory:
         g = m.gravity_mps2
         inertia = m.inertia_kg
         k = m.drag_k_kgpm
+        if self.buoyancy_cap_kg > 0.0:       # economy: only the cruise's dB, no more water
+            b_lo, b_hi = max(b_lo, -self.buoyancy_cap_kg), min(b_hi, self.buoyancy_cap_kg)
         b_hi_tank = b_hi
         for _ in range(n_sub):
             if self.heavy_cap is not None:   # no heavier than a drain can still undo here

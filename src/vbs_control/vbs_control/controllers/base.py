@@ -45,6 +45,8 @@ PHASE_HOLD = "hold"
 PHASE_SAFE = "safe"
 # the hold is left above this x the speed it accepts on entry (hysteresis: no flip-flop)
 HOLD_EXIT_SPEED_HYSTERESIS = 1.5
+# economy: the reference's |dB| cap over the cruise's own (room to accelerate and correct)
+ECONOMY_BUOYANCY_MARGIN = 1.3
 
 
 @dataclass(frozen=True)
@@ -90,8 +92,16 @@ class DepthController(ABC):
         return self.hold.step_mode
 
     def set_energy_mode(self, economy: bool) -> None:
+        """Economy: the reference cruises at economy_speed_mps and never rides more net
+        buoyancy than that cruise needs (k v^2 / g, eq. 17 at rest, x ECONOMY_BUOYANCY_MARGIN):
+        it accelerates and brakes more gently, and the water moved, which the energy
+        follows (eq. 19), is the least for that speed."""
         self.economy = bool(economy)
-        self.reference.speed_cap_mps = self.cfg.economy_speed_mps if economy else 0.0
+        v = self.cfg.economy_speed_mps
+        self.reference.speed_cap_mps = v if economy else 0.0
+        self.reference.buoyancy_cap_kg = (ECONOMY_BUOYANCY_MARGIN
+                                          * self.model.buoyancy_for_velocity_kg(v)
+                                          if economy else 0.0)
 
     # -- public API -----------------------------------------------------------------------
     def reset(self, depth_m: float = 0.0, velocity_mps: float = 0.0,
