@@ -189,10 +189,13 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
              period_s: float = 0.1, plant_dt_s: float = 0.1,
              floor_depth_m: float | None = None, controller_overrides: dict | None = None,
              estimator_overrides: dict | None = None, loop_config=None,
-             leg_target_m: float | None = None, leg_start_s: float = 0.0) -> ScenarioRun:
+             leg_target_m: float | None = None, leg_start_s: float = 0.0,
+             script=None) -> ScenarioRun:
     """Run ``actions`` (sorted by time) on the closed loop for duration_s; the plant starts
     at rest and neutral at scn.start_depth_m. ``metrics`` is the leg from leg_start_s with
-    target leg_target_m (default: the last goal's)."""
+    target leg_target_m (default: the last goal's). ``script``: an object whose
+    ``poll(t_s, loop, plant_state, new_events) -> list[Action]`` is asked every period
+    for more actions (a mission that reacts to arrivals); it may set ``script.done``."""
     scn = scn or Scenario("mission", 0.0, 0.0)
     nominal, true = _profiles(scn, profile_name)
     if floor_depth_m is not None:
@@ -232,8 +235,16 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
     n_goals = 0
     energy = 0.0
     goal_targets: list[float] = []
+    n_events_seen = 0
     for i in range(n):
         st = plant.state
+        if script is not None:
+            pending.extend(script.poll(st.t_s, loop, st, events[n_events_seen:]))
+            n_events_seen = len(events)
+            pending.sort(key=lambda a: a.t_s)
+            if getattr(script, "done", False):
+                n = i
+                break
         while pending and pending[0].t_s <= st.t_s + 1e-9:
             action = pending.pop(0)
             if action.kind == "goal":
@@ -314,6 +325,7 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
         for key, value in zip(cols, row, strict=True):
             cols[key][i] = value
         phases.append(loop.phase)
+    cols = {k: v[:n] for k, v in cols.items()}
     target = leg_target_m if leg_target_m is not None else (
         goal_targets[-1] if goal_targets else scn.target_depth_m)
     target = loop._clip(target)[0]

@@ -52,11 +52,11 @@ class _Sim:
         if direction > 0:
             if m_w >= m.water_max_kg or z >= m.rated_depth_m:
                 return 0.0
-            return m.max_rate_kgps(+1, z, m_w)
+            return m.max_rate_exact_kgps(+1, z, m_w)
         if direction < 0:
             if m_w <= m.water_min_kg:
                 return 0.0
-            return -m.max_rate_kgps(-1, z, m_w)
+            return -m.max_rate_exact_kgps(-1, z, m_w)
         return 0.0
 
     def run(self, y0, arcs: list[tuple[int, float]], record: bool = False):

@@ -29,6 +29,8 @@ from vbs_sim.sensors import M3_PER_LITRE, PressureTransducer
 from vbs_sim.tank import BallastTank
 from vbs_sim.valves import HydraulicCircuit
 
+RATE_MEMO_SIZE = 200_000       # entries before the memo of max_rate_kgps is cleared
+
 
 @dataclass(frozen=True)
 class VehicleModel:
@@ -45,6 +47,10 @@ class VehicleModel:
     inertia_scale: float = 1.0      # model error of m + m_a (1 = true) [-]
     flow_pulse_mass_kg: float = 0.0  # water mass of one flow-sensor pulse (0 = ideal) [kg]
     depth_count_m: float = 0.0      # depth of one pressure-ADC count (eq. 9-11; 0 = ideal) [m]
+
+    def __post_init__(self):
+        # max_rate_kgps memo on a 1 cm x 0.1 g grid (the reference asks ~40x a period)
+        object.__setattr__(self, "_rate_memo", {})
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -186,6 +192,19 @@ class VehicleModel:
         return self.tank.air_pressure_pa(v, self.tank.sealed_air_content)
 
     def max_rate_kgps(self, direction: int, depth_m: float, water_mass_kg: float) -> float:
+        """``max_rate_exact_kgps`` memoised on a 1 cm x 0.1 g grid (rates change by < 0.01 % over
+        a cell; the reference trajectory asks about 40 times a period)."""
+        zc, mc = int(float(depth_m) * 100.0 + 0.5), int(float(water_mass_kg) * 1.0e4 + 0.5)
+        key = (direction, zc, mc)
+        memo = self._rate_memo
+        rate = memo.get(key)
+        if rate is None:
+            if len(memo) > RATE_MEMO_SIZE:
+                memo.clear()
+            rate = memo[key] = self.max_rate_exact_kgps(direction, zc * 0.01, mc * 1.0e-4)
+        return rate
+
+    def max_rate_exact_kgps(self, direction: int, depth_m: float, water_mass_kg: float) -> float:
         """Largest |flow| in ``direction`` (+1 fill, -1 drain) at this depth and tank content
         [kg/s] (>= 0): the path with its valve open and the pump at full voltage, i.e. the
         larger of the pump-curve flow and the passive flow (vbs_sim.valves), with the pump

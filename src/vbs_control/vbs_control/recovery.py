@@ -20,7 +20,6 @@ minus the present depth.
 """
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -90,9 +89,7 @@ def _raw_cap_kg(drain: DrainModel, depths_m: np.ndarray, stop_limit_m: float,
     return excess[ok.sum(axis=1)]
 
 
-@functools.lru_cache(maxsize=8)
-def _cached(profile_name: str, stop_limit_m: float, delay_s: float) -> HeavinessCap:
-    return _build(load_profile(profile_name), None, stop_limit_m, delay_s)
+_CACHE: dict[tuple, HeavinessCap] = {}
 
 
 def _build(profile: VehicleProfile, calibration: Calibration | None, stop_limit_m: float,
@@ -110,15 +107,14 @@ def heaviness_cap(profile: VehicleProfile | str, *, delay_s: float = DEFAULT_DEL
                   stop_limit_m: float | None = None,
                   calibration: Calibration | None = None) -> HeavinessCap:
     """The cap for a profile (the rated depth as the stop limit by default). Built in about
-    a second; cached per profile name (the Monte Carlo bench asks for it in every run)."""
+    half a second; cached per profile content (the Monte Carlo bench asks for it in every
+    run)."""
     if isinstance(profile, str):
         profile = load_profile(profile)
     limit = float(profile.limits.rated_depth_m if stop_limit_m is None else stop_limit_m)
-    name = getattr(profile, "name", None)
-    if calibration is None and isinstance(name, str) and name:
-        try:
-            if load_profile(name) == profile:
-                return _cached(name, limit, float(delay_s))
-        except Exception:  # noqa: BLE001 - a YAML path or an overridden profile: build it
-            pass
-    return _build(profile, calibration, limit, float(delay_s))
+    key = (repr(profile), repr(calibration), limit, float(delay_s))
+    if key not in _CACHE:
+        if len(_CACHE) >= 8:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = _build(profile, calibration, limit, float(delay_s))
+    return _CACHE[key]
