@@ -435,7 +435,7 @@ class DepthLoop:
 
     def _track_goal(self, t_s: float, est) -> None:
         g = self.goal
-        if g is None:
+        if g is None or not self.estimator.started:
             return
         tr = g.tracker
         if math.isnan(tr.start_t_s):

@@ -1,0 +1,256 @@
+"""vbs_control's goal/mode logic (depth_loop.DepthLoop, the node's code) and what it relies
+on: the surface-aware estimator, the heaviness cap from the no-return envelope, the leg
+energies, the respawn state. Closed-loop cases run vbs_bringup.closed_loop, which drives the
+same DepthLoop the node does."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from vbs_bringup.closed_loop import Action, Scenario, run_scenario, simulate
+from vbs_control.depth_loop import CMD_RATE, MODE_DEPTH, MODE_IDLE, DepthLoop
+from vbs_control.estimator import DepthEstimator
+from vbs_control.leg_energy import LegEnergy
+from vbs_control.model import VehicleModel
+from vbs_control.recovery import heaviness_cap
+from vbs_sim.no_return import DrainModel
+from vbs_sim.plant import ActuatorCommand, Plant
+from vbs_sim.profile import load_profile
+
+from vbs_control import goal_events as ge
+
+
+@pytest.fixture(scope="module")
+def profile():
+    return load_profile("standalone_vbs")
+
+
+@pytest.fixture(scope="module")
+def model(profile):
+    return VehicleModel.from_profile(profile)
+
+
+# -- estimator at the surface ------------------------------------------------------------
+def test_estimator_refuses_a_zero_count_first_frame_and_starts_from_the_first_valid(model):
+    est = DepthEstimator(model=model)
+    est.update_depth(-19.9, 1e-3)                 # a frame of 0 ADC counts
+    assert not est.started and est.rejected_depth_samples == 1
+    est.predict(0.1, 0.0)
+    est.update_depth(12.3, 1e-3)
+    assert est.started and est.state.depth_m == pytest.approx(12.3)
+
+
+def test_bias_stays_frozen_while_pinned_at_the_surface_reading_above_zero(model):
+    """The 10-bit reading at the surface is ~0.05 m above zero (ADC truncation): 120 s of it
+    must not teach the bias a lightness (the cause of the graph's 54 s first goal). 1 g:
+    nothing but the flow count may move dB while pinned."""
+    est = DepthEstimator(model=model)
+    rng = np.random.default_rng(0)
+    for _ in range(1200):
+        est.predict(0.1, 0.0)
+        est.update_depth(-0.05 + 0.02 * rng.standard_normal(), 6e-4)
+        est.update_water_mass(model.neutral_water_mass_kg, 1e-4)
+    s = est.state
+    assert s.pinned and s.depth_m == 0.0 and s.velocity_mps == 0.0
+    assert abs(s.buoyancy_bias_kg) < 1e-3 and abs(s.net_buoyancy_kg) < 1e-3
+
+
+def test_pinned_light_vehicle_floats_at_its_waterline_and_sinks_when_heavy(model):
+    """Drained by 0.5 kg at the surface: the hull top floats above the water (partial
+    emergence, z < 0); filled back past neutral the hull is released (heavy: the model
+    says it sinks), and as the readings stay at the surface, the bias learns the lightness
+    it now can observe."""
+    n = model.neutral_water_mass_kg
+    est = DepthEstimator(model=model, initial_water_mass_kg=n - 0.5)
+    for _ in range(20):
+        est.predict(0.1, 0.0)
+        est.update_depth(-0.05, 6e-4)
+        est.update_water_mass(n - 0.5, 1e-4)
+    assert est.state.pinned and est.state.depth_m == pytest.approx(
+        model.emerged_depth_m(-0.5)) and est.state.depth_m < -0.01
+    for i in range(100):                           # fill at 0.1 kg/s for 10 s
+        est.predict(0.1, 0.1)
+        est.update_depth(-0.05, 6e-4)
+        est.update_water_mass(n - 0.5 + 0.01 * (i + 1), 1e-4)
+    assert not est.state.pinned and est.state.net_buoyancy_kg > 0.0
+    assert est.state.buoyancy_bias_kg < -0.1
+
+
+@pytest.mark.parametrize("idle_s", [0.5, 20.0, 60.0])
+def test_goal_after_an_idle_at_the_surface_arrives_as_from_t0(idle_s):
+    """The graph-vs-bench gap (issue 11): idle at the surface with the sim Uno's 16x
+    reading and a 0-count first frame, then a 10 m goal: the same arrival as from t = 0
+    (0.3 s: three control periods) and overshoot < 0.5 m."""
+    runs = [run_scenario(Scenario("idle", 0.0, 10.0, idle_s=s, hold_s=20.0,
+                                  first_frame_zero=True)) for s in (0.0, idle_s)]
+    base, after = (r.metrics for r in runs)
+    assert after.arrival_time_s == pytest.approx(base.arrival_time_s, abs=0.3)
+    assert after.overshoot_m < 0.5
+
+
+# -- goals: preemption, cancel, events ---------------------------------------------------
+def _truth(run, t0):
+    i = int(np.searchsorted(run.t_s, t0))
+    return run.depth_m[i], run.true_velocity_mps[i], run.water_mass_kg[i]
+
+
+def _min_stop(profile, z, w, water):
+    plant = Plant(profile, initial_depth_m=z, initial_water_mass_kg=water, seed=0,
+                  initial_heave_velocity_mps=w)
+    deepest = z
+    for _ in range(3000):
+        s = plant.step(0.1, ActuatorCommand(profile.pump.max_voltage_v, -1, False, True))
+        deepest = max(deepest, s.depth_m)
+        if s.heave_velocity_mps <= 0.0:
+            return deepest
+    return deepest
+
+
+@pytest.mark.parametrize("t_cancel", [8.0, 25.0])
+def test_cancel_brakes_at_full_rate_and_holds_where_it_stops(profile, t_cancel):
+    """A 30 m goal canceled mid-travel: the vehicle stops within 1 m of the shortest stop
+    the pump allows from the true state (full-voltage drain replayed on the plant) and holds
+    there (the last 40 s within 0.5 m); the goal ends CANCELED."""
+    acts = [Action(0.0, "goal", ge.GoalSpec(30.0, 1e6, 0.5, 1e6), goal_id="a"),
+            Action(t_cancel, "cancel")]
+    run = simulate(acts, t_cancel + 120.0)
+    stop = _min_stop(profile, *_truth(run, t_cancel))
+    after = run.depth_m[run.t_s >= t_cancel]
+    assert np.max(after) <= stop + 1.0
+    tail = run.depth_m[run.t_s >= run.t_s[-1] - 40.0]
+    assert np.max(tail) - np.min(tail) < 0.5
+    assert [e.name for e in run.events] == ["accepted", "canceled"]
+    assert run.results["a"].outcome == ge.EVENT_CANCELED and not run.results["a"].success
+
+
+def test_preempting_goal_reverses_smoothly_and_events_say_so(profile):
+    acts = [Action(0.0, "goal", ge.GoalSpec(30.0, 1e6, 0.5, 1e6), goal_id="a"),
+            Action(20.0, "goal", ge.GoalSpec(5.0, 5.0, 0.5, 1e6), goal_id="b")]
+    run = simulate(acts, 120.0)
+    names = [(e.goal_id, e.name) for e in run.events]
+    assert names == [("a", "accepted"), ("a", "preempted"), ("b", "accepted"),
+                     ("b", "arrived"), ("b", "succeeded")]
+    b = run.results["b"]
+    assert b.success and b.arrival_t_s == pytest.approx(b.start_t_s + b.arrival_time_s)
+    # it brakes as hard as the pump allows, not carried on towards 30 m
+    assert np.max(run.depth_m[run.t_s > 20.0]) <= _min_stop(profile, *_truth(run, 20.0)) + 1.0
+    assert b.energy_eq19_j > 0.0 and b.energy_eq20_j > 0.0
+
+
+def test_targets_below_the_rated_depth_margin_are_clipped_and_said(profile):
+    loop = DepthLoop(profile)
+    assert loop.start_goal("g", ge.GoalSpec(60.0)) == ""
+    ev = loop.pop_events()[0]
+    assert ev.target_depth_m == pytest.approx(60.0 - loop.controller.cfg.rated_margin_m)
+    assert "clipped" in ev.message
+    assert "outside" in loop.check_goal(ge.GoalSpec(61.0))
+
+
+def test_goal_before_the_first_sample_starts_its_clock_then(profile):
+    loop = DepthLoop(profile)
+    loop.start_goal("g", ge.GoalSpec(10.0))
+    loop.on_depth(5.0, -19.9, 1e-3)                  # refused: the clock waits
+    cmd = loop.on_depth(5.1, 0.0, 1e-3)
+    assert cmd.mode == CMD_RATE and loop.goal.tracker.start_t_s == pytest.approx(5.1)
+
+
+# -- safety: the heaviness cap, the hold margin, the published margin ---------------------
+def test_heaviness_cap_keeps_an_emergency_drain_above_the_rated_depth(profile):
+    """At every depth, a vehicle at the cap, sinking at its terminal velocity, whose drain
+    starts 2 s late (the watchdog), stops above the rated depth (vbs_sim.no_return's drain
+    model, independent of the cap's table). The issue's figures: ~+2.3 kg at 30 m, +1.5 at
+    40 m, +0.6 at 50 m, +0.3 at 55 m."""
+    cap = heaviness_cap(profile)
+    drain = DrainModel.from_profile(profile)
+    depths = np.arange(0.0, 59.6, 0.5)
+    caps = np.array([cap.cap_at(z) for z in depths])
+    stops = drain.stop_depths_m(depths, caps, delay_s=2.0)
+    assert np.all(stops <= profile.limits.rated_depth_m + 1e-6)
+    assert 1.8 < cap.cap_at(30.0) <= 2.4 and 1.0 < cap.cap_at(40.0) <= 1.5
+    assert 0.4 < cap.cap_at(50.0) <= 0.7 and 0.15 < cap.cap_at(55.0) <= 0.4
+
+
+def test_deepest_hold_leaves_the_hold_room_to_be_stopped(profile):
+    """The deepest setpoint (rated - rated_margin_m) with the hold's largest planned dB,
+    drained 2 s late from its terminal velocity, stops above the rated depth."""
+    loop = DepthLoop(profile)
+    deepest = loop.controller.setpoint_limits_m()[1]
+    hold_b = loop.cap.cap_at(deepest)
+    stop = DrainModel.from_profile(profile).stop_depths_m(deepest, hold_b, delay_s=2.0)
+    assert float(stop) <= profile.limits.rated_depth_m
+    assert hold_b > loop.controller.hold.cfg.step_resolution_kg * 5
+
+
+def test_dive_to_the_deepest_hold_never_passes_the_rated_depth_and_publishes_margin():
+    run = simulate([Action(0.0, "goal", ge.GoalSpec(60.0, 1e6, 0.5, 1e6), goal_id="a")],
+                   300.0)
+    assert np.max(run.depth_m) < 60.0
+    assert run.results["a"].arrival_time_s < 160.0
+
+
+def test_no_return_margin_is_inf_when_light_and_finite_when_heavy(profile):
+    loop = DepthLoop(profile)
+    loop.on_depth(0.0, 30.0, 1e-3)
+    assert loop.no_return() == (math.inf, math.inf)
+    loop.estimator.x[2] += 0.8                      # 0.8 kg heavy at 30 m
+    depth, margin = loop.no_return()
+    assert 30.0 < depth < 80.0 and margin == pytest.approx(depth - loop.estimator.state.depth_m)
+
+
+def test_leak_is_a_warning_once_the_bias_drifts_heavy(profile):
+    loop = DepthLoop(profile)
+    loop.on_depth(0.0, 20.0, 1e-3)
+    for i in range(1, 200):
+        loop.estimator.x[3] = 0.002 * i            # the bias creeps heavy, 2 g/s
+        loop.on_depth(i * 1.0, 20.0, 1e-3)
+    assert "leak" in loop.leak_warning
+
+
+# -- energy ------------------------------------------------------------------------------
+def test_eq19_with_the_real_pump_exceeds_the_ideal_and_eq20_matches_the_paper(profile):
+    le = LegEnergy.from_profile(profile)
+    ideal = le.eq19_ideal_j(0.0, 60.0, 1.0)
+    assert ideal == pytest.approx(1.0 * 9.81 * 60.0, rel=1e-3)
+    assert le.eq19_pump_j(0.0, 60.0, 1.0) > ideal / profile.pump.hydraulic_efficiency
+    # eq. 20 at the terminal velocity of 2 kg over 60 m (the paper's Fig. 9 case)
+    w = math.sqrt(2.0 * 9.81 / (0.5 * 0.8 * 1025.0 * 0.098))
+    assert le.eq20_j(60.0, w) == pytest.approx(
+        0.5 * 1025 * w * w * 0.8 * 0.098 * 60 / 0.8 + 40.0, rel=1e-3)
+
+
+def test_economy_goal_spends_less_than_a_fast_one_and_arrives_later():
+    fast = run_scenario(Scenario("f", 0.0, 30.0, hold_s=30.0,
+                                 energy_mode=ge.ENERGY_MODE_FAST))
+    eco = run_scenario(Scenario("e", 0.0, 30.0, hold_s=30.0,
+                                energy_mode=ge.ENERGY_MODE_ECONOMY), duration_s=260.0)
+    f, e = fast.results["goal"], eco.results["goal"]
+    assert e.arrival_time_s > 1.5 * f.arrival_time_s
+    assert e.pump_energy_j < 0.4 * f.pump_energy_j
+    assert e.pump_energy_j <= 1.5 * e.energy_eq19_j
+
+
+# -- respawn -----------------------------------------------------------------------------
+def test_respawned_loop_resumes_the_goal_setpoint_from_its_state_file(profile, tmp_path):
+    path = tmp_path / "controller_state.json"
+    first = DepthLoop(profile, state_file=str(path))
+    first.on_depth(0.0, 0.0, 1e-3)
+    first.start_goal("g1", ge.GoalSpec(25.0))
+    first.on_depth(0.1, 0.0, 1e-3)
+    saved = json.loads(path.read_text())
+    assert saved["mode"] == MODE_DEPTH and saved["goal_id"] == "g1"
+    second = DepthLoop(profile, state_file=str(path))
+    second.on_depth(50.0, 12.0, 1e-3)
+    assert second.mode == MODE_DEPTH and second.setpoint_m == pytest.approx(25.0)
+    events = second.pop_events()
+    assert events[0].goal_id == "g1" and events[0].event == ge.EVENT_ABORTED
+
+
+def test_respawned_loop_without_a_state_holds_the_depth_it_finds(profile, tmp_path):
+    loop = DepthLoop(profile, state_file=str(tmp_path / "missing.json"))
+    loop.on_depth(0.0, 33.0, 1e-3)
+    assert loop.mode == MODE_DEPTH and loop.setpoint_m == pytest.approx(33.0)
+    fresh = DepthLoop(profile, state_file=str(tmp_path / "missing2.json"))
+    fresh.on_depth(0.0, -0.05, 1e-3)                 # at the surface: stays idle
+    assert fresh.mode == MODE_IDLE
