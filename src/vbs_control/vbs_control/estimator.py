@@ -29,8 +29,10 @@ nothing more, so
   water still follows the flow count, so dB = m_w - m_w_neutral + delta moves as water is
   pumped; the hull leaves the surface (unpinned) when that dB turns heavy or a reading
   shows it submerged beyond the band;
-- unpinned, a reading below zero is the clamped sensor: it is fused as 0 (the hull top at
-  the surface), so the truncation offset never teaches the bias a lightness.
+- unpinned, a reading within the band while the estimate is within it too says nothing
+  new (the first centimetres of a descent: the model runs on, the bias is learned once the
+  reading leaves the band), and a reading below zero is the clamped sensor: it is fused as
+  0 (the hull top at the surface), so an offset never teaches the bias a lightness.
 """
 from __future__ import annotations
 
@@ -248,6 +250,11 @@ class DepthEstimator:
         elif (at_zero and b <= 0.0 and self.x[_Z] <= c.surface_band_m
               and self.x[_W] <= c.pin_speed_mps):
             self._pin()
+            return
+        if at_zero and self.x[_Z] <= c.surface_band_m:
+            # leaving (or reaching) the surface: the reading only says "within the band",
+            # which the estimate agrees with; fusing its noise would teach the bias (prior
+            # variance: nothing observed it while pinned) the first centimetres' jitter
             return
         # the sensor clamps at its zero: a reading above the surface is the surface
         self._update_scalar(_Z, max(depth_m, c.surface_depth_m), variance_m2, "depth")
