@@ -73,7 +73,7 @@ class HoldConfig:
     max_speed_factor: float = param(2.0, "-", 1.0, 20.0,
                                     doc="hold only below this x the speed one step stops in "
                                         "band_m")
-    step_resolution_kg: float = param(0.001, "kg", 1e-5, 0.1,
+    step_resolution_kg: float = param(0.002, "kg", 1e-5, 0.1,
                                       doc="smallest planned change with MASS_STEP pulses")
     step_dwell_s: float = param(4.0, "s", 0.0, 600.0,
                                 doc="MASS_STEP: valves closed at least this long between "
