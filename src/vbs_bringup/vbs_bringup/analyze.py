@@ -24,6 +24,7 @@ COLUMNS = [("run", "run", ""), ("leg", "leg", ""), ("target_depth_m", "target [m
            ("settling_time_s", "settling [s]", ".1f"), ("hold_rms_m", "hold RMS [m]", ".3f"),
            ("final_error_m", "final err [m]", ".3f"), ("pump_energy_j", "pump energy [J]", ".0f"),
            ("valve_switchings", "valve sw.", "d"),
+           ("hold_valve_switchings_per_min", "hold edges/min", ".1f"),
            ("max_tank_pressure_pa", "max tank p [kPa]", "kpa")]
 
 

@@ -170,6 +170,16 @@ def leg_table(run: Run, *, tolerance_m: float | None = None) -> pd.DataFrame:
             tv = v["t_s"].to_numpy(float)
             kwargs["fill_valve"] = _hold(tv, v["fill_valve_open"].to_numpy(float), tl)
             kwargs["drain_valve"] = _hold(tv, v["drain_valve_open"].to_numpy(float), tl)
+            if run.has("pump") and "pulse_ms" in run.series["pump"]:
+                # a pump pulse (PumpCommand.pulse_ms, ValveCommand idle) opens its
+                # direction's valve too (the Uno's U command): count its edges
+                pu = run.series["pump"]
+                tp = pu["t_s"].to_numpy(float)
+                pulse = pu["pulse_ms"].to_numpy(float) > 0
+                d = pu["direction"].to_numpy(float)
+                for key, sign in (("fill_valve", 1.0), ("drain_valve", -1.0)):
+                    extra = _hold(tp, (pulse & (d == sign)).astype(float), tl)
+                    kwargs[key] = np.fmax(kwargs[key], np.nan_to_num(extra))
         tank_key = "plant_tank" if run.has("plant_tank") else "tank" if run.has("tank") else None
         if tank_key:
             tk = run.series[tank_key]
