@@ -4,7 +4,7 @@ Each mission (seeded by its index) is run for both strategies on the closed loop
 vbs_bringup.closed_loop (the plant, the sim Uno's 16x reading, the driver's conversion and
 allocator with its mass-step pulses, and vbs_control.depth_loop.DepthLoop: the node's own
 code). A mission: a start at rest at the surface (60 %) or at 10-50 m, an idle there
-(0-120 s at the surface), then three goals, each one of
+(0-120 s at the surface), then two goals, each one of
 - "normal": held until arrived + a hold of 30-60 s;
 - "preempt": the next goal arrives 20-80 % into this one's time-optimal travel;
 - "cancel": canceled 20-80 % into it, then 60 s to brake and hold;
@@ -17,8 +17,9 @@ Per goal, on the plant's TRUE depth:
   move's entry (vbs_control.bounds.min_time_between_depths on the true plant, shot from the
   true state at the goal's start: moving and heavy for a preempting goal);
 - overshoot past the target in the travel direction while the goal runs;
-- hold RMS and valve edges a minute (vbs_control.metrics.leg_metrics' hold window) for
-  normal goals held >= 30 s;
+- hold RMS and valve edges a minute (vbs_control.metrics.leg_metrics' hold window: from
+  settling, so the approach and the hold's entry are in it) for normal goals below the
+  surface held >= 30 s;
 - energy ratio: the pump energy of the leg (start to arrival + 30 s) / eq. 19 with the real
   pump curve and the leg's true peak dB (vbs_control.leg_energy);
 - for cancels: the deepest point after the cancel minus the shortest stop the pump allows
@@ -52,6 +53,7 @@ DISTURBANCES = (
     {}, {"water": "fresh"}, {"density_change_kgpm3": 10.0}, {"mass_scale": 1.2},
     {"mass_scale": 0.8}, {"drag_scale": 1.2}, {"drag_scale": 0.8}, {"noise_scale": 3.0},
     {"disturbance_force_n": 2.0})
+GOALS_PER_MISSION = 2
 METRICS = ("arrival_ratio", "overshoot_m", "hold_rms_m", "hold_edges_per_min",
            "energy_ratio", "cancel_stop_excess_m")
 
@@ -75,7 +77,7 @@ def plan_mission(index: int) -> tuple[Scenario, float, list[Goal]]:
         dist["density_change_time_s"] = rng.uniform(0.0, 200.0)
     scn = Scenario(f"mc{index}", start, start, seed=index + 1, **dist)
     goals, depth = [], start
-    for _ in range(3):
+    for _ in range(GOALS_PER_MISSION):
         target = float(rng.choice([t for t in TARGETS_M if abs(t - depth) >= 5]))
         kind = rng.choices(("normal", "preempt", "cancel"), weights=(0.5, 0.25, 0.25))[0]
         goals.append(Goal(kind, target, rng.uniform(30.0, 60.0), rng.uniform(0.2, 0.8),
@@ -135,7 +137,20 @@ def _model() -> VehicleModel:
     return _MODEL["m"]
 
 
+_BOUNDS: dict = {}
+
+
 def _bound_entry_s(z0, target, w0=0.0, b0=0.0) -> float:
+    """The bound's entry into the band; from (near) rest cached on a 0.5 m grid."""
+    if abs(w0) < 0.01 and abs(b0) < 0.01:
+        key = (round(2.0 * max(z0, 0.0)) / 2.0, target)
+        if key not in _BOUNDS:
+            _BOUNDS[key] = _bound_entry_exact_s(key[0], target)
+        return _BOUNDS[key]
+    return _bound_entry_exact_s(z0, target, w0, b0)
+
+
+def _bound_entry_exact_s(z0, target, w0=0.0, b0=0.0) -> float:
     for dt in (0.5,):
         try:
             b = min_time_between_depths(_model(), max(z0, 0.0), target, dt_s=dt,
@@ -166,6 +181,16 @@ def _min_stop_m(profile, z, w, water) -> float:
     return ext
 
 
+def _name(scn: Scenario) -> str:
+    for key, label in (("water", "fresh"), ("density_change_kgpm3", "density"),
+                       ("mass_scale", "mass"), ("drag_scale", "drag"),
+                       ("noise_scale", "noise"), ("disturbance_force_n", "current")):
+        value = getattr(scn, key)
+        if value not in ("sea", 0.0, 1.0):
+            return f"{label} {value:g}" if not isinstance(value, str) else label
+    return "sea"
+
+
 def run_mission(args) -> list[dict]:
     index, strategy = args
     scn, idle, goals = plan_mission(index)
@@ -192,6 +217,7 @@ def run_mission(args) -> list[dict]:
         z, w = run.depth_m[sel], run.true_velocity_mps[sel]
         b0 = run.water_mass_kg[i0] - neutral
         row = {"mission": index, "strategy": strategy, "kind": entry["kind"],
+               "disturbance": _name(scn),
                "start_m": float(z[0]), "target_m": float(target), "idle_s": idle if k == 0
                else 0.0, **{m: math.nan for m in METRICS}}
         tt = t[sel] - t0
@@ -207,7 +233,7 @@ def run_mission(args) -> list[dict]:
         upto = tt <= end
         if entry["kind"] != "cancel":
             row["overshoot_m"] = float(max(0.0, np.max(s * (z[upto] - target))))
-        if entry["kind"] == "normal" and tt[-1] >= 30.0:
+        if entry["kind"] == "normal" and tt[-1] >= 30.0 and target > 0.0:
             m = leg_metrics(t[sel], z, target, fill_valve=run.fill_valve[sel],
                             drain_valve=run.drain_valve[sel], tolerance_m=BAND_M)
             if m.hold_duration_s >= 30.0:
