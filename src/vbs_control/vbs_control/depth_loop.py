@@ -30,20 +30,19 @@ Goals, preemption, cancel and idle (what the GoToDepth action promises):
 """
 from __future__ import annotations
 
-import collections
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
-
-from vbs_sim.parameters import check_fields, param, specs_of
 
 from . import goal_events as ge
 from .controllers import make_controller
 from .controllers.base import PHASE_HOLD, PHASE_SAFE, ControlOutput
 from .estimator import DepthEstimator
 from .goal_tracker import GoalTracker
+from .leak import LeakWatch
 from .leg_energy import LegEnergy
+from .loop_config import LOOP_SPECS, LoopConfig
 from .loop_state import STATE_PERIOD_S, LoopState, read_state, write_state
 from .recovery import heaviness_cap
 
@@ -54,36 +53,8 @@ CMD_IDLE, CMD_RATE, CMD_EMERGENCY, CMD_MASS_STEP = 0, 1, 3, 4
 PHASE_IDLE, PHASE_BRAKE = "idle", "brake"
 ESTIMATOR_PREFIX = "estimator."
 BRAKE_END_SPEED_MPS = 0.05          # [m/s] a cancel's full-rate brake ends below this speed
-LEAK_SAMPLE_S = 1.0                 # [s] between samples of the bias for the leak check
 
 
-@dataclass(frozen=True)
-class LoopConfig:
-    """The loop's own parameters (the node's, unprefixed)."""
-
-    default_tolerance_m: float = param(0.5, "m", 0.01, 10.0,
-                                       doc="arrival band of a goal that gives none")
-    default_timeout_s: float = param(900.0, "s", 1.0, 1e6,
-                                     doc="timeout of a goal that gives none")
-    energy_mode: str = param("fast", "-", choices=("fast", "economy"),
-                             doc="energy mode of goals that give none (economy: slower, "
-                                 "less pump energy)")
-    recovery_delay_s: float = param(2.0, "s", 0.0, 60.0,
-                                    doc="emergency drain starts this late (the Uno watchdog) "
-                                        "in the no-return cap")
-    leak_warn_kg: float = param(0.15, "kg", 0.01, 5.0,
-                                doc="leak WARN when the buoyancy bias grows heavier by this")
-    leak_window_s: float = param(120.0, "s", 10.0, 3600.0,
-                                 doc="... within this time")
-    hold_mass_steps: bool = param(True, "-",
-                                  doc="the hold moves ballast by MODE_MASS_STEP pulses "
-                                      "(gram level); false: rate commands")
-
-    def __post_init__(self):
-        check_fields(self)
-
-
-LOOP_SPECS = specs_of(LoopConfig)
 
 
 @dataclass(frozen=True)
@@ -134,9 +105,7 @@ class DepthLoop:
         self._reset_pending = False
         self._economy_default = self.cfg.energy_mode == "economy"
         self.controller.set_energy_mode(self._economy_default)
-        self._bias_history: collections.deque = collections.deque()
-        self._last_bias_sample_s = -math.inf
-        self.leak_drift_kg = 0.0
+        self.leak = LeakWatch(self.cfg.leak_window_s)
         self.state_file = state_file or None
         self._last_state_s = -math.inf
         self._restored = read_state(self.state_file) if self.state_file else None
@@ -375,11 +344,12 @@ class DepthLoop:
         return (self.cap.no_return_depth_m(excess), self.cap.margin_m(est.depth_m, excess))
 
     @property
+    def leak_drift_kg(self) -> float:
+        return self.leak.drift_kg
+
+    @property
     def leak_warning(self) -> str:
-        if self.leak_drift_kg > self.cfg.leak_warn_kg:
-            return (f"possible leak: the buoyancy the estimator sees grew {self.leak_drift_kg:.2f}"
-                    f" kg heavier than the ballast count within {self.cfg.leak_window_s:.0f} s")
-        return ""
+        return self.leak.warning(self.cfg.leak_warn_kg)
 
     # --- internals ------------------------------------------------------------------------
     def _clip(self, depth_m: float) -> tuple[float, str]:
@@ -463,15 +433,8 @@ class DepthLoop:
         self._events.append(ge.event_of(g, event, t, message, self.energy))
 
     def _watch_leak(self, t_s: float, est) -> None:
-        """Drift of the buoyancy bias towards heavy within the window (submerged only)."""
-        if est.pinned or t_s - self._last_bias_sample_s < LEAK_SAMPLE_S:
-            return
-        self._last_bias_sample_s = t_s
-        h = self._bias_history
-        h.append((t_s, est.buoyancy_bias_kg))
-        while h and h[0][0] < t_s - self.cfg.leak_window_s:
-            h.popleft()
-        self.leak_drift_kg = est.buoyancy_bias_kg - min(b for _, b in h)
+        if not est.pinned:                   # submerged only: pinned, the bias is frozen
+            self.leak.sample(t_s, est.buoyancy_bias_kg)
 
     def _save_state(self) -> None:
         if not self.state_file:

@@ -15,8 +15,9 @@ from vbs_sim.profile import DEFAULT_PROFILE
 
 from vbs_control.config import ControllerConfig
 from vbs_control.controllers import DEFAULT_CONTROLLER, STRATEGIES
-from vbs_control.depth_loop import ESTIMATOR_PREFIX, LOOP_SPECS
+from vbs_control.depth_loop import ESTIMATOR_PREFIX
 from vbs_control.estimator import EstimatorConfig
+from vbs_control.loop_config import LOOP_SPECS
 
 NODE: tuple[ParamSpec, ...] = (
     ParamSpec("profile", DEFAULT_PROFILE, doc="vbs_sim vehicle profile name or YAML path"),
