@@ -78,6 +78,9 @@ class HoldConfig:
     step_dwell_s: float = param(4.0, "s", 0.0, 600.0,
                                 doc="MASS_STEP: valves closed at least this long between "
                                     "steps (the depth shows what a step did)")
+    step_entry_buoyancy_kg: float = param(0.06, "kg", 0.0, 1.0,
+                                          doc="MASS_STEP: the hold takes over up to this |dB| "
+                                              "(one step trims it; rate trims cost edges)")
     step_max_sd_kg: float = param(0.004, "kg", 1e-4, 1.0,
                                   doc="MASS_STEP: plan only once the dB estimate's standard "
                                       "deviation is below this")

@@ -182,8 +182,9 @@ class DepthController(ABC):
         return (abs(target - ref.depth_m) < self.cfg.hold.band_m
                 and abs(ref.velocity_mps) < w_res and abs(target - z) < self.cfg.hold_band_m
                 and abs(w) < self.cfg.hold.max_speed_factor * w_res
-                and abs(b) <= self.hold.max_buoyancy_kg(
-                    self.hold.resolution_kg(z, m_w, self.cfg.period_s)))
+                and abs(b) <= max(self.hold.max_buoyancy_kg(
+                    self.hold.resolution_kg(z, m_w, self.cfg.period_s)),
+                    self.cfg.hold.step_entry_buoyancy_kg if self.hold.step_mode else 0.0))
 
     def _leave_hold(self, z: float, w: float, b: float) -> None:
         self._holding = False
