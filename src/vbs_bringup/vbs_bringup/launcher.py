@@ -36,14 +36,15 @@ from vbs_sim.profile import load_profile
 
 from vbs_bringup.graph_parameters import NodeTable, check_graph_parameters, node_values
 from vbs_bringup.mission import load_mission
-from vbs_bringup.nodes import mission_params, recorder_params
+from vbs_bringup.nodes import foxglove_params, mission_params, recorder_params
 from vbs_bringup.summary import summarize_run
 from vbs_sim import topics
 
 CONFIG_DIR = Path(__file__).parent / "config"
 ALL_NODES = ("recorder", "plant", "driver", "depth_controller", "mission")
+OPTIONAL_NODES = ("foxglove",)     # started only when asked (--foxglove or --nodes)
 COLORS = {"recorder": 35, "plant": 36, "driver": 33, "depth_controller": 32, "mission": 34,
-          "emulator": 31}
+          "emulator": 31, "foxglove": 94}
 SHUTDOWN_GRACE_S = 8.0   # [s] after SIGINT before SIGKILL
 
 
@@ -82,7 +83,8 @@ class NodeSpec:
                 "depth_controller": "vbs_control.nodes.depth_controller_node",
                 "recorder": "vbs_bringup.nodes.recorder_node",
                 "hil_plant": "vbs_drivers.nodes.hil_plant_node",
-                "mission": "vbs_bringup.nodes.mission_node"}[self.executable]
+                "mission": "vbs_bringup.nodes.mission_node",
+                "foxglove": "vbs_bringup.nodes.foxglove_node"}[self.executable]
 
 
 # hardware in the loop: the plant drives the compiled firmware in simavr, whose pty the
@@ -102,6 +104,9 @@ NODE_SPECS = {
                                  depth_controller_params.CHECKS),
     "mission": NodeSpec("mission", "vbs_bringup", "mission", mission_params.PARAMETERS,
                         mission_params.CHECKS),
+    # the live view: its death never stops the vehicle
+    "foxglove": NodeSpec("foxglove", "vbs_bringup", "foxglove", foxglove_params.PARAMETERS,
+                         foxglove_params.CHECKS, required=False),
 }
 
 
@@ -264,7 +269,7 @@ def parse_args(argv=None):
                    help="wall-clock time")
     p.set_defaults(time_mode="sim")
     p.add_argument("--nodes", default=",".join(ALL_NODES),
-                   help=f"comma-separated subset of {','.join(ALL_NODES)}")
+                   help=f"comma-separated subset of {','.join(ALL_NODES + OPTIONAL_NODES)}")
     p.add_argument("--namespace", default=topics.DEFAULT_NAMESPACE)
     p.add_argument("--profile", help="vbs_sim vehicle profile for every node")
     p.add_argument("--backend", choices=["sim", "serial", "hil"],
@@ -278,6 +283,9 @@ def parse_args(argv=None):
     p.add_argument("--run-name", help="run folder name (default: <mission>-<timestamp>)")
     p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the graph")
     p.add_argument("--no-summary", action="store_true", help="skip the post-run summary")
+    p.add_argument("--foxglove", action="store_true",
+                   help="also start the foxglove node: a Foxglove WebSocket server on "
+                        "foxglove.host:foxglove.port (default 127.0.0.1:8765) for the live view")
     args = p.parse_args(argv)
     args.explicit_sim_time = "--sim-time" in (argv if argv is not None else sys.argv)
     return args
@@ -286,7 +294,7 @@ def parse_args(argv=None):
 def node_specs(args, names: list[str]) -> list[NodeSpec]:
     """The processes to start, in start order (the HIL plant for ``--backend hil``)."""
     return [HIL_PLANT if (n == "plant" and args.backend == "hil") else NODE_SPECS[n]
-            for n in ALL_NODES if n in names]
+            for n in ALL_NODES + OPTIONAL_NODES if n in names]
 
 
 def checked_parameters(args, specs: list[NodeSpec], run_dir: Path) -> dict:
@@ -297,7 +305,7 @@ def checked_parameters(args, specs: list[NodeSpec], run_dir: Path) -> dict:
         params = build_parameters(args, run_dir)
     except (OSError, yaml.YAMLError) as exc:
         raise ParameterError(f"params file: {' '.join(str(exc).split())}") from None
-    graph = node_specs(args, list(ALL_NODES))
+    graph = node_specs(args, list(ALL_NODES + OPTIONAL_NODES))
     params = check_graph_parameters(params, [s.table() for s in specs], args.namespace,
                                     [s.table() for s in graph])
     profiles = set()
@@ -316,9 +324,11 @@ def checked_parameters(args, specs: list[NodeSpec], run_dir: Path) -> dict:
 def main(argv=None) -> int:
     args = parse_args(argv)
     names = [n.strip() for n in args.nodes.split(",") if n.strip()]
+    if args.foxglove and "foxglove" not in names:
+        names.append("foxglove")
     unknown = sorted(set(names) - set(NODE_SPECS))
     if unknown:
-        print(f"[launch] unknown node(s) {unknown}; choose from {', '.join(ALL_NODES)}")
+        print(f"[launch] unknown node(s) {unknown}; choose from {', '.join(ALL_NODES + OPTIONAL_NODES)}")
         return 2
     if args.backend == "hil":
         if args.time_mode == "sim" and args.explicit_sim_time:

@@ -11,7 +11,9 @@ This module reproduces that text from the interface files installed under
 
 Action topics (``<action>/_action/feedback``) carry generated types (``pkg/action/X_Feedback``,
 ``X_FeedbackMessage`` ...) that have no file of their own; their text is derived from the
-``.action`` file the way rosidl derives the types, so that readers can decode them.
+``.action`` file the way rosidl derives the types, so that readers can decode them. A
+service's request and response (``pkg/srv/X_Request``, ``X_Response``: the Foxglove node
+advertises services with them) are the two sections of its ``.srv`` file likewise.
 """
 from __future__ import annotations
 
@@ -36,6 +38,7 @@ _PRIMITIVE_TYPES = frozenset({
 _ROS_NAME = r"[a-zA-Z][a-zA-Z0-9_]*"
 _TYPE_NAME = re.compile(rf"^({_ROS_NAME})/(?:({_ROS_NAME})/)?({_ROS_NAME})$")
 _ACTION_SUFFIXES = ("_Goal", "_Result", "_Feedback", "_FeedbackMessage")
+_SERVICE_SUFFIXES = ("_Request", "_Response")
 _MAX_DEPTH = 50  # rosbag2's ROSBAG2_CPP_LOCAL_MESSAGE_DEFINITION_SOURCE_MAX_RECURSION_DEPTH
 
 
@@ -109,6 +112,21 @@ def _action_part_text(pkg: str, name: str) -> str | None:
     return sections[index]
 
 
+def _service_part_text(pkg: str, name: str) -> str | None:
+    """Text of a service's request or response (``X_Request``...), from ``X.srv``."""
+    suffix = next((s for s in _SERVICE_SUFFIXES if name.endswith(s)), None)
+    if suffix is None:
+        return None
+    path = _find_file(pkg, "srv", name[: -len(suffix)], ".srv")
+    if path is None:
+        return None
+    sections = re.split(r"^---[ \t]*$\n?", path.read_text(), flags=re.MULTILINE)
+    if len(sections) != 2:
+        raise SchemaError(f"{path}: expected 2 sections separated by '---', "
+                          f"found {len(sections)}")
+    return sections[_SERVICE_SUFFIXES.index(suffix)]
+
+
 @lru_cache(maxsize=512)
 def _definition_file_text(pkg: str, kind: str, name: str, suffix: str) -> str | None:
     path = _find_file(pkg, kind, name, suffix)
@@ -116,6 +134,8 @@ def _definition_file_text(pkg: str, kind: str, name: str, suffix: str) -> str | 
         return path.read_text()
     if kind == "action" and suffix == ".msg":
         return _action_part_text(pkg, name)
+    if kind == "srv" and suffix == ".msg":   # a service's request/response (Foxglove services)
+        return _service_part_text(pkg, name)
     return None
 
 
