@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 MISSION ?= src/vbs_bringup/vbs_bringup/missions/default_dive.yaml
 BAG ?=
 
-.PHONY: venv demo test lint report firmware analyze bench bench-control lock clean
+.PHONY: venv demo test lint report firmware analyze bench bench-control colcon lock clean
 
 venv:
 	@scripts/setup_venv.sh
@@ -36,6 +36,10 @@ bench: venv
 
 bench-control: venv
 	$(PY) bench/bench_control.py
+
+# src/ built with colcon into build/colcon/ (--merge-install): install/lib/<pkg>/<executable>
+colcon: venv
+	scripts/colcon_build.sh
 
 lock: venv
 	$(VENV)/bin/pip freeze --exclude-editable | grep -v '^vbs' > requirements/constraints.txt

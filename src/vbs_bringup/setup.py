@@ -22,6 +22,7 @@ setup(
             'launch = vbs_bringup.launcher:main',
             'recorder = vbs_bringup.nodes.recorder_node:main',
             'mission = vbs_bringup.nodes.mission_node:main',
+            'replay = vbs_bringup.nodes.replay_node:main',
             'foxglove = vbs_bringup.nodes.foxglove_node:main',
         ],
     },
