@@ -31,6 +31,8 @@ NODES = {
                 ("server_timeout_s", "-1.0"), ("server_timeout_s", "soon"), []),
     "replay": ("vbs_bringup.nodes.replay_node", "vbs_bringup.nodes.replay_params",
                ("rate", "-2.0"), ("loop", "sometimes"), ["-p", "bag:=/nonexistent"]),
+    "foxglove": ("vbs_bringup.nodes.foxglove_node", "vbs_bringup.nodes.foxglove_params",
+                 ("port", "70000"), ("include_hidden", "3"), []),
 }
 TABLES = {name: importlib.import_module(entry[1]) for name, entry in NODES.items()}
 

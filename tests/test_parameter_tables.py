@@ -22,7 +22,7 @@ BLOCK = re.compile(r"(<!-- parameters: (?P<ref>[\w.]+) -->\n)(?P<body>.*?)(<!-- 
 NODE_TABLES = ["vbs_sim.nodes.plant_params", "vbs_drivers.nodes.driver_params",
                "vbs_drivers.nodes.hil_plant_params", "vbs_control.nodes.depth_controller_params",
                "vbs_bringup.nodes.recorder_params", "vbs_bringup.nodes.mission_params",
-               "vbs_bringup.nodes.replay_params"]
+               "vbs_bringup.nodes.replay_params", "vbs_bringup.nodes.foxglove_params"]
 
 
 def table_of(ref: str) -> str:

@@ -239,7 +239,11 @@ class FoxgloveNode(Node):
         if request.encoding != MESSAGE_ENCODING:
             raise ValueError(f"{name}: request encoding {request.encoding!r}; send "
                              f"{MESSAGE_ENCODING}")
-        ros_request = deserialize_message(request.payload, srv_class.Request)
+        try:
+            ros_request = deserialize_message(request.payload, srv_class.Request)
+        except Exception as exc:  # rclpy raises bare exceptions for malformed CDR
+            raise ValueError(f"{name}: the request is not a CDR {srv_class.__name__} request: "
+                             f"{exc}") from None
         if not client.service_is_ready():
             raise RuntimeError(f"{name}: no ROS service server answers")
         future = client.call_async(ros_request)
