@@ -3,11 +3,12 @@ a graph's values against it before it starts anything, the README's table is gen
 from it)."""
 from __future__ import annotations
 
+from vbs_uno.board import PUMP_MV_MAX
 from vbs_uno.protocol import SAMPLE_COUNT_MAX, SAMPLE_COUNT_MIN, WATCHDOG_MS_MAX, WATCHDOG_MS_MIN
 
 from vbs_sim.parameters import ParamSpec
 from vbs_sim.profile import DEFAULT_PROFILE
-from vbs_sim.simulated_uno import MS_PER_S, UnoConfig
+from vbs_sim.simulated_uno import MS_PER_S, MV_PER_V, UnoConfig
 
 UNO = UnoConfig()   # the firmware's numbers, from vbs_uno.board and .protocol
 
@@ -33,9 +34,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("diagnostics_period_s", 1.0, "s", 0.1, 60.0, doc="/diagnostics period"),
     ParamSpec("uno_oversample", UNO.oversample, "-", SAMPLE_COUNT_MIN, SAMPLE_COUNT_MAX,
               doc="analogRead samples averaged per frame (firmware OVERSAMPLE)"),
-    ParamSpec("uno_pump_supply_v", UNO.pump_supply_v, "V", 9.0, 30.0,
-              doc="battery behind the pump PWM driver"),
+    ParamSpec("uno_pump_supply_v", UNO.pump_supply_v, "V", PUMP_MV_MAX / MV_PER_V, 30.0,
+              doc="battery behind the pump PWM driver (>= the firmware's top pump voltage)"),
     ParamSpec("uno_watchdog_s", UNO.watchdog_s, "s", WATCHDOG_MS_MIN / MS_PER_S,
-              WATCHDOG_MS_MAX / MS_PER_S, doc="firmware failsafe after silent commands"),
+              WATCHDOG_MS_MAX / MS_PER_S,
+              doc="firmware link-loss drain after this long without a valid command"),
 )
 CHECKS = ()
