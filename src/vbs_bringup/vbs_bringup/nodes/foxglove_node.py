@@ -103,8 +103,9 @@ class FoxgloveNode(Node):
         self._client_publishers: dict[str, object] = {}
         self._client_channels: dict[tuple[int, int], tuple[str, type]] = {}
         self._offered: dict[str, tuple[object, type]] = {}     # name -> (client, srv class)
-        self.forwarded = 0
-        self.client_messages = 0
+        self.forwarded = 0          # messages forwarded to clients
+        self.client_messages = 0    # client messages published into the graph
+        self._closed = False
 
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._wake = self.create_guard_condition(self._handle_requests)
@@ -167,8 +168,9 @@ class FoxgloveNode(Node):
 
     # -- requests from the SDK's threads, handled in the executor ----------------------------
     def _post(self, request: tuple) -> None:
-        self._requests.put(request)
-        self._wake.trigger()
+        if not self._closed:
+            self._requests.put(request)
+            self._wake.trigger()
 
     def _handle_requests(self) -> None:
         while True:
@@ -256,7 +258,10 @@ class FoxgloveNode(Node):
         return serialize_message(future.result())
 
     def destroy_node(self) -> None:
+        self._closed = True
         self.server.stop()
+        print(f"foxglove: stopped; forwarded {self.forwarded} messages, published "
+              f"{self.client_messages} client messages", flush=True)
         super().destroy_node()
 
 
