@@ -41,7 +41,7 @@ from vbs_sim.nodes.common import declare_parameters, run_node, stamp_to_ns
 from vbs_bringup.bag.msgtypes import message_class
 from vbs_bringup.bag.qos import adapt_offers
 from vbs_bringup.bag.schema import SchemaError
-from vbs_bringup.bag.selection import TopicFilter
+from vbs_bringup.bag.selection import TopicFilter, is_hidden
 from vbs_bringup.foxglove_bridge import (
     MESSAGE_ENCODING,
     ClientChannelRequest,
@@ -85,9 +85,8 @@ class FoxgloveNode(Node):
         super().__init__(self.NODE_NAME)
         p = declare_parameters(self, foxglove_params.PARAMETERS, foxglove_params.CHECKS)
         self._filter = TopicFilter(include_regex=p["include_regex"],
-                                   exclude_regex=p["exclude_regex"],
-                                   include_hidden=p["include_hidden"],
-                                   include_action_topics=False)
+                                   exclude_regex=p["exclude_regex"], include_hidden=True)
+        self._include_hidden = p["include_hidden"]     # action topics are hidden ones too
         self._publish_topics = {self.resolve_topic_name(t)
                                 for t in p["client_publish_topics"] if t}
         self._service_names = {self.resolve_service_name(s) for s in p["services"] if s}
@@ -131,7 +130,8 @@ class FoxgloveNode(Node):
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if (topic in self._channels or topic in self._skipped
-                    or not self._filter.matches(topic)):
+                    or not self._filter.matches(topic)
+                    or (is_hidden(topic) and not self._include_hidden)):
                 continue
             if len(types) != 1:
                 self._skip(topic, f"has {len(types)} types ({', '.join(types)})")
