@@ -221,11 +221,13 @@ def test_depth_frames_decode_with_the_advertised_schema_and_are_the_bags_bytes(l
     assert len(frames) > 100, len(frames)
     assert all(math.isfinite(d) for d in depths) and max(depths) > GOAL_DEPTH_M - 0.5, max(depths)
     assert stamps == sorted(stamps)
-    # log time = receive time on the node's simulated clock: at or after the stamp, by a
+    # log time = receive time on the node's simulated clock, i.e. the last /clock it took:
+    # that can trail a message stamped at the newest time by a frame (0.1 s), and lag it by a
     # frame or two typically (at ~13x real time 0.1 s wall is 1.3 s simulated: a busy
     # machine shows seconds at times, never a different part of the run)
     lags.sort()
-    assert lags[0] >= 0 and lags[len(lags) // 2] <= 500_000_000, (lags[0], lags[len(lags) // 2])
+    assert lags[0] >= -100_000_000, lags[0]
+    assert lags[len(lags) // 2] <= 500_000_000, lags[len(lags) // 2]
     assert lags[-1] < 20_000_000_000, lags[-1]
     # no re-encoding: from the recorder's first /vbs/depth message on (it may join the graph
     # later than the foxglove node), every forwarded payload is byte for byte one of the bag's
