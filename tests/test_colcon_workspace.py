@@ -35,10 +35,16 @@ def _entry_points(package: str) -> dict[str, str]:
             for exe, target in (line.split("=", 1) for line in eps["console_scripts"])}
 
 
+def _has_main(path: Path) -> bool:
+    return any(isinstance(n, ast.FunctionDef) and n.name == "main"
+               for n in ast.parse(path.read_text()).body)
+
+
 def _node_modules() -> dict[str, str]:
-    """Every node of the workspace (``<pkg>/nodes/*_node.py``): module -> package."""
+    """Every node process of the workspace (a ``<pkg>/nodes/*_node.py`` with a ``main()``;
+    not e.g. a node the launcher runs on a thread of its own): module -> package."""
     return {f"{path.parent.parent.name}.nodes.{path.stem}": path.parent.parent.name
-            for path in sorted(ROOT.glob("src/*/*/nodes/*_node.py"))}
+            for path in sorted(ROOT.glob("src/*/*/nodes/*_node.py")) if _has_main(path)}
 
 
 def _in_install_env(command: str) -> list[str]:
