@@ -14,6 +14,13 @@ the same for every strategy:
   small |rate| becomes on/off with hysteresis (on above ``on_fraction`` of the 9 V flow,
   off below ``off_fraction``) and a minimum dwell in each state;
 - safe mode: drain at the maximum rate (emergency surface), reference following the estimate;
+- no-return: with a heaviness cap (``set_heavy_cap``, vbs_control.recovery) the reference
+  and the fill are never heavier than an emergency drain from the present depth can stop
+  above the rated depth, and the deepest setpoint is the rated depth less ``rated_margin_m``;
+- energy mode (``set_energy_mode``): economy caps the reference's speed at
+  ``economy_speed_mps`` (less water moved, eq. 19's dB smaller);
+- ``stopping_depth_m``: where braking at the reference's braking rate from the present
+  state stops (a canceled goal holds there);
 - the hold (hold.py): once the reference has stopped at the setpoint and the vehicle is
   close and slow, the ballast is moved in short manoeuvres to the mass that keeps the
   vehicle in a narrow limit cycle, valves closed in between (phase "hold", still a rate
@@ -24,6 +31,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -37,6 +45,8 @@ PHASE_HOLD = "hold"
 PHASE_SAFE = "safe"
 # the hold is left above this x the speed it accepts on entry (hysteresis: no flip-flop)
 HOLD_EXIT_SPEED_HYSTERESIS = 1.5
+# economy: the reference's |dB| cap over the cruise's own (room to accelerate and correct)
+ECONOMY_BUOYANCY_MARGIN = 1.3
 
 
 @dataclass(frozen=True)
@@ -47,6 +57,7 @@ class ControlOutput:
     saturated: bool                 # the command was clipped by an actuator limit
     phase: str                      # "transit" | "hold" | "safe"
     unclipped_rate_kg_s: float = 0.0  # what the feedback asked for before limits [kg/s]
+    mass_step_kg: float = 0.0       # hold with mass steps: a new step to send now [kg]
 
 
 class DepthController(ABC):
@@ -63,7 +74,34 @@ class DepthController(ABC):
         self.reference = ReferenceTrajectory(model, config.reference)
         self.hold = HoldRegulator(model, config.hold)
         self._safe = False
+        self.heavy_cap: Callable[[float], float] | None = None
+        self.economy = False
         self.reset()
+
+    def set_heavy_cap(self, cap: Callable[[float], float] | None) -> None:
+        """cap(depth) -> the largest net buoyancy [kg] to plan there (None: tank only)."""
+        self.heavy_cap = cap
+        self.reference.heavy_cap = cap
+
+    def set_mass_steps(self, enabled: bool) -> None:
+        """The hold moves the ballast by MODE_MASS_STEP pulses (hold.py, 3)."""
+        self.hold.step_mode = bool(enabled)
+
+    @property
+    def mass_steps(self) -> bool:
+        return self.hold.step_mode
+
+    def set_energy_mode(self, economy: bool) -> None:
+        """Economy: the reference cruises at economy_speed_mps and never rides more net
+        buoyancy than that cruise needs (k v^2 / g, eq. 17 at rest, x ECONOMY_BUOYANCY_MARGIN):
+        it accelerates and brakes more gently, and the water moved, which the energy
+        follows (eq. 19), is the least for that speed."""
+        self.economy = bool(economy)
+        v = self.cfg.economy_speed_mps
+        self.reference.speed_cap_mps = v if economy else 0.0
+        self.reference.buoyancy_cap_kg = (ECONOMY_BUOYANCY_MARGIN
+                                          * self.model.buoyancy_for_velocity_kg(v)
+                                          if economy else 0.0)
 
     # -- public API -----------------------------------------------------------------------
     def reset(self, depth_m: float = 0.0, velocity_mps: float = 0.0,
@@ -85,7 +123,7 @@ class DepthController(ABC):
         return self._safe
 
     def setpoint_limits_m(self) -> tuple[float, float]:
-        deepest = self.model.rated_depth_m
+        deepest = self.model.rated_depth_m - self.cfg.rated_margin_m
         floor = self.cfg.floor_depth_m or (self.model.floor_depth_m or 0.0)
         if floor > 0.0:
             deepest = min(deepest, floor - self.cfg.floor_margin_m)
@@ -100,6 +138,9 @@ class DepthController(ABC):
         m_w = getattr(estimate, "water_mass_kg", b + self.model.neutral_water_mass_kg)
         bias = getattr(estimate, "buoyancy_bias_kg", 0.0)
         drain_max, fill_max = self._rate_limits(z, m_w)
+        if (self.heavy_cap is not None and not self._holding
+                and b >= self.heavy_cap(z)):
+            fill_max = 0.0                       # as heavy as a drain can still undo here
         if self._safe:
             self.reference.reset(z, w, b)
             self._reset_strategy()
@@ -122,7 +163,8 @@ class DepthController(ABC):
             self.hold.reset()
         if self._holding:
             self._hold_target_m = target
-            return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max)
+            return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
+                                     math.sqrt(getattr(estimate, "net_buoyancy_var_kg2", 0.0)))
         u_raw = self._feedback(dt, estimate, ref, drain_max, fill_max)
         u = min(max(u_raw, -drain_max), fill_max)
         saturated = u != u_raw
@@ -140,8 +182,9 @@ class DepthController(ABC):
         return (abs(target - ref.depth_m) < self.cfg.hold.band_m
                 and abs(ref.velocity_mps) < w_res and abs(target - z) < self.cfg.hold_band_m
                 and abs(w) < self.cfg.hold.max_speed_factor * w_res
-                and abs(b) <= self.hold.max_buoyancy_kg(
-                    self.hold.resolution_kg(z, m_w, self.cfg.period_s)))
+                and abs(b) <= max(self.hold.max_buoyancy_kg(
+                    self.hold.resolution_kg(z, m_w, self.cfg.period_s)),
+                    self.cfg.hold.step_entry_buoyancy_kg if self.hold.step_mode else 0.0))
 
     def _leave_hold(self, z: float, w: float, b: float) -> None:
         self._holding = False
@@ -149,17 +192,44 @@ class DepthController(ABC):
         self.reference.reset(z, w, b)
         self._reset_strategy()
 
-    def _hold_output(self, dt, z, w, b, m_w, bias, ref, drain_max, fill_max) -> ControlOutput:
+    def _hold_output(self, dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
+                     b_sd: float = 0.0) -> ControlOutput:
         m, margin = self.model, self.cfg.tank_margin_kg
         n = m.neutral_water_mass_kg
         b_lim = (m.water_min_kg + margin - n + bias, m.water_max_kg - margin - n + bias)
+        if self.heavy_cap is not None:
+            b_lim = (b_lim[0], min(b_lim[1], max(self.heavy_cap(z), 0.0)))
         # the hold regulates to the setpoint itself (at rest, neutral): the reference's
         # nominal model cannot fill below the rated depth and would lead it astray there
         cmd = self.hold.update(dt, z, w, b, m_w, self._hold_target_m, drain_max, fill_max,
-                               b_lim)
+                               b_lim, b_sd)
         u = cmd.rate_kg_s
         self._pump_dir = (u > 0.0) - (u < 0.0)
-        return ControlOutput(u, ref.depth_m, ref.velocity_mps, False, PHASE_HOLD, u)
+        return ControlOutput(u, ref.depth_m, ref.velocity_mps, False, PHASE_HOLD, u,
+                             cmd.step_kg)
+
+    def stopping_depth_m(self, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
+                         water_mass_kg: float, dt_s: float = 0.1,
+                         max_time_s: float = 600.0) -> float:
+        """Depth where braking from this state stops [m]: eq. 17-18 with the net buoyancy
+        moved against the motion at the reference's braking rate (drain to stop a descent,
+        fill to stop an ascent) until the velocity changes sign (a canceled goal holds
+        there). At rest: the present depth."""
+        m = self.model
+        z, w, b, mw = depth_m, velocity_mps, net_buoyancy_kg, water_mass_kg
+        s = 1.0 if w > 0.0 else -1.0
+        lo, hi = self.setpoint_limits_m()
+        t = 0.0
+        while w * s > 0.0 and t < max_time_s:
+            u = self.reference._brake_rate_at(z, mw, -int(s))
+            b -= s * u * dt_s
+            mw -= s * u * dt_s
+            w += m.acceleration_mps2(w, b) * dt_s
+            z += w * dt_s
+            t += dt_s
+            if z <= lo and s < 0.0:
+                break
+        return min(max(z, lo), hi)
 
     # -- shared pieces ------------------------------------------------------------------
     def _rate_limits(self, depth_m: float, water_mass_kg: float) -> tuple[float, float]:
