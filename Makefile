@@ -9,7 +9,7 @@ BAG ?=
 FAULTS ?= kill,fault,split,hil
 ONLY ?=
 
-.PHONY: venv demo test faults lint report firmware analyze bench bench-control lock clean
+.PHONY: venv demo test faults lint report firmware analyze bench bench-control colcon lock clean
 
 venv:
 	@scripts/setup_venv.sh
@@ -45,6 +45,10 @@ bench: venv
 
 bench-control: venv
 	$(PY) bench/bench_control.py
+
+# src/ built with colcon into build/colcon/ (--merge-install): install/lib/<pkg>/<executable>
+colcon: venv
+	scripts/colcon_build.sh
 
 lock: venv
 	$(VENV)/bin/pip freeze --exclude-editable | grep -v '^vbs' > requirements/constraints.txt

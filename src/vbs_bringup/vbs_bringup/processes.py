@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 COLORS = {"recorder": 35, "plant": 36, "driver": 33, "depth_controller": 32, "mission": 34,
-          "emulator": 31}
+          "emulator": 31, "foxglove": 94}
 SHUTDOWN_GRACE_S = 8.0   # [s] after SIGINT before SIGKILL
 PR_SET_PDEATHSIG = 1
 try:   # loaded before any fork: the child of a threaded launcher must not dlopen
