@@ -213,10 +213,21 @@ def test_goal_after_an_idle_at_the_surface_arrives_near_the_bound(graph_session)
 
 
 def test_cancel_brakes_to_the_physical_minimum_and_holds(graph_session):
-    t_c, z_c, w_c, water_c = graph_session["cancel_state"]
+    from vbs_interfaces.msg import GoalEvent as E
+
+    t_sent = graph_session["cancel_state"][0]
     res = graph_session["cancel_result"]
     assert not res.success and "canceled" in res.message
-    rows = np.array([r for r in graph_session["truth"] if r[0] >= t_c])
+    # The stop is judged from the true state when the controller took the cancel (its
+    # CANCELED event's stamp): the time the request spends in DDS before that is the
+    # client's and the machine's (lockstep sim time runs on meanwhile), not the brake's.
+    canceled = [ev for ev in graph_session["events"] if ev.event == E.EVENT_CANCELED]
+    assert len(canceled) == 1, canceled
+    t_c = _stamp_s(canceled[0].header.stamp)
+    truth = np.array(graph_session["truth"])
+    _, z_c, w_c, water_c = truth[int(np.argmin(np.abs(truth[:, 0] - t_c)))]
+    print(f"cancel requested at {t_sent:.1f} s, taken at {t_c:.1f} s (sim)")
+    rows = truth[truth[:, 0] >= t_c]
     rows = rows[rows[:, 0] <= t_c + 100.0]
     stop = _min_stop_m(z_c, w_c, water_c)
     deepest = float(np.max(rows[:, 1]))
