@@ -22,19 +22,9 @@ import sys
 import time
 from pathlib import Path
 
+from vbs_bringup.processes import pids_with
+
 SHM = Path("/dev/shm")
-
-
-def _pids_with(marker: str) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if marker in (entry / "cmdline").read_bytes().decode(errors="replace"):
-                    out.append(int(entry.name))
-            except OSError:
-                pass
-    return out
 
 
 def _shm_files(pid: int) -> set[Path]:
@@ -80,7 +70,7 @@ def main() -> int:
                                      stdout=vlog, stderr=subprocess.STDOUT, env=env)
                 time.sleep(rng.uniform(1.0, 7.0))
                 v.send_signal(signal.SIGSTOP)
-                nodes = _pids_with(str(out / f"v{i}" / "params.yaml"))
+                nodes = pids_with(str(out / f"v{i}" / "params.yaml"))
                 for pid in nodes:
                     opened |= _shm_files(pid)
                     os.kill(pid, signal.SIGKILL)

@@ -16,6 +16,7 @@ from vbs_bringup.dds_transport import (
     UDP_PROFILE,
     transport_env,
 )
+from vbs_bringup.processes import pids_with
 
 from vbs_sim import topics
 
@@ -29,19 +30,6 @@ def test_the_transport_choice_follows_the_discovery_range_and_respects_the_user(
     assert UDP_PROFILE.is_file() and UDP_LOCALHOST_PROFILE.is_file()
     with pytest.raises(ValueError, match="allowed udp, shm"):
         transport_env("tcp", {})
-
-
-def _node_pids(marker: str, node: str) -> list[int]:
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmd = (entry / "cmdline").read_bytes().decode(errors="replace")
-            except OSError:
-                continue
-            if marker in cmd and f"__node:={node}" in cmd:
-                pids.append(int(entry.name))
-    return pids
 
 
 def _dds_shm_files(pid: int) -> set[str]:
@@ -72,7 +60,7 @@ def test_a_killed_node_leaves_shared_memory_behind_only_with_fast_dds_defaults(
                               transport], name=f"launch-{transport}")
     assert launcher.wait_for_output("driver ready", 60), launcher.output()
     marker = str(tmp_path / transport / "params.yaml")
-    driver = _node_pids(marker, "driver")
+    driver = pids_with(marker, "driver")
     assert driver, launcher.output()
     deadline = time.monotonic() + 20
     files: set[str] = set()

@@ -4,32 +4,20 @@ import os
 import signal
 import sys
 import time
-from pathlib import Path
 
 import pytest
 from vbs_bringup.launcher import build_parameters, checked_parameters, node_specs, parse_args
 from vbs_bringup.mission import MissionError, load_mission
+from vbs_bringup.processes import pids_with
 
 pytestmark = pytest.mark.ros
 
 
-def _processes_with(marker: str) -> list[int]:
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if marker in (entry / "cmdline").read_bytes().decode(errors="replace"):
-                    pids.append(int(entry.name))
-            except OSError:
-                pass
-    return pids
-
-
 def _wait_gone(marker: str, timeout_s: float = 10.0) -> list[int]:
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and _processes_with(marker):
+    while time.monotonic() < deadline and pids_with(marker):
         time.sleep(0.1)
-    return _processes_with(marker)
+    return pids_with(marker)
 
 
 @pytest.mark.parametrize("how", ["SIGINT", "SIGKILL"])
@@ -42,7 +30,7 @@ def test_no_node_outlives_the_launcher(start_process, tmp_path, how):
                               "--run-name", run, "--no-summary"], name=run)
     assert launcher.wait_for_output("driver ready", 40), launcher.output()
     marker = str(tmp_path / run / "params.yaml")
-    assert len(_processes_with(marker)) == 2, "plant and driver run with the run's params"
+    assert len(pids_with(marker)) == 2, "plant and driver run with the run's params"
     os.kill(launcher.proc.pid, getattr(signal, how))
     code = launcher.proc.wait(timeout=30)
     assert _wait_gone(marker) == []

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from vbs_bringup.processes import pids_with
 from vbs_bringup.supervised import SupervisedGraph
 from vbs_bringup.supervision import (
     END_RUN,
@@ -218,19 +219,6 @@ def test_a_refused_activation_is_an_error_on_diagnostics(tmp_path, ros):
         graph.shutdown()
 
 
-def _pids(marker: str, node: str) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmd = (entry / "cmdline").read_bytes().decode(errors="replace")
-            except OSError:
-                continue
-            if marker in cmd and f"__node:={node}" in cmd:
-                out.append(int(entry.name))
-    return out
-
-
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_killed_mission_resumes_its_leg_and_the_run_ends_cleanly(start_process, tmp_path):
@@ -243,7 +231,7 @@ def test_a_killed_mission_resumes_its_leg_and_the_run_ends_cleanly(start_process
                               "--run-name", "m", "--no-summary"], name="launch-m")
     assert launcher.wait_for_output("leg 2/3", 120), launcher.output()[-3000:]
     marker = str(tmp_path / "m" / "params.yaml")
-    for pid in _pids(marker, "mission"):
+    for pid in pids_with(marker, "mission"):
         os.kill(pid, signal.SIGKILL)
     assert launcher.proc.wait(timeout=300) == 0, launcher.output()[-3000:]
     out = launcher.output()
@@ -264,13 +252,13 @@ def test_the_plant_dying_ends_the_run_and_stops_every_node(start_process, tmp_pa
                               "--run-name", "p", "--no-summary"], name="launch-p")
     assert launcher.wait_for_output("driver configured and activated", 60), launcher.output()
     marker = str(tmp_path / "p" / "params.yaml")
-    for pid in _pids(marker, "plant"):
+    for pid in pids_with(marker, "plant"):
         os.kill(pid, signal.SIGKILL)
     assert launcher.proc.wait(timeout=60) == 1, launcher.output()
     out = launcher.output()
     assert "plant died (killed by SIGKILL)" in out and "the run ends" in out
     assert "driver deactivated (holds safe)" in out
     deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and _pids(marker, "driver"):
+    while time.monotonic() < deadline and pids_with(marker, "driver"):
         time.sleep(0.1)
-    assert _pids(marker, "driver") == []
+    assert pids_with(marker, "driver") == []

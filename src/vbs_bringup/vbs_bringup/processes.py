@@ -89,3 +89,19 @@ def stop(procs: dict[str, subprocess.Popen], say, hurry=lambda: False,
             say(f"{name} did not stop on SIGINT: killing it")
             signal_group(proc, signal.SIGKILL)
             proc.wait()
+
+
+def pids_with(marker: str, node: str | None = None) -> list[int]:
+    """The processes of this host whose command line contains ``marker`` (a run's
+    params.yaml marks its nodes) and, with ``node``, the remap ``__node:=<node>``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if marker in cmd and (node is None or f"__node:={node}" in cmd):
+            found.append(int(entry.name))
+    return found

@@ -32,6 +32,7 @@ from vbs_bringup.bag.writer import repair_bag
 from vbs_bringup.fault_matrix.cases import HIL, VEHICLE, Case, mission_text
 from vbs_bringup.fault_matrix.judge import SURFACE_M, Verdict, judge
 from vbs_bringup.nodes.fault_monitor import FaultMonitor
+from vbs_bringup.processes import pids_with
 
 NAMESPACE = "/vbs"
 VEHICLE_NODES = "recorder,driver,depth_controller,mission"
@@ -63,31 +64,18 @@ def _launcher(python: str, case_dir: Path, name: str, domain_id: int, *args: str
             name, "--no-summary", "--domain-id", str(domain_id), *args]
 
 
-def _pids_with(marker: str) -> list[int]:
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if marker in (entry / "cmdline").read_bytes().decode(errors="replace"):
-                    pids.append(int(entry.name))
-            except OSError:
-                pass
-    return pids
-
-
 def kill_target(vehicle: subprocess.Popen, vehicle_dir: Path, target: str) -> str:
     """SIGKILL one node of the vehicle computer, or all of it at once (a power loss: the
     launcher frozen first so it respawns nothing, every node killed, then the launcher)."""
     marker = str(vehicle_dir / "params.yaml")
     if target == VEHICLE:
         os.kill(vehicle.pid, signal.SIGSTOP)
-        nodes = _pids_with(marker)
+        nodes = pids_with(marker)
         for pid in nodes:
             os.kill(pid, signal.SIGKILL)
         os.kill(vehicle.pid, signal.SIGKILL)
         return f"killed the vehicle launcher (pid {vehicle.pid}) and its {len(nodes)} nodes"
-    pids = [p for p in _pids_with(marker) if f"__node:={target}" in
-            Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")]
+    pids = pids_with(marker, target)
     for pid in pids:
         os.kill(pid, signal.SIGKILL)
     return f"killed {target} (pid {', '.join(map(str, pids)) or 'none found'})"
