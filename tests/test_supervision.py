@@ -246,6 +246,32 @@ def test_a_killed_mission_resumes_its_leg_and_the_run_ends_cleanly(start_process
 
 
 @pytest.mark.ros
+@pytest.mark.slow
+def test_a_killed_controller_is_respawned_and_the_mission_sends_its_leg_again(start_process,
+                                                                             tmp_path):
+    """The depth_controller dies mid-leg (SIGKILL): its action server and the goal's result
+    die with it; the respawned controller holds the goal's setpoint and the mission sends the
+    leg's goal again, so the run still ends with every leg done."""
+    import json
+
+    launcher = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--mission",
+                              "short_test", "--sim-time", "--runs-dir", str(tmp_path),
+                              "--run-name", "c", "--no-summary"], name="launch-c")
+    assert launcher.wait_for_output("leg 2/3", 120), launcher.output()[-3000:]
+    marker = str(tmp_path / "c" / "params.yaml")
+    for pid in pids_with(marker, "depth_controller"):
+        os.kill(pid, signal.SIGKILL)
+    assert launcher.proc.wait(timeout=300) == 0, launcher.output()[-3000:]
+    out = launcher.output()
+    assert "depth_controller died (killed by SIGKILL)" in out
+    assert "respawned depth_controller" in out
+    assert "leg 2: the goal died with the controller" in out
+    legs = json.loads((tmp_path / "c" / "mission.json").read_text())["legs"]
+    assert [leg["leg"] for leg in legs] == [1, 2, 3] and all(leg["success"] for leg in legs)
+    assert legs[1]["resent"] >= 1 and legs[0]["resent"] == 0 and legs[2]["resent"] == 0
+
+
+@pytest.mark.ros
 def test_the_plant_dying_ends_the_run_and_stops_every_node(start_process, tmp_path):
     launcher = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--real-time",
                               "--nodes", "plant,driver", "--runs-dir", str(tmp_path),

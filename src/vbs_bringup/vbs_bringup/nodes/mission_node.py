@@ -6,11 +6,20 @@ With a ``state_file`` it keeps its progress there (the leg it runs, the results 
 a respawned mission resumes at that leg (it sends the leg's goal again: the controller takes
 the newer goal). Any other exit (a crash: status 70, a signal) is a death the launcher
 respawns it from.
+
+A goal that dies with the controller (killed and respawned: its action server and the
+goal's result went with it) is sent again: the respawned controller publishes GoalEvent
+ABORTED for it on ``controller/goals`` and holds the goal's setpoint. When no result follows
+that event within ``LOST_RESULT_WAIT_S``, or the goal's feedback (every 0.5 s) stopped for
+``FEEDBACK_LOST_S`` of the node's clock (the event may go out before the mission's
+subscription has matched the new publisher), the mission waits for the server and sends the
+leg's goal again (at most ``MAX_LEG_RESENDS`` times a leg).
 """
 from __future__ import annotations
 
 import json
 import sys
+import time
 import traceback
 from pathlib import Path
 
@@ -22,10 +31,14 @@ from vbs_sim.nodes.common import declare_parameters, run_node
 from vbs_bringup.mission import load_mission
 from vbs_bringup.nodes import mission_params
 from vbs_interfaces.action import GoToDepth
+from vbs_interfaces.msg import GoalEvent
 from vbs_sim import topics
 
 PROGRESS_PERIOD_S = 5.0  # [s, node clock] between progress lines
 CRASH_EXIT = 70          # EX_SOFTWARE: not a result of the mission, a death to respawn from
+LOST_RESULT_WAIT_S = 3.0  # [s, wall] an aborted goal's result awaited
+FEEDBACK_LOST_S = 5.0     # [s, node clock: sim or wall] without feedback: the goal is lost
+MAX_LEG_RESENDS = 5       # a leg's goal sent again at most this often (controller restarts)
 
 
 class MissionNode(Node):
@@ -42,6 +55,9 @@ class MissionNode(Node):
         self.results: list[dict] = []
         self._last_progress_s = -PROGRESS_PERIOD_S
         self._leg_index = 0
+        self._aborted: set[str] = set()    # goal ids a GoalEvent ABORTED named
+        self._feedback_at: tuple[float, float] | None = None  # last feedback [s]: node, wall
+        self.create_subscription(GoalEvent, topics.CONTROLLER_GOALS, self._on_goal_event, 50)
         self._first_leg = self._resume()
 
     def _resume(self) -> int:
@@ -113,14 +129,25 @@ class MissionNode(Node):
         for _ in range(200):
             self.executor.spin_once(timeout_sec=0.0)
         started = self.get_clock().now()
-        send = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
-        self.executor.spin_until_future_complete(send)
-        handle = send.result()
-        if handle is None or not handle.accepted:
-            return {"leg": self._leg_index + 1, "target_depth_m": leg.depth_m,
-                    "success": False, "message": "goal rejected"}
-        done = handle.get_result_async()
-        self.executor.spin_until_future_complete(done)
+        for attempt in range(MAX_LEG_RESENDS + 1):
+            send = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
+            self.executor.spin_until_future_complete(send)
+            handle = send.result()
+            if handle is None or not handle.accepted:
+                return {"leg": self._leg_index + 1, "target_depth_m": leg.depth_m,
+                        "success": False, "message": "goal rejected"}
+            done = handle.get_result_async()
+            if self._wait_result(done, bytes(handle.goal_id.uuid).hex()):
+                break
+            self.get_logger().warning(
+                f"leg {self._leg_index + 1}: the goal died with the controller (no result); "
+                f"sending it again ({attempt + 1}/{MAX_LEG_RESENDS})")
+            if not self.client.wait_for_server(timeout_sec=self.server_timeout_s):
+                return {"leg": self._leg_index + 1, "target_depth_m": leg.depth_m,
+                        "success": False, "message": "the action server did not come back"}
+        else:
+            return {"leg": self._leg_index + 1, "target_depth_m": leg.depth_m, "success": False,
+                    "message": f"goal lost {MAX_LEG_RESENDS + 1} times"}
         r = done.result().result
         return {
             "leg": self._leg_index + 1, "target_depth_m": leg.depth_m, "hold_s": leg.hold_s,
@@ -129,11 +156,42 @@ class MissionNode(Node):
             "arrival_time_s": r.arrival_time_s, "elapsed_s": r.elapsed_s,
             "final_depth_m": r.final_depth_m, "final_error_m": r.final_error_m,
             "overshoot_m": r.overshoot_m, "pump_energy_j": r.pump_energy_j,
+            "resent": attempt,
         }
+
+    def _wait_result(self, done, goal_id: str) -> bool:
+        """Spin until the result arrives (True), or the goal is lost (False): ABORTED on
+        controller/goals with no result for LOST_RESULT_WAIT_S, or, once its feedback has
+        come, none for FEEDBACK_LOST_S of the node's clock and LOST_RESULT_WAIT_S of wall
+        time (before a goal's first depth sample there is no feedback)."""
+        self._feedback_at = None
+        aborted_at = None
+        while not done.done():
+            self.executor.spin_until_future_complete(done, timeout_sec=0.5)
+            if done.done():
+                break
+            if goal_id in self._aborted and aborted_at is None:
+                aborted_at = time.monotonic()
+            if aborted_at is not None and time.monotonic() - aborted_at >= LOST_RESULT_WAIT_S:
+                return False
+            if self._feedback_at is not None:
+                node_s, wall_s = self._feedback_at
+                if (self._now_s() - node_s >= FEEDBACK_LOST_S
+                        and time.monotonic() - wall_s >= LOST_RESULT_WAIT_S):
+                    return False
+        return True
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_goal_event(self, msg) -> None:
+        if msg.event == GoalEvent.EVENT_ABORTED:
+            self._aborted.add(msg.goal_id)
 
     def _on_feedback(self, msg):
         f = msg.feedback
-        now_s = self.get_clock().now().nanoseconds * 1e-9
+        now_s = self._now_s()
+        self._feedback_at = (now_s, time.monotonic())
         if now_s - self._last_progress_s >= PROGRESS_PERIOD_S:
             self._last_progress_s = now_s
             leg = self.mission.legs[self._leg_index]
