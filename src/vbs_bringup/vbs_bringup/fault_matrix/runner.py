@@ -124,7 +124,7 @@ def decode_with_mcap_ros2(bag_dir: Path, files: list[str]) -> str:
                 for _ in make_reader(f, decoder_factories=[DecoderFactory()]
                                      ).iter_decoded_messages():
                     pass
-        except Exception as exc:  # noqa: BLE001  any reader error is the finding
+        except Exception as exc:   # any reader error is the finding
             return f"mcap-ros2-support: {name}: {type(exc).__name__}: {exc}"
     return ""
 

@@ -82,7 +82,7 @@ class SupervisorNode:
         with self._lock:
             try:
                 self.diag_pub.publish(msg)
-            except Exception:   # the context went down under us at shutdown  # noqa: BLE001
+            except Exception:   # the context went down under us at shutdown
                 pass
 
     def on_event(self, event: Event) -> None:
@@ -103,7 +103,7 @@ class SupervisorNode:
         try:
             return [n for n, _ in self.node.get_service_names_and_types_by_node(
                 name, self.namespace or "/")]
-        except Exception:   # not (yet) in the graph  # noqa: BLE001
+        except Exception:   # not (yet) in the graph
             return []
 
     def _manage(self, name: str, pid: int | None) -> None:
