@@ -13,7 +13,8 @@ ABORTED for it on ``controller/goals`` and holds the goal's setpoint. When no re
 that event within ``LOST_RESULT_WAIT_S``, or the goal's feedback (every 0.5 s) stopped for
 ``FEEDBACK_LOST_S`` of the node's clock (the event may go out before the mission's
 subscription has matched the new publisher), the mission waits for the server and sends the
-leg's goal again (at most ``MAX_LEG_RESENDS`` times a leg).
+leg's goal again (at most ``MAX_LEG_RESENDS`` times a leg); a goal request that gets no
+answer within ``GOAL_RESPONSE_TIMEOUT_S`` (sent to a server not matched yet) is sent again.
 """
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ CRASH_EXIT = 70          # EX_SOFTWARE: not a result of the mission, a death to 
 LOST_RESULT_WAIT_S = 3.0  # [s, wall] an aborted goal's result awaited
 FEEDBACK_LOST_S = 5.0     # [s, node clock: sim or wall] without feedback: the goal is lost
 MAX_LEG_RESENDS = 5       # a leg's goal sent again at most this often (controller restarts)
+GOAL_RESPONSE_TIMEOUT_S = 10.0  # [s, wall] for the server to accept or reject a goal
 
 
 class MissionNode(Node):
@@ -131,7 +133,14 @@ class MissionNode(Node):
         started = self.get_clock().now()
         for attempt in range(MAX_LEG_RESENDS + 1):
             send = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
-            self.executor.spin_until_future_complete(send)
+            self.executor.spin_until_future_complete(send, timeout_sec=GOAL_RESPONSE_TIMEOUT_S)
+            if not send.done():
+                # a request to a server DDS has not matched yet is lost (a respawned
+                # controller's, while the killed one's entities linger in the graph)
+                self.get_logger().warning(
+                    f"leg {self._leg_index + 1}: no answer to the goal within "
+                    f"{GOAL_RESPONSE_TIMEOUT_S:g} s; sending it again")
+                continue
             handle = send.result()
             if handle is None or not handle.accepted:
                 return {"leg": self._leg_index + 1, "target_depth_m": leg.depth_m,
