@@ -63,9 +63,14 @@ class Manager:
         for _ in range(int(seconds / 0.1)):
             self.fill()
             self.ros.wait_for(lambda: False, 0.1)
-        got = [p for p in self.pumps if stamp_s(p.header.stamp) > t0 + 0.2]
+        # judged against the frames this process actually sent in the window (its sender
+        # thread runs late on a loaded machine), the last two periods' answers may be in flight
+        lo, hi = t0 + 0.2, self.uno.t - 2 * self.uno.period_s
+        sent = round((hi - lo) / self.uno.period_s)
+        got = [p for p in self.pumps if lo < stamp_s(p.header.stamp) <= hi + 1e-6]
         frames = {round(stamp_s(p.header.stamp), 3) for p in got}
-        assert len(frames) >= 0.5 * seconds / self.uno.period_s, len(frames)
+        assert sent >= 4, f"only {sent} frames sent in {seconds} s"
+        assert len(frames) >= 0.5 * sent, (len(frames), sent)
         assert all(p.direction == 0 and p.voltage_v == 0.0 for p in self.pumps)
         assert all(not v.fill_valve_open and not v.drain_valve_open for v in self.valves
                    if stamp_s(v.header.stamp) > t0 + 0.2)

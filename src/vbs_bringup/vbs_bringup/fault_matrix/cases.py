@@ -87,9 +87,11 @@ def quick_cases() -> list[Case]:
     vehicle computer gone (the firmware alone must bring the vehicle up), early in the dive,
     observed for a shorter time."""
     at15 = Trigger(at_depth_m=15.0)
-    return [Case(KILL, "driver", "descent", at15, observe_s=90.0),
-            Case(KILL, "recorder", "descent", at15, observe_s=60.0),
-            Case(KILL, VEHICLE, "descent", at15, observe_s=150.0)]
+    # observed for about twice what the full matrix measured until the outcome (driver
+    # back under control +14 s, recorder +3 s, the firmware surfacing the vehicle +76 s)
+    return [Case(KILL, "driver", "descent", at15, observe_s=60.0),
+            Case(KILL, "recorder", "descent", at15, observe_s=40.0),
+            Case(KILL, VEHICLE, "descent", at15, observe_s=130.0)]
 
 
 GROUPS = {KILL: kill_cases, FAULT: fault_cases, SPLIT: split_cases, HIL: hil_cases,
