@@ -71,14 +71,27 @@ def test_percent_and_water_mass_setpoints_from_a_separate_node(ros, start_python
         assert obeyed(percent_cmd, 80.0, lambda p: p.direction == 0)
         assert ros.wait_for(lambda: any(s.limited_by == "rated_depth" for s in states[-5:]),
                             5, period_s=0.1)
-        # a second stack on the same interface is refused: two publishers, no source
+        # a second stack on the same interface is refused: two publishers, no source. The
+        # owner goes on publishing as a stack does (silent for command_timeout_s, 1 s, it
+        # would be stale and lose the ownership: a loaded machine stretched the wait once)
         other = second_node(ros, "another_stack").create_publisher(
             Float64, "ballast/percent_command", 10)
-        assert ros.wait_for(lambda: other.get_subscription_count() > 0, 10)
-        other.publish(Float64(data=10.0))
-        assert ros.wait_for(lambda: "another_stack" in status(
-            diags, "vbs_driver: authority")[0].message if status(
-                diags, "vbs_driver: authority")[0] else False, 10), driver.output()
+
+        def owner_publishes_and(predicate):
+            def check():
+                percent_cmd.publish(Float64(data=80.0))
+                return predicate()
+            return check
+
+        assert ros.wait_for(owner_publishes_and(lambda: other.get_subscription_count() > 0),
+                            10, period_s=0.1)
+
+        def refused():
+            other.publish(Float64(data=10.0))
+            s = status(diags, "vbs_driver: authority")[0]
+            return bool(s) and "another_stack" in s.message
+
+        assert ros.wait_for(owner_publishes_and(refused), 10, period_s=0.1), driver.output()
     finally:
         uno.stop()
 

@@ -132,8 +132,6 @@ def test_quick_fault_matrix_case(case, tmp_path, worker_domain):
     assert r["t_fault_s"] is not None, f"never reached the trigger: {r}"
     assert r["max_depth_m"] <= RATED_M, r
     assert r["passed"], r
-    if case.target == "recorder":
-        assert r["bag"].startswith("2 file(s)"), "respawned into the next split file"
     if case.target == "vehicle":
         assert r["outcome"] == "surfaced", "nothing but the Uno is left to bring it up"
     assert r["shm_errors"] == 0, f"shared-memory errors in the logs: {r['run_dir']}"

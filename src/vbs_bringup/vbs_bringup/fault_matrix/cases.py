@@ -83,14 +83,13 @@ def hil_cases() -> list[Case]:
 
 
 def quick_cases() -> list[Case]:
-    """The subset ``make test`` runs: a respawned driver, a respawned recorder, and the
-    vehicle computer gone (the firmware alone must bring the vehicle up), early in the dive,
-    observed for a shorter time."""
+    """The subset ``make test`` runs: a respawned driver and the vehicle computer gone (the
+    firmware alone must bring the vehicle up), early in the dive, observed for about twice
+    what the full matrix measured until the outcome (driver back under control +14 s, the
+    firmware surfacing the vehicle +76 s). A killed recorder is tested on its own in
+    tests/test_recorder_record.py (resume into the next split file)."""
     at15 = Trigger(at_depth_m=15.0)
-    # observed for about twice what the full matrix measured until the outcome (driver
-    # back under control +14 s, recorder +3 s, the firmware surfacing the vehicle +76 s)
     return [Case(KILL, "driver", "descent", at15, observe_s=60.0),
-            Case(KILL, "recorder", "descent", at15, observe_s=40.0),
             Case(KILL, VEHICLE, "descent", at15, observe_s=130.0)]
 
 
