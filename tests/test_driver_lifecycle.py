@@ -5,6 +5,8 @@ every telemetry frame with a hold (lockstep and the Uno's watchdog fed); deactiv
 cleanup stops answering; shutdown ends the process."""
 from __future__ import annotations
 
+import time
+
 import pytest
 
 pytestmark = pytest.mark.ros
@@ -59,17 +61,18 @@ class Manager:
         """Frames answered one for one (stamps = the frames'), pump off, valves closed,
         while a fill is being commanded."""
         self.pumps.clear()
-        t0 = self.uno.t
-        for _ in range(int(seconds / 0.1)):
+        t0, period = self.uno.t, self.uno.period_s
+        # ``seconds`` of the sender's clock (its thread runs late on a loaded machine), then
+        # judged against the frames it sent; the last two periods' answers may be in flight
+        deadline = time.monotonic() + 10.0 * seconds + 5.0
+        while self.uno.t < t0 + 0.2 + seconds + 2 * period and time.monotonic() < deadline:
             self.fill()
             self.ros.wait_for(lambda: False, 0.1)
-        # judged against the frames this process actually sent in the window (its sender
-        # thread runs late on a loaded machine), the last two periods' answers may be in flight
-        lo, hi = t0 + 0.2, self.uno.t - 2 * self.uno.period_s
-        sent = round((hi - lo) / self.uno.period_s)
+        lo, hi = t0 + 0.2, self.uno.t - 2 * period
+        sent = round((hi - lo) / period)
         got = [p for p in self.pumps if lo < stamp_s(p.header.stamp) <= hi + 1e-6]
         frames = {round(stamp_s(p.header.stamp), 3) for p in got}
-        assert sent >= 4, f"only {sent} frames sent in {seconds} s"
+        assert sent >= 0.9 * seconds / period, f"only {sent} frames sent"
         assert len(frames) >= 0.5 * sent, (len(frames), sent)
         assert all(p.direction == 0 and p.voltage_v == 0.0 for p in self.pumps)
         assert all(not v.fill_valve_open and not v.drain_valve_open for v in self.valves
