@@ -2,6 +2,7 @@
 death ends the run, the mission's exit is the run's end, a refused configuration is not
 respawned), and, over real processes, lifecycle nodes configured and activated after every
 (re)spawn with every step on /diagnostics (status ``vbs: supervisor``)."""
+import json
 import os
 import signal
 import sys
@@ -219,27 +220,30 @@ def test_a_refused_activation_is_an_error_on_diagnostics(tmp_path, ros):
         graph.shutdown()
 
 
+def _kill_in_leg_2_of_short_test(start_process, tmp_path, run: str, node: str):
+    """short_test under the launcher; ``node`` SIGKILLed once leg 2 starts; waits for the
+    run to end with exit 0. Returns (launcher output, mission.json legs)."""
+    launcher = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--mission",
+                              "short_test", "--sim-time", "--runs-dir", str(tmp_path),
+                              "--run-name", run, "--no-summary"], name=f"launch-{run}")
+    assert launcher.wait_for_output("leg 2/3", 120), launcher.output()[-3000:]
+    for pid in pids_with(str(tmp_path / run / "params.yaml"), node):
+        os.kill(pid, signal.SIGKILL)
+    assert launcher.proc.wait(timeout=300) == 0, launcher.output()[-3000:]
+    legs = json.loads((tmp_path / run / "mission.json").read_text())["legs"]
+    return launcher.output(), legs
+
+
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_killed_mission_resumes_its_leg_and_the_run_ends_cleanly(start_process, tmp_path):
     """The mission dies mid-run (SIGKILL): vehicle control goes on, the mission is respawned
     and resumes at the leg it ran from its state file, and the run ends as usual."""
-    import json
-
-    launcher = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--mission",
-                              "short_test", "--sim-time", "--runs-dir", str(tmp_path),
-                              "--run-name", "m", "--no-summary"], name="launch-m")
-    assert launcher.wait_for_output("leg 2/3", 120), launcher.output()[-3000:]
-    marker = str(tmp_path / "m" / "params.yaml")
-    for pid in pids_with(marker, "mission"):
-        os.kill(pid, signal.SIGKILL)
-    assert launcher.proc.wait(timeout=300) == 0, launcher.output()[-3000:]
-    out = launcher.output()
+    out, legs = _kill_in_leg_2_of_short_test(start_process, tmp_path, "m", "mission")
     assert "mission died (killed by SIGKILL)" in out and "respawned mission" in out
     assert "resuming mission 'short_test' at leg 2/3" in out
     for node in ("driver", "depth_controller", "plant", "recorder"):
         assert f"{node} died" not in out, f"{node} must not be touched by the mission's death"
-    legs = json.loads((tmp_path / "m" / "mission.json").read_text())["legs"]
     assert [leg["leg"] for leg in legs] == [1, 2, 3] and all(leg["success"] for leg in legs)
     log = (tmp_path / "m" / "logs" / "supervisor.log").read_text()
     assert "WARN  mission: died" in log and "mission: ended: mission finished (exit 0)" in log
@@ -252,21 +256,10 @@ def test_a_killed_controller_is_respawned_and_the_mission_sends_its_leg_again(st
     """The depth_controller dies mid-leg (SIGKILL): its action server and the goal's result
     die with it; the respawned controller holds the goal's setpoint and the mission sends the
     leg's goal again, so the run still ends with every leg done."""
-    import json
-
-    launcher = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--mission",
-                              "short_test", "--sim-time", "--runs-dir", str(tmp_path),
-                              "--run-name", "c", "--no-summary"], name="launch-c")
-    assert launcher.wait_for_output("leg 2/3", 120), launcher.output()[-3000:]
-    marker = str(tmp_path / "c" / "params.yaml")
-    for pid in pids_with(marker, "depth_controller"):
-        os.kill(pid, signal.SIGKILL)
-    assert launcher.proc.wait(timeout=300) == 0, launcher.output()[-3000:]
-    out = launcher.output()
+    out, legs = _kill_in_leg_2_of_short_test(start_process, tmp_path, "c", "depth_controller")
     assert "depth_controller died (killed by SIGKILL)" in out
     assert "respawned depth_controller" in out
     assert "leg 2: the goal died with the controller" in out
-    legs = json.loads((tmp_path / "c" / "mission.json").read_text())["legs"]
     assert [leg["leg"] for leg in legs] == [1, 2, 3] and all(leg["success"] for leg in legs)
     assert legs[1]["resent"] >= 1 and legs[0]["resent"] == 0 and legs[2]["resent"] == 0
 
