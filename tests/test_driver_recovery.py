@@ -65,8 +65,12 @@ def test_a_respawned_driver_recovers_the_tank_and_carries_on_the_unos_drain(
     # the water from the Uno's signed count: the plant's truth within a few pulses (2.3 g
     # each: the flow sensor's sub-pulse remainder and its 5 % error over ~0.5 kg moved)
     assert tanks[0].water_mass_kg == pytest.approx(first_true, abs=0.012)
-    recovered = [s for s in states if s.uno_autonomy_state == 1]      # LINK_LOSS_DRAIN
-    assert recovered, [s.uno_autonomy_state for s in states]
+    # the Uno's state at the respawn: LINK_LOSS_DRAIN (1) in the first frame the new driver
+    # read (its reply ends the Uno's drain, so later frames say HOST; that first
+    # actuators/state may go out before this test's subscription has matched the new
+    # publisher, so the driver's own report of it is what is judged)
+    assert second.wait_for_output("the Uno is draining by itself (autonomy 1)", 10), \
+        second.output()
     # no controller yet: the driver goes on draining (the Uno handed over to it)
     assert ros.wait_for(lambda: sum(p.direction == -1 for p in pumps) >= 5, 10)
     assert any(s.limited_by == "uno_autonomy_drain" for s in states)

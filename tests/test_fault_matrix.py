@@ -2,11 +2,10 @@
 run for real, each judged by the plant's true depth: the plant alone in one launcher
 (free-running sim time at a real-time factor: the water), the vehicle computer in another.
 
-- the driver killed at 15 m on the descent: respawned, the vehicle is back under control;
-- the recorder killed at 15 m: respawned into the next split file, the bag readable by every
-  reader, control never lost;
-- the whole vehicle computer killed at 15 m: the Uno (the firmware twin in the plant) drains
-  alone until the vehicle is at the surface.
+- the driver killed at 15 m on the descent: respawned, the vehicle is back under control.
+(The vehicle computer killed, the firmware surfacing alone: tests/test_firmware_autonomy.py
+on the compiled firmware; a killed recorder: tests/test_recorder_record.py; every case:
+``make faults``.)
 """
 import itertools
 import math
@@ -132,6 +131,5 @@ def test_quick_fault_matrix_case(case, tmp_path, worker_domain):
     assert r["t_fault_s"] is not None, f"never reached the trigger: {r}"
     assert r["max_depth_m"] <= RATED_M, r
     assert r["passed"], r
-    if case.target == "vehicle":
-        assert r["outcome"] == "surfaced", "nothing but the Uno is left to bring it up"
+    assert r["outcome"] == "under control", r
     assert r["shm_errors"] == 0, f"shared-memory errors in the logs: {r['run_dir']}"

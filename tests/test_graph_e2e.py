@@ -37,8 +37,8 @@ MISSION = "short_test"
 # controller must get inside it, measured on the plant's ground-truth depth.
 
 
-def _launch(start_process, tmp_path, name, *extra):
-    args = [sys.executable, "-m", "vbs_bringup.launcher", "--mission", MISSION, "--sim-time",
+def _launch(start_process, tmp_path, name, *extra, mission=MISSION):
+    args = [sys.executable, "-m", "vbs_bringup.launcher", "--mission", mission, "--sim-time",
             "--runs-dir", str(tmp_path), "--run-name", name, *extra]
     return start_process(args, name=f"launch-{name}")
 
@@ -128,15 +128,17 @@ def test_clock_advanced_monotonically(recorded_run):
 
 def test_two_launchers_side_by_side_share_one_domain(start_process, tmp_path):
     """The vehicle computer runs controller + mission + recorder, the board computer runs the
-    driver + plant; they meet over DDS in one domain."""
+    driver + plant; they meet over DDS in one domain (the shortest mission: a dive, a hold
+    and a surfacing are what the split has to carry)."""
     env_domain = os.environ["ROS_DOMAIN_ID"]
     board = _launch(start_process, tmp_path, "board", "--nodes", "plant,driver",
-                    "--domain-id", str(int(env_domain) + 1), "--no-summary")
+                    "--domain-id", str(int(env_domain) + 1), "--no-summary",
+                    mission="hil_short")
     vehicle = _launch(start_process, tmp_path, "vehicle", "--nodes",
                       "recorder,depth_controller,mission", "--domain-id",
-                      str(int(env_domain) + 1), "--no-summary")
+                      str(int(env_domain) + 1), "--no-summary", mission="hil_short")
     assert vehicle.proc.wait(timeout=400) == 0, vehicle.output()[-3000:]
     result = json.loads((tmp_path / "vehicle" / "mission.json").read_text())
-    assert all(leg["success"] for leg in result["legs"])
+    assert [leg["success"] for leg in result["legs"]] == [True, True], result
     assert board.alive(), "the board launcher keeps running until stopped"
     assert board.stop() in (0, 130, -2), board.output()[-2000:]

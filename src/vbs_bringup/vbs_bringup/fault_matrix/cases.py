@@ -83,14 +83,13 @@ def hil_cases() -> list[Case]:
 
 
 def quick_cases() -> list[Case]:
-    """The subset ``make test`` runs: a respawned driver and the vehicle computer gone (the
-    firmware alone must bring the vehicle up), early in the dive, observed for about twice
-    what the full matrix measured until the outcome (driver back under control +14 s, the
-    firmware surfacing the vehicle +76 s). A killed recorder is tested on its own in
-    tests/test_recorder_record.py (resume into the next split file)."""
-    at15 = Trigger(at_depth_m=15.0)
-    return [Case(KILL, "driver", "descent", at15, observe_s=60.0),
-            Case(KILL, VEHICLE, "descent", at15, observe_s=130.0)]
+    """The subset ``make test`` runs: a respawned driver early in the dive, observed for
+    about four times what the full matrix measured until the outcome (driver back under
+    control +14 s). The rest is proven quicker elsewhere in the suite: the vehicle computer
+    gone (the firmware alone surfacing the vehicle) on the compiled firmware with the plant
+    in the loop (tests/test_firmware_autonomy.py), a killed recorder resuming into the next
+    split file (tests/test_recorder_record.py)."""
+    return [Case(KILL, "driver", "descent", Trigger(at_depth_m=15.0), observe_s=60.0)]
 
 
 GROUPS = {KILL: kill_cases, FAULT: fault_cases, SPLIT: split_cases, HIL: hil_cases,

@@ -10,9 +10,11 @@ respawns it from.
 A goal that dies with the controller (killed and respawned: its action server and the
 goal's result went with it) is sent again: the respawned controller publishes GoalEvent
 ABORTED for it on ``controller/goals`` and holds the goal's setpoint. When no result follows
-that event within ``LOST_RESULT_WAIT_S``, or the goal's feedback (every 0.5 s) stopped for
-``FEEDBACK_LOST_S`` of the node's clock (the event may go out before the mission's
-subscription has matched the new publisher), the mission waits for the server and sends the
+that event within ``LOST_RESULT_WAIT_S``, or the goal's feedback (every 0.5 s) stopped, or
+never came, for ``FEEDBACK_LOST_S`` of the node's clock since the goal was accepted (the
+event may go out before the mission's subscription has matched the new publisher, and a
+controller killed right after accepting never saved the goal, so none comes), the mission
+waits for the server and sends the
 leg's goal again (at most ``MAX_LEG_RESENDS`` times a leg); a goal request that gets no
 answer within ``GOAL_RESPONSE_TIMEOUT_S`` (sent to a server not matched yet) is sent again.
 """
@@ -58,7 +60,7 @@ class MissionNode(Node):
         self._last_progress_s = -PROGRESS_PERIOD_S
         self._leg_index = 0
         self._aborted: set[str] = set()    # goal ids a GoalEvent ABORTED named
-        self._feedback_at: tuple[float, float] | None = None  # last feedback [s]: node, wall
+        self._feedback_at = (0.0, 0.0)    # last feedback (or acceptance) [s]: node, wall
         self.create_subscription(GoalEvent, topics.CONTROLLER_GOALS, self._on_goal_event, 50)
         self._first_leg = self._resume()
 
@@ -170,10 +172,11 @@ class MissionNode(Node):
 
     def _wait_result(self, done, goal_id: str) -> bool:
         """Spin until the result arrives (True), or the goal is lost (False): ABORTED on
-        controller/goals with no result for LOST_RESULT_WAIT_S, or, once its feedback has
-        come, none for FEEDBACK_LOST_S of the node's clock and LOST_RESULT_WAIT_S of wall
-        time (before a goal's first depth sample there is no feedback)."""
-        self._feedback_at = None
+        controller/goals with no result for LOST_RESULT_WAIT_S, or no feedback for
+        FEEDBACK_LOST_S of the node's clock and LOST_RESULT_WAIT_S of wall time, counted
+        from the goal's acceptance until its first feedback. In simulated time the node's
+        clock stops with the plant, so a paused simulation loses no goal."""
+        self._feedback_at = (self._now_s(), time.monotonic())
         aborted_at = None
         while not done.done():
             self.executor.spin_until_future_complete(done, timeout_sec=0.5)
@@ -183,11 +186,10 @@ class MissionNode(Node):
                 aborted_at = time.monotonic()
             if aborted_at is not None and time.monotonic() - aborted_at >= LOST_RESULT_WAIT_S:
                 return False
-            if self._feedback_at is not None:
-                node_s, wall_s = self._feedback_at
-                if (self._now_s() - node_s >= FEEDBACK_LOST_S
-                        and time.monotonic() - wall_s >= LOST_RESULT_WAIT_S):
-                    return False
+            node_s, wall_s = self._feedback_at
+            if (self._now_s() - node_s >= FEEDBACK_LOST_S
+                    and time.monotonic() - wall_s >= LOST_RESULT_WAIT_S):
+                return False
         return True
 
     def _now_s(self) -> float:

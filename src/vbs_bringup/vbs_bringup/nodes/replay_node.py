@@ -1,6 +1,9 @@
 """Replay node: republish a bag's topics into a live graph (``ros2 bag play`` without ROS's
 rosbag2): original types and QoS, at the original speed, a scaled rate or as fast as
 possible, ``/clock`` from the bag, topic selection and remapping, start offset and loop.
+A reliable topic waits for its subscribers' acknowledgements (``ros2 bag play
+--wait-for-all-acked``) after half a history of messages and at the end, so a fast replay
+into a slow subscriber loses nothing.
 
     python -m vbs_bringup.nodes.replay_node --ros-args -p bag:=runs/x/bag -p rate:=2.0 \
         -p publish_clock:=true -p remap:="['/vbs/depth:=/other/depth']"
@@ -11,6 +14,7 @@ import sys
 import time
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -26,6 +30,8 @@ from vbs_bringup.nodes import replay_params
 from vbs_bringup.nodes.recorder_node import qos_to_rclpy
 
 CLOCK_TOPIC = "/clock"
+MATCH_SETTLE_S = 1.0   # [s, wall] after every publisher has a subscriber, before playing
+ACK_TIMEOUT_S = 10.0   # [s, wall] for the subscribers to acknowledge a reliable topic's burst
 
 
 class ReplayNode(Node):
@@ -62,6 +68,8 @@ class ReplayNode(Node):
             depth=10, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.VOLATILE)) if self.clock_enabled else None)
         self.published = 0
+        self.queue_depth = depth
+        self._unacked: dict[str, int] = {}   # messages published since the last ack wait
         self.get_logger().info(
             f"replay ready: {self.bag.path} ({len(self.selected)} topics, "
             f"{sum(self.bag.topics[t].message_count for t in self.selected)} messages, "
@@ -72,7 +80,10 @@ class ReplayNode(Node):
         pubs = list(self.publishers_by_topic.values())
         while time.monotonic() < deadline and rclpy.ok():
             if all(p.get_subscription_count() > 0 for p in pubs):
-                time.sleep(0.2)  # the subscriber side completes its match a little later
+                # the subscriber's side of the match completes later, and a volatile reader
+                # skips what was written before it matched (seen: 256 of 300 lost with 0.2 s
+                # on a loaded machine)
+                time.sleep(MATCH_SETTLE_S)
                 return
             time.sleep(0.02)
         waiting = [t for t, p in self.publishers_by_topic.items() if p.get_subscription_count() == 0]
@@ -128,10 +139,28 @@ class ReplayNode(Node):
                     last_clock = now
                 time.sleep(min(due - now, self.clock_period_s))
             self._publish_clock_time(item.message.log_time_ns)
-            self.publishers_by_topic[item.message.topic].publish(item.message.data)
-            self.published += 1
+            self._publish(item.message.topic, item.message.data)
+        self._wait_for_acks(list(self.publishers_by_topic))
         self.get_logger().info(f"replay done: published {self.published} messages")
         return self.published
+
+    def _publish(self, topic: str, data: bytes) -> None:
+        """Publish one message. A reliable topic never outruns its subscribers: after half a
+        history of unacknowledged messages (as fast as possible, a slow subscriber) it waits
+        for their acknowledgements, so keep_last never overwrites what was not delivered."""
+        self.publishers_by_topic[topic].publish(data)
+        self.published += 1
+        n = self._unacked.get(topic, 0) + 1
+        self._unacked[topic] = n
+        if n >= max(1, self.queue_depth // 2):
+            self._wait_for_acks([topic])
+
+    def _wait_for_acks(self, topics: list[str]) -> None:
+        for topic in topics:
+            if self._unacked.pop(topic, 0) and not self.publishers_by_topic[topic] \
+                    .wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+                self.get_logger().warning(f"{topic}: not acknowledged by every subscriber "
+                                          f"within {ACK_TIMEOUT_S:g} s (messages may be lost)")
 
 
 def main() -> int:
