@@ -145,9 +145,9 @@ class RosHarness:
         import rclpy
 
         self.executor.shutdown(timeout_sec=2.0)
+        self._thread.join(timeout=5.0)      # spin has returned: nothing uses the node now
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
-        self._thread.join(timeout=5.0)
 
 
 @pytest.fixture

@@ -136,6 +136,7 @@ class Client:
         import rclpy
 
         self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(timeout=5.0)       # spin has returned: nothing uses the node now
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
 
