@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 from vbs_drivers.allocator import BallastAllocator
 from vbs_drivers.calibration_procedures import PressureZero
-from vbs_drivers.driver_core import sensor_model
 from vbs_drivers.interlocks import TankReading
 from vbs_drivers.limits import DriverLimits
-from vbs_drivers.telemetry import RawTelemetry, convert_pressure
+from vbs_drivers.telemetry import RawTelemetry, convert_pressure, sensor_model
 from vbs_sim.calibration import Calibration
 from vbs_sim.profile import load_profile
 from vbs_sim.sensors import PressureTransducer, voltage_to_adc_counts

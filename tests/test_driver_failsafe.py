@@ -15,7 +15,9 @@ ADC_10M = (0.5 + 0.4 * 1025 * 9.81 * 10.0 / 0.4e6) * 1023 / 5.0   # 10 m (eq. 9-
 
 
 def make_core(**overrides) -> DriverCore:
-    params = validate(PARAMETERS, overrides, CHECKS)
+    """On synthetic frames that move no water: the drain path's proof off (its own tests:
+    tests/test_pump_proof.py)."""
+    params = validate(PARAMETERS, {"pump_proof.enabled": False, **overrides}, CHECKS)
     return DriverCore(PROFILE, params, Calibration())
 
 

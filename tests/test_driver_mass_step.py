@@ -191,7 +191,8 @@ def frame(t_s: float, seq: int) -> RawTelemetry:
 
 
 def test_driver_core_answers_a_step_with_its_pulse_and_reports_it():
-    params = validate(PARAMETERS, {"initial_water_mass_kg": 2.5}, CHECKS)
+    # below the neutral 2.5 kg: a fill step needs no proof of the drain path
+    params = validate(PARAMETERS, {"initial_water_mass_kg": 2.4}, CHECKS)
     core = DriverCore(PROFILE, params, Calibration())
     core.on_telemetry(frame(0.0, 0))
     sc = core.on_ballast(BallastRequest(Mode.MASS_STEP, mass_step_kg=0.003, step_id=5), 0)

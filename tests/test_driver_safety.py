@@ -51,8 +51,11 @@ class Clock:
 
 
 def make_core(clock=None, **overrides) -> DriverCore:
+    """The core on synthetic frames (no water moves unless a test says so): the drain path's
+    proof is off unless asked for (its own tests: tests/test_pump_proof.py)."""
     params = validate(PARAMETERS, {"initial_water_mass_kg": 2.5,
-                                   "limits.valve_settle_s": 0.0, **overrides}, CHECKS)
+                                   "limits.valve_settle_s": 0.0,
+                                   "pump_proof.enabled": False, **overrides}, CHECKS)
     return DriverCore(PROFILE, params, Calibration(), wall_clock=clock or Clock())
 
 
@@ -337,7 +340,7 @@ def test_every_diagnostic_status_is_reported():
     names = [d.name for d in core.diagnostics(_health())]
     assert names == ["vbs_driver: link", "vbs_driver: lifecycle", "vbs_driver: commands",
                      "vbs_driver: authority", "vbs_driver: failsafes",
-                     "vbs_driver: interlocks", "vbs_driver: no_return",
+                     "vbs_driver: interlocks", "vbs_driver: no_return", "vbs_driver: pump_proof",
                      "vbs_driver: calibration", "vbs_driver: estimates"]
     assert dataclasses.is_dataclass(core.diagnostics(_health())[0])
 

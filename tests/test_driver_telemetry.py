@@ -4,13 +4,13 @@ from __future__ import annotations
 import math
 
 import pytest
-from vbs_drivers.driver_core import sensor_model
 from vbs_drivers.limits import DriverLimits
 from vbs_drivers.telemetry import (
     FlowIntegrator,
     RawTelemetry,
     TelemetryConverter,
     convert_pressure,
+    sensor_model,
 )
 from vbs_sim.calibration import Calibration
 from vbs_sim.plant import ActuatorCommand, Plant

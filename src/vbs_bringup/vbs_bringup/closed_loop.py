@@ -40,12 +40,11 @@ from vbs_control.depth_loop import (
 from vbs_control.metrics import LegMetrics, leg_metrics
 from vbs_control.model import VehicleModel
 from vbs_drivers.allocator import BallastAllocator, BallastRequest, Mode
-from vbs_drivers.driver_core import sensor_model
 from vbs_drivers.interlocks import TankReading
 from vbs_drivers.limits import DriverLimits
 from vbs_drivers.nodes import driver_params
 from vbs_drivers.pulses import pulse_phases
-from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry, TelemetryConverter
+from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry, TelemetryConverter, sensor_model
 from vbs_sim.calibration import Calibration
 from vbs_sim.disturbance import Disturbance
 from vbs_sim.nodes import plant_params

@@ -24,7 +24,8 @@ models at the reading's pressures), started when the sequencer has closed and se
 no earlier pulse is running, through the same interlocks (the direction's interlocks; the
 pump pressure limit only for a pump pulse), the mass clipped to the tank's room, the
 no-return allowance and the pulse limits (``limited_by`` names the limit). ``take_pulse()``
-hands the started pulse to the caller once; ``status.last_step_id`` /
+hands the started pulse to the caller once (``start_pulse``: one sized elsewhere, the
+driver's pump proof, under the same conditions); ``status.last_step_id`` /
 ``last_step_mass_kg`` say what was done (model estimate), ``status.pulse_active`` whether it
 still runs (on the ``t_s`` clock). A non-idle command while a pulse runs cancels it (so does
 the Uno); an idle one lets it finish.
@@ -45,6 +46,7 @@ from vbs_drivers.backends.base import Pulse
 from vbs_drivers.interlocks import (
     NO_RETURN,
     PUMP_PRESSURE_LIMIT,
+    PUMP_UNPROVEN,
     TANK_EMPTY,
     TANK_FULL,
     TankReading,
@@ -110,6 +112,7 @@ class AllocatorStatus:
     step_limited_by: str = ""          # the limit that clipped or refused that step
     pulse_active: bool = False         # a pulse this allocator started still runs
     pulses_started: int = 0
+    pulses_cancelled: int = 0          # running pulses a non-idle command cancelled
 
 
 class BallastAllocator:
@@ -304,6 +307,8 @@ class BallastAllocator:
             limited_by = SEQUENCING
         self.status.allocated_rate_kg_s = allocated if cmd.pump_direction != 0 else 0.0
         if cmd.pump_direction or cmd.fill_valve_open or cmd.drain_valve_open:
+            if t_s is not None and t_s < self._pulse_end_s:
+                self.status.pulses_cancelled += 1
             self._pulse_end_s = -math.inf       # a non-idle command cancels a running pulse
         if Mode(self._request.mode) is Mode.MASS_STEP:
             limited_by = self._mass_step(reading, active, t_s)
@@ -317,6 +322,31 @@ class BallastAllocator:
         pulse, self._pulse = self._pulse, None
         return pulse
 
+    @property
+    def pulses_cancelled(self) -> int:
+        return self.status.pulses_cancelled
+
+    def _ready_for_pulse(self, t_s: float | None) -> bool:
+        """Valves closed and settled, and no earlier pulse running."""
+        return self.sequencer.closed_and_settled(t_s) and not (
+            t_s is not None and t_s < self._pulse_end_s)
+
+    def _start(self, pulse: Pulse, t_s: float | None) -> None:
+        self._pulse = pulse
+        self.status.pulses_started += 1
+        settle = 2 * VALVE_SETTLE_MS if pulse.voltage_v > 0.0 else 0
+        if t_s is not None:
+            self._pulse_end_s = t_s + (pulse.duration_ms + settle + 1) / 1000.0
+            self.status.pulse_active = True
+
+    def start_pulse(self, pulse: Pulse, t_s: float | None) -> bool:
+        """Start a pulse sized elsewhere (the driver's pump proof) once the hydraulics are
+        ready, as a step's would be; False: not yet (call again on the next frame)."""
+        if not self._ready_for_pulse(t_s):
+            return False
+        self._start(pulse, t_s)
+        return True
+
     def _mass_step(self, reading: TankReading, active: dict[str, set[int]],
                    t_s: float | None) -> str:
         """Start the request's step if it is new and the hydraulics are ready; returns the
@@ -324,8 +354,7 @@ class BallastAllocator:
         req, st = self._request, self.status
         if req.step_id == st.last_step_id:
             return st.step_limited_by
-        if not self.sequencer.closed_and_settled(t_s) or (
-                t_s is not None and t_s < self._pulse_end_s):
+        if not self._ready_for_pulse(t_s):
             return SEQUENCING                       # waits for the valves / the last pulse
         mass, limited_by = self._clip_step(req.mass_step_kg, reading, active)
         plan = self.sizer.size(mass, reading) if mass else None
@@ -339,12 +368,8 @@ class BallastAllocator:
         if plan is not None:
             limited_by = limited_by or plan.limited_by
             if plan.pulse is not None:
-                p = plan.pulse
-                self._pulse, moved = p, plan.mass_kg
-                st.pulses_started += 1
-                settle = 2 * VALVE_SETTLE_MS if p.voltage_v > 0.0 else 0
-                if t_s is not None:
-                    self._pulse_end_s = t_s + (p.duration_ms + settle + 1) / 1000.0
+                self._start(plan.pulse, t_s)
+                moved = plan.mass_kg
         st.last_step_id, st.last_step_mass_kg = req.step_id, moved
         st.step_limited_by = limited_by
         return limited_by
@@ -363,7 +388,8 @@ class BallastAllocator:
         lim = self.limits
         if d > 0:
             room = {TANK_FULL: lim.tank_full_water_mass_kg - reading.water_mass_kg,
-                    NO_RETURN: reading.fill_allowance_kg}
+                    NO_RETURN: reading.fill_allowance_kg,
+                    PUMP_UNPROVEN: reading.proof_allowance_kg}
         else:
             room = {TANK_EMPTY: reading.water_mass_kg - lim.tank_empty_water_mass_kg}
         name, left = min(room.items(), key=lambda kv: kv[1])

@@ -25,9 +25,10 @@ Which request is in force (``_forced``), most important first:
 5. ballast commands stale (telemetry stamp - last valid ballast stamp > command_timeout_s):
    ``stale_commands``, the ``failsafe_action`` (drain or hold), ownership released; clears
    when commands come back;
-6. the owner's last accepted request.
-Command authority (vbs_drivers.authority) decides whose commands are accepted; the
-no-return interlock (vbs_drivers.recovery) gives the allocator its fill allowance.
+6. the drain path's proof (vbs_drivers.pump_proof) wanted or running: hold (``pump_proof``);
+7. the owner's last accepted request.
+Command authority (vbs_drivers.authority) decides whose commands are accepted; the no-return
+interlock (vbs_drivers.recovery) and the proof give the allocator its fill allowances.
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 from vbs_sim.calibration import Calibration
@@ -49,7 +51,7 @@ from vbs_sim.valves import HydraulicCircuit
 from vbs_drivers.actuator_level import BallastScale
 from vbs_drivers.allocator import REJECTED, BallastAllocator, BallastRequest, Mode
 from vbs_drivers.authority import CommandAuthority
-from vbs_drivers.backends.base import LinkHealth
+from vbs_drivers.backends.base import LinkHealth, Pulse
 from vbs_drivers.driver_calibration import CalibrationRunner
 from vbs_drivers.driver_diagnostics import DiagStatus, driver_diagnostics
 from vbs_drivers.driver_outputs import ActuatorEstimate, StampedCommand, TelemetryOutput
@@ -60,17 +62,18 @@ from vbs_drivers.failsafes import (
     FailsafeMonitor,
     frame_facts,
 )
-from vbs_drivers.interlocks import TankReading, pump_head_pa
+from vbs_drivers.interlocks import PUMP_UNPROVEN, TankReading, pump_head_pa
 from vbs_drivers.limits import DriverLimits, default_tuning
 from vbs_drivers.pulses import PulseSizer
+from vbs_drivers.pump_proof import PUMP_PROOF, DrainProof, PumpProofConfig
 from vbs_drivers.recovery import NoReturnConfig, NoReturnGuard
 from vbs_drivers.telemetry import (
     FlowIntegrator,
     PressureEstimate,
     RawTelemetry,
-    SensorModel,
     TankEstimate,
     TelemetryConverter,
+    sensor_model,
 )
 
 NS_PER_S = 1_000_000_000
@@ -99,27 +102,6 @@ def limits_overrides(params: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def sensor_model(profile: VehicleProfile, limits: DriverLimits, calibration: Calibration,
-                 conversion: str = "bin_centre") -> SensorModel:
-    """The conversion constants: the profile's, with V_offset and K from the calibration."""
-    t, a = profile.sensor.transducer, profile.sensor.adc
-    offset = calibration.pressure_offset_v
-    offset_var = calibration.pressure_offset_variance_v2
-    ppl = calibration.pulses_per_litre
-    return SensorModel(
-        vref_v=a.vref_v, counts_max=a.eq9_counts_max, slope_mpa_per_v=t.slope_mpa_per_v,
-        offset_v=t.offset_v if offset is None else offset,
-        offset_variance_v2=0.0 if offset_var is None else offset_var,
-        noise_std_v=t.noise_std_v,
-        atmospheric_pressure_pa=limits.atmospheric_pressure_pa,
-        water_density_kgpm3=limits.water_density_kgpm3, gravity_mps2=limits.gravity_mps2,
-        pulses_per_litre=profile.sensor.flow.pulses_per_litre if ppl is None else ppl,
-        tank=BallastTank.from_params(profile.tank),
-        tank_empty_water_mass_kg=limits.tank_empty_water_mass_kg,
-        tank_full_water_mass_kg=limits.tank_full_water_mass_kg,
-        adc_bits=a.bits, conversion=conversion)
-
-
 class DriverCore(CalibrationRunner):
     """Thread-safe (one lock): callbacks may come from executor and serial threads."""
 
@@ -142,7 +124,10 @@ class DriverCore(CalibrationRunner):
                                   profile.neutral_water_mass_kg,
                                   self.limits.tank_full_water_mass_kg)
         self._lock = threading.RLock()
+        self.events: deque[str] = deque(maxlen=100)   # for the node's log
         self._apply_pump_curve()               # pump curve, allocator, no-return envelope
+        self.proof = DrainProof(from_flat(PumpProofConfig, params, "pump_proof."), self.allocator,
+                                self.scale.neutral_kg, self.scale.empty_kg, self.events)
         self._build_converter()
         self.armed = True                      # the lifecycle node disarms until activated
         self.last_ballast_ns: int | None = None
@@ -152,7 +137,6 @@ class DriverCore(CalibrationRunner):
         self.uno_drain_seen = False
         self.refused_commands = 0              # authority refusals
         self.ignored_during_calibration = 0
-        self.events: deque[str] = deque(maxlen=100)   # for the node's log
         self._last_cmd: ActuatorCommand | None = None
         self._last_reading = TankReading(math.nan, math.nan, math.nan)
         self._last_frame: RawTelemetry | None = None
@@ -237,7 +221,7 @@ class DriverCore(CalibrationRunner):
                                    f"{self.params['failsafe_action']}; ownership of "
                                    f"{owner or '<none>'} released")
             return self.stale_request, FAILSAFE
-        return None, ""
+        return (HOLD, PUMP_PROOF) if self.proof.forcing else (None, "")
 
     def _allocate(self, stamp_ns: int, t_s: float) -> tuple[ActuatorCommand, str, bool]:
         """The command now: (command, limited_by, forced)."""
@@ -247,7 +231,17 @@ class DriverCore(CalibrationRunner):
         elif self.allocator.request != self.last_ballast_request:
             self.allocator.force(self.last_ballast_request)   # back from a driver mode
         cmd, limited = self.allocator.update(self._last_reading, t_s)
+        if limited == PUMP_UNPROVEN:
+            self.proof.want(t_s)               # a fill past the ceiling: prove the drain path
         return cmd, (limited or label) if forced is not None else limited, forced is not None
+
+    def _take_pulse(self, t_s: float) -> Pulse | None:
+        """The pulse the allocator started (once); the proof watches drain pump pulses."""
+        pulse = self.allocator.take_pulse()
+        if pulse is not None and self._last_pressure is not None:
+            self.proof.on_pulse(pulse, t_s, self._last_reading, self.converter.model,
+                                self._last_pressure.depth_m)
+        return pulse
 
     # -- inputs ---------------------------------------------------------------------------
     def on_ballast(self, request: BallastRequest, stamp_ns: int, claimed: str = "",
@@ -288,7 +282,7 @@ class DriverCore(CalibrationRunner):
             if reason:
                 limited = REJECTED
             self._last_cmd = cmd
-            return StampedCommand(cmd, stamp_ns, limited, self.allocator.take_pulse())
+            return StampedCommand(cmd, stamp_ns, limited, self._take_pulse(t_s))
 
     def _setpoint_stamp_ns(self) -> int:
         return self._last_frame.exact_stamp_ns if self._last_frame is not None else 0
@@ -357,15 +351,19 @@ class DriverCore(CalibrationRunner):
             if valid:
                 self.recovery.update(frame.stamp_s, pressure.depth_m, tank.water_mass_kg,
                                      math.sqrt(pressure.depth_variance_m2))
+            self.proof.on_frame(frame, self.converter.flow.last_moved_kg, sea_pa,
+                                tank.air_pressure_pa, self.converter.model)
             reading = TankReading(tank.water_mass_kg, sea_pa, tank.air_pressure_pa,
-                                  self.recovery.state.fill_allowance_kg)
+                                  self.recovery.state.fill_allowance_kg,
+                                  self.proof.allowance_kg(frame.stamp_s, tank.water_mass_kg))
             if self._last_frame is not None:   # energy of the interval under the last command
                 dt_s = max(0.0, frame.stamp_s - self._last_frame.stamp_s)
                 self.pump_energy_j += self._pump_power_w(self._last_cmd, reading) * dt_s
             last = self._last_cmd or IDLE
             facts = frame_facts(frame, pressure, valid, reading, self.pump,
                                 self.converter.flow, self.allocator.status.pulse_active
-                                or last.fill_valve_open or last.drain_valve_open)
+                                or last.fill_valve_open or last.drain_valve_open,
+                                self.proof.dead)
             for reason in self.monitor.on_frame(facts, wall):
                 self.events.append(f"failsafe {reason}: "
                                    f"{self.monitor.latched[reason].detail}; ascending")
@@ -381,13 +379,17 @@ class DriverCore(CalibrationRunner):
                                                     self._last_pressure), tank
             out: StampedCommand | None = None
             if self.procedure is not None and not self.procedure.done:
-                cmd = self.procedure.step(frame, reading)
+                # an operator's calibration at the surface: not held to the drain proof
+                cmd = self.procedure.step(frame, replace(reading, proof_allowance_kg=math.inf))
                 if self.procedure.done:
                     self.procedure_done.set()
                 out = StampedCommand(cmd, stamp_ns, CALIBRATING)
             else:
                 cmd, limited, forced = self._allocate(stamp_ns, frame.stamp_s)
-                pulse = self.allocator.take_pulse()
+                if limited == PUMP_PROOF and valid:
+                    self.proof.start(frame.stamp_s, reading, self.converter.model,
+                                     pressure.depth_m)
+                pulse = self._take_pulse(frame.stamp_s)
                 if forced or not valid:
                     out = StampedCommand(cmd, stamp_ns, limited, pulse)
                 elif cmd != self._last_cmd or pulse is not None:

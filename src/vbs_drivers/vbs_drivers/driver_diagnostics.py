@@ -10,6 +10,7 @@ No ROS in here (the node turns DiagStatus into diagnostic_msgs).
 | `vbs_driver: failsafes` | ERROR any latched | each latched reason with its detail and whether its condition is gone (clearable) |
 | `vbs_driver: interlocks` | WARN any active | active interlocks and the directions they block |
 | `vbs_driver: no_return` | WARN when the present state would stop deeper than the limit | margin to the no-return depth, fill allowance, stop depth, excess, velocity |
+| `vbs_driver: pump_proof` | ERROR drain path dead (`pump_no_flow`); WARN unproven with the water at the ceiling (fills past neutral wait for a proof) | proven for [s], ceiling, allowance, proofs passed/failed, dry pulses, refreshes, the last verdict |
 | `vbs_driver: calibration` | WARN no file | the calibration record in use |
 | `vbs_driver: estimates` | OK | depth, water, percent, recovered water |
 """
@@ -179,6 +180,10 @@ def safety_statuses(core: Any) -> list[DiagStatus]:
          "stop_depth_m": _fmt(r.stop_depth_m, ".2f"), "excess_kg": _fmt(r.excess_kg, ".4f"),
          "velocity_mps": _fmt(r.velocity_mps, ".3f"), "stop_limit_m": f"{guard.stop_limit_m:.1f}",
          "delay_s": f"{guard.cfg.delay_s:.1f}"}))
+    frame, tank = core._last_frame, core._last_tank
+    if frame is not None and tank is not None:
+        level, msg, values = core.proof.status(frame.stamp_s, tank.water_mass_kg)
+        out.append(DiagStatus("vbs_driver: pump_proof", level, msg, values))
     return out
 
 

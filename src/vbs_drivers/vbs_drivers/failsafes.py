@@ -28,10 +28,17 @@ holding at depth (../../shared/notes/safety.md: a pressure reading at rest is st
 - ``pump_no_flow``: the Uno reports the pump on, the pump model expects at least
   ``no_flow_min_lpm`` at the applied voltage against the present head, and not one flow
   pulse for ``no_flow_s`` of telemetry time. A pump that is off, or that runs against a
-  head it cannot overcome, is not judged.
+  head it cannot overcome, is not judged. Also (``FrameFacts.drain_dead``) while the drain
+  path's proof (vbs_drivers.pump_proof) judges the drain path dead: timed drain pulses
+  (its proof pulses, the hold's drain steps) that moved no water, twice in a row; present
+  until a pump drain moves water again. A pulse expected to move less than a few flow
+  pulses, or one with the open drain valve alone moving water (near the surface), is not
+  judged; neither is a drain of an empty tank.
 
 The action of every one (the driver core applies it): ascend (emergency drain through the
-allocator's interlocks). ``stale_commands`` (the controller fell silent) lives in the core:
+allocator's interlocks). With a dead drain path that drain moves nothing, but it never
+fills: the vehicle stays as heavy as it was (near neutral when the proof refused the fill
+that would have made it heavy), and it rises if the pump comes back. ``stale_commands`` (the controller fell silent) lives in the core:
 it clears by itself when commands come back.
 """
 from __future__ import annotations
@@ -108,14 +115,16 @@ class FrameFacts:
     pump_on: bool               # the Uno reports the pump running
     pump_expected_lpm: float    # [L/min] model flow at the applied voltage and head
     flow_pulses: int            # pulses counted in this frame
+    drain_dead: str = ""        # the drain path's proof: why the path is dead ('' = not)
 
 
 def frame_facts(frame: RawTelemetry, pressure: PressureEstimate, valid: bool,
-                reading: TankReading, pump, flow: FlowIntegrator, driver_moving: bool
-                ) -> FrameFacts:
+                reading: TankReading, pump, flow: FlowIntegrator, driver_moving: bool,
+                drain_dead: str = "") -> FrameFacts:
     """The facts of a frame: the reading, what the flow count moved, what the Uno reports
     its actuators did (``driver_moving``: the driver had a valve open or a pulse running),
-    the pump model's flow at the PWM's voltage against the head of ``reading``."""
+    the pump model's flow at the PWM's voltage against the head of ``reading``, the drain
+    proof's verdict (``drain_dead``)."""
     pump_on = frame.pump_direction != 0 and frame.pump_pwm > 0
     expected = 0.0
     if pump_on and math.isfinite(reading.sea_pressure_pa + reading.tank_air_pressure_pa):
@@ -127,7 +136,7 @@ def frame_facts(frame: RawTelemetry, pressure: PressureEstimate, valid: bool,
     return FrameFacts(frame.stamp_s, frame.pressure_adc, valid,
                       pressure.depth_m if valid else math.nan,
                       math.sqrt(pressure.depth_variance_m2), flow.last_moved_kg, moving,
-                      pump_on, expected, flow.last_pulses)
+                      pump_on, expected, flow.last_pulses, drain_dead)
 
 
 @dataclass
@@ -271,6 +280,8 @@ class FailsafeMonitor:
 
     def _no_flow(self, f: FrameFacts) -> tuple[str, str]:
         s, cfg = self._s, self.cfg
+        if f.drain_dead:
+            return PUMP_NO_FLOW, f.drain_dead
         judged = f.pump_on and f.pump_expected_lpm >= cfg.no_flow_min_lpm
         if not judged or f.flow_pulses > 0:
             s.no_flow_since_s = None

@@ -3,7 +3,8 @@
 Each interlock has a name (reported as ``limited_by`` and on /diagnostics) and blocks the fill
 (+1) and/or drain (-1) direction. ``no_return`` blocks filling when the reading's
 ``fill_allowance_kg`` (what the recovery envelope still allows, vbs_drivers.recovery) is used
-up. They are evaluated from the driver's own estimates (tank
+up; ``pump_unproven`` when its ``proof_allowance_kg`` (the water the drain path's proof still
+allows in, vbs_drivers.pump_proof) is. They are evaluated from the driver's own estimates (tank
 water mass from the flow sensor, sea pressure from the transducer), never from ground truth.
 """
 from __future__ import annotations
@@ -19,10 +20,11 @@ RATED_DEPTH = "rated_depth"                  # at/below the rated depth: no fill
 PUMP_PRESSURE_LIMIT = "pump_pressure_limit"  # head the pump would work against > its rating
 ESTIMATE_INVALID = "estimate_invalid"        # NaN water mass or pressure: pump stays off
 NO_RETURN = "no_return"                      # more water would put the vehicle past recovery
+PUMP_UNPROVEN = "pump_unproven"              # past the neutral water without a drain proof
 
 # Order = priority when several limit one command (the most safety-relevant first).
-PRIORITY = (ESTIMATE_INVALID, PUMP_PRESSURE_LIMIT, RATED_DEPTH, NO_RETURN, TANK_FULL,
-            TANK_EMPTY)
+PRIORITY = (ESTIMATE_INVALID, PUMP_PRESSURE_LIMIT, RATED_DEPTH, NO_RETURN, PUMP_UNPROVEN,
+            TANK_FULL, TANK_EMPTY)
 
 
 @dataclass(frozen=True)
@@ -34,6 +36,8 @@ class TankReading:
     tank_air_pressure_pa: float   # [Pa] absolute pressure of the tank's air cushion
     fill_allowance_kg: float = math.inf  # [kg] water the no-return interlock still allows
                                          # in (vbs_drivers.recovery); inf: no such limit
+    proof_allowance_kg: float = math.inf  # [kg] water the drain path's proof still allows
+                                          # in (vbs_drivers.pump_proof); inf: no such limit
 
 
 def pump_head_pa(direction: int, reading: TankReading) -> float:
@@ -64,6 +68,8 @@ def blocked_directions(limits: DriverLimits, reading: TankReading) -> dict[str, 
         active[RATED_DEPTH] = {1}
     if not reading.fill_allowance_kg > 0.0:
         active[NO_RETURN] = {1}
+    if not reading.proof_allowance_kg > 0.0:
+        active[PUMP_UNPROVEN] = {1}
     over = {d for d in (1, -1) if pump_head_pa(d, reading) > limits.pump_max_pressure_pa}
     if over:
         active[PUMP_PRESSURE_LIMIT] = over

@@ -36,8 +36,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from vbs_sim.calibration import Calibration
+from vbs_sim.profile import VehicleProfile
 from vbs_sim.tank import BallastTank
 
+from vbs_drivers.limits import DriverLimits
 from vbs_sim import sensors
 
 U32_MODULUS = 2 ** 32      # flow_pulses is the firmware's uint32 counter
@@ -136,6 +139,27 @@ class SensorModel:
     @property
     def pulse_mass_kg(self) -> float:
         return sensors.M3_PER_LITRE / self.pulses_per_litre * self.water_density_kgpm3
+
+
+def sensor_model(profile: VehicleProfile, limits: DriverLimits, calibration: Calibration,
+                 conversion: str = CONVERSION_BIN_CENTRE) -> SensorModel:
+    """The conversion constants: the profile's, with V_offset and K from the calibration."""
+    t, a = profile.sensor.transducer, profile.sensor.adc
+    offset = calibration.pressure_offset_v
+    offset_var = calibration.pressure_offset_variance_v2
+    ppl = calibration.pulses_per_litre
+    return SensorModel(
+        vref_v=a.vref_v, counts_max=a.eq9_counts_max, slope_mpa_per_v=t.slope_mpa_per_v,
+        offset_v=t.offset_v if offset is None else offset,
+        offset_variance_v2=0.0 if offset_var is None else offset_var,
+        noise_std_v=t.noise_std_v,
+        atmospheric_pressure_pa=limits.atmospheric_pressure_pa,
+        water_density_kgpm3=limits.water_density_kgpm3, gravity_mps2=limits.gravity_mps2,
+        pulses_per_litre=profile.sensor.flow.pulses_per_litre if ppl is None else ppl,
+        tank=BallastTank.from_params(profile.tank),
+        tank_empty_water_mass_kg=limits.tank_empty_water_mass_kg,
+        tank_full_water_mass_kg=limits.tank_full_water_mass_kg,
+        adc_bits=a.bits, conversion=conversion)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,347 @@
+"""The drain path's proof (issue 10): the driver lets the tank fill past the neutral water only
+while the drain path (drain pump + drain valve) has recently been seen moving water out. No
+ROS in here; the driver core calls it per telemetry frame and per timed pulse.
+
+Why: below the few metres where the tank's air (Boyle, eq. 4) is above the sea pressure,
+the pump is the only way to put water out. A pump or drain valve that fails while the vehicle
+holds near neutral is harmless until the fill valve, which needs no pump, makes the vehicle
+heavy; then nothing can bring it back (README, "The fault matrix"). So:
+
+- **Ceiling.** Without a valid proof, fills may take the (flow-count) water up to the
+  neutral water + ``unproven_excess_kg``: the ``pump_unproven`` interlock refuses fills past
+  it and clips mass steps to it (``allowance_kg``). The surface's first dive fills from a
+  light vehicle up to neutral unproven; an empty tank is never asked to prove anything.
+- **Validity.** A proof holds ``validity_s``. Any drain with the pump running that moved more
+  flow pulses than the passive flow alone would have (``passive_rate_kg_s`` of the open drain
+  path, which at the surface pushes water out without the pump) refreshes it: a controller's
+  drain, a hold's drain step, an emergency drain.
+- **Proof.** A fill refused by ``pump_unproven`` asks for a proof (``want``): the driver holds
+  (``limited_by = pump_proof``), waits for the valves to close and settle, and sends ONE
+  timed drain pump pulse (protocol 2 ``U``, the Uno times it) at the pump's top voltage
+  (the largest flow over the passive one, the shortest pulse), sized so that the pump curve
+  (vbs_sim.pump, section 4.2) at the present head, sea - tank air, moves ``pulses`` flow
+  pulses beyond the passive flow: 8 pulses are ~18 g (2.3 g a pulse), 0.2 s at the surface,
+  0.3 s at 30 m, 1.1 s at 60 m. It passes when the Uno's count over the pulse reaches the
+  passive expectation + ``pass_fraction`` x ``pulses`` (4 of 8 at depth, where the passive
+  flow is nil: a pump at half the model's flow still passes; at the surface with the neutral
+  2.5 kg, 9.6 of the 13.6 expected, while an open drain valve alone gives 5.6).
+- **Dry pulses.** Every other timed drain pump pulse (the hold's mass steps) that the pump
+  curve expects to move at least ``dry_min_pulses`` with no passive flow expected (< 0.5
+  pulse), and with water to move, is judged too: one that moves none is dry. A pulse is
+  judged at the first frame after the Uno reports it finished (``pulse_state``), or
+  ``judge_timeout_s`` after its nominal end; one cancelled by a non-idle command is not.
+- **Verdict.** A failed proof or a dry pulse ends the proof's validity at once; ``dry_pulses``
+  (2) of them in a row judge the drain path dead (``dead``: the reason): the failsafe
+  monitor fires ``pump_no_flow`` with it (vbs_drivers.failsafes) and keeps the condition
+  present until a pump drain moves water again. Two, not one: a single short pulse can be
+  misjudged (its last pulses counted late under load, the flow sensor's sub-pulse
+  remainder, a pump curve that is off at a high head: at 60 m the head is 80 % of the
+  shut-off), and while the path is unproven the fills are refused anyway, so waiting for a
+  second verdict (~1-2 s) costs no safety.
+
+Exposure: a drain path that fails within ``validity_s`` of its last proof, just before a fill
+past neutral, is not caught before the fill (the fault matrix's descent cases: a drop weight's
+job). What it costs: one ~18 g drain (the controller refills it) and ~1 s before a fill goes
+past neutral when no drain moved water in the last ``validity_s``.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import MutableSequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from vbs_sim.parameters import check_fields, param
+from vbs_uno.protocol import PULSE_MS_MAX, VALVE_SETTLE_MS
+
+from vbs_drivers.backends.base import Pulse
+from vbs_drivers.interlocks import TankReading
+from vbs_drivers.pulses import MS_PER_S, PulseSizer
+from vbs_drivers.telemetry import RawTelemetry, SensorModel
+
+PUMP_PROOF = "pump_proof"       # limited_by while the driver holds for its proof pulse
+IDLE, WANTED, RUNNING = "idle", "wanted", "running"
+RETRY_S = 5.0                   # [s] a proof that cannot be sized here is asked again after
+PASSIVE_NIL_PULSES = 0.5        # [pulses] a dry pulse is judged only below this passive flow
+
+
+@dataclass(frozen=True, kw_only=True)
+class PumpProofConfig:
+    """The proof's choices (the driver node's ``pump_proof.*`` parameters)."""
+
+    enabled: bool = param(True, doc="prove the drain path before fills past the ceiling, "
+                                    "judge timed drain pulses")
+    validity_s: float = param(30.0, "s", 1.0, 3600.0,
+                              doc="a proof, or a pump drain that moved flow pulses, allows "
+                                  "fills past the ceiling this long")
+    unproven_excess_kg: float = param(0.0, "kg", -5.0, 5.0,
+                                      doc="ceiling without a valid proof: the neutral water "
+                                          "+ this")
+    pulses: float = param(8.0, "pulses", 1.0, 200.0,
+                          doc="the proof pulse moves this many flow pulses beyond the passive "
+                              "flow (pump curve at the present head, top voltage)")
+    pass_fraction: float = param(0.5, "-", 0.05, 1.0,
+                                 doc="it passes with the passive expectation + this x pulses "
+                                     "counted")
+    dry_min_pulses: float = param(3.0, "pulses", 1.0, 200.0,
+                                  doc="a timed drain pump pulse expected to move this many "
+                                      "(no passive flow) that moves none is dry")
+    dry_pulses: int = param(2, "-", 1, 10,
+                            doc="failed proofs or dry pulses in a row: the drain path is "
+                                "dead (pump_no_flow)")
+    judge_timeout_s: float = param(2.0, "s", 0.1, 30.0,
+                                   doc="a pulse the Uno never reported finished is judged "
+                                       "this long after its nominal end")
+    min_water_kg: float = param(0.05, "kg", 0.0, 10.0,
+                                doc="judged only with this much water above the empty limit "
+                                    "beyond what the pulse moves")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+class PulseStarter(Protocol):
+    """What the proof needs of the allocator (vbs_drivers.allocator.BallastAllocator)."""
+
+    sizer: PulseSizer
+
+    def start_pulse(self, pulse: Pulse, t_s: float | None) -> bool: ...
+
+    @property
+    def pulses_cancelled(self) -> int: ...
+
+
+@dataclass
+class _Watch:
+    """A timed drain pump pulse being counted."""
+
+    pulse: Pulse
+    proof: bool                 # the driver's proof (else a controller's step)
+    judged: bool                # a verdict will be given (a step may be too small)
+    end_s: float                # [s] nominal end (settle phases included)
+    expected: float             # [pulses] pump curve (+ passive) over the pulse
+    passive: float              # [pulses] the open drain path alone
+    threshold: float            # [pulses] a proof passes with at least this many
+    depth_m: float
+    cancelled_at_start: int     # the allocator's cancel count when it started
+    counted: int = 0            # [pulses] drained so far
+    seen_running: bool = False  # the Uno reported it running
+
+
+@dataclass
+class ProofStats:
+    proofs: int = 0
+    passed: int = 0
+    failed: int = 0
+    dry: int = 0                # dry controller pulses
+    refreshed: int = 0          # pump drains that proved the path
+    last_verdict: str = ""
+
+
+@dataclass
+class DrainProof:
+    """The proof's state; ``allocator`` is the driver's (pulses, the sizer's models); what it
+    decides goes to ``events`` (the driver's log). ``model`` arguments are the driver's
+    sensor conversion (its flow pulse mass)."""
+
+    config: PumpProofConfig
+    allocator: PulseStarter
+    neutral_water_mass_kg: float
+    empty_water_mass_kg: float
+    events: MutableSequence[str] = field(default_factory=list)
+    proven_until_s: float = -math.inf
+    state: str = IDLE
+    failures: int = 0           # failed proofs / dry pulses in a row
+    dead: str = ""              # why the drain path is judged dead ('' = it is not)
+    stats: ProofStats = field(default_factory=ProofStats)
+    _watch: _Watch | None = None
+    _retry_s: float = -math.inf
+    _draining: bool = False     # the pump drained in the last frame
+    _last_t_s: float = math.nan
+
+    @property
+    def ceiling_kg(self) -> float:
+        """[kg] the water fills may reach without a valid proof."""
+        return self.neutral_water_mass_kg + self.config.unproven_excess_kg
+
+    def proven(self, t_s: float) -> bool:
+        return t_s < self.proven_until_s
+
+    def allowance_kg(self, t_s: float, water_mass_kg: float) -> float:
+        """[kg] water still allowed in (TankReading.proof_allowance_kg; inf: no limit)."""
+        if not self.config.enabled or self.proven(t_s):
+            return math.inf
+        return self.ceiling_kg - water_mass_kg
+
+    @property
+    def forcing(self) -> bool:
+        """The driver holds for the proof (wanted, or its pulse running)."""
+        return self.state != IDLE
+
+    def want(self, t_s: float) -> None:
+        """A fill was refused by ``pump_unproven``: prove the drain path (once at a time;
+        not while it is judged dead: a pump drain that moves water clears that)."""
+        if (self.config.enabled and self.state == IDLE and not self.dead
+                and not self.proven(t_s) and t_s >= self._retry_s):
+            self.state = WANTED
+
+    # -- sizing ---------------------------------------------------------------------------
+    def _rates(self, reading: TankReading, voltage_v: float) -> tuple[float, float]:
+        """(pump path, passive) drain rates at the reading [kg/s]: a running pump's path
+        carries max(pump curve, passive flow) (vbs_sim.valves)."""
+        sizer = self.allocator.sizer
+        passive = sizer.passive_rate_kg_s(-1, reading.sea_pressure_pa,
+                                          reading.tank_air_pressure_pa)
+        return max(sizer.pump_rate_kg_s(-1, voltage_v, reading), passive), passive
+
+    def _water_for(self, reading: TankReading, mass_kg: float) -> bool:
+        room = reading.water_mass_kg - self.empty_water_mass_kg
+        return room >= mass_kg + self.config.min_water_kg
+
+    def _watch_for(self, pulse: Pulse, proof: bool, t_s: float, reading: TankReading,
+                   pulse_kg: float, depth_m: float) -> _Watch:
+        run_s = pulse.duration_ms / MS_PER_S
+        settle_s = 2.0 * VALVE_SETTLE_MS / MS_PER_S
+        path, passive = self._rates(reading, pulse.voltage_v)
+        expected = (path * run_s + passive * settle_s) / pulse_kg
+        passive_n = passive * (run_s + settle_s) / pulse_kg
+        extra = (path - passive) * run_s / pulse_kg
+        judged = proof or (extra >= self.config.dry_min_pulses and passive_n < PASSIVE_NIL_PULSES
+                           and self._water_for(reading, expected * pulse_kg))
+        return _Watch(pulse, proof, judged, t_s + run_s + settle_s, expected, passive_n,
+                      passive_n + self.config.pass_fraction * self.config.pulses, depth_m,
+                      self.allocator.pulses_cancelled)
+
+    def plan(self, reading: TankReading, pulse_kg: float) -> tuple[Pulse | None, str]:
+        """The proof pulse at ``reading`` (pulse mass ``pulse_kg`` [kg]), or (None, why)."""
+        values = (reading.water_mass_kg, reading.sea_pressure_pa, reading.tank_air_pressure_pa)
+        if not all(math.isfinite(v) for v in values):
+            return None, "no valid estimate"
+        v = self.allocator.sizer.limits.pump_max_voltage_v
+        path, passive = self._rates(reading, v)
+        if path - passive <= 0.0:
+            return None, "the pump cannot drain against this head"
+        ms = math.ceil(self.config.pulses * pulse_kg / (path - passive) * MS_PER_S)
+        if ms > PULSE_MS_MAX:
+            return None, (f"{self.config.pulses:g} pulses need {ms} ms at {v:g} V here, "
+                          f"more than one pulse ({PULSE_MS_MAX} ms)")
+        mass = path * ms / MS_PER_S + passive * 2.0 * VALVE_SETTLE_MS / MS_PER_S
+        if not self._water_for(reading, mass):
+            return None, f"too little water to drain {mass * 1e3:.0f} g"
+        return Pulse(-1, v, ms), ""
+
+    def start(self, t_s: float, reading: TankReading, model: SensorModel,
+              depth_m: float) -> None:
+        """While wanted: the proof pulse, started through the allocator once the valves are
+        closed and settled (the caller takes it with ``take_pulse``)."""
+        if self.state != WANTED:
+            return
+        pulse, why = self.plan(reading, model.pulse_mass_kg)
+        if pulse is None:
+            self.state, self._retry_s = IDLE, t_s + RETRY_S
+            self.events.append(f"pump proof not possible here ({why}): fills past the "
+                               "ceiling refused")
+        elif self.allocator.start_pulse(pulse, t_s):   # else valves still closing
+            self.state = RUNNING
+            self.stats.proofs += 1
+            self._watch = self._watch_for(pulse, True, t_s, reading, model.pulse_mass_kg,
+                                          depth_m)
+
+    def on_pulse(self, pulse: Pulse, t_s: float, reading: TankReading, model: SensorModel,
+                 depth_m: float) -> None:
+        """A pulse the allocator started for a controller's step: watch it if it drains with
+        the pump (a proof pulse is watched already)."""
+        if self._watch is not None and self._watch.pulse is pulse:
+            return
+        if pulse.direction < 0 and pulse.voltage_v > 0.0 and self.config.enabled:
+            self._watch = self._watch_for(pulse, False, t_s, reading, model.pulse_mass_kg,
+                                          depth_m)
+
+    # -- per frame ------------------------------------------------------------------------
+    def on_frame(self, frame: RawTelemetry, moved_kg: float, sea_pressure_pa: float,
+                 tank_air_pressure_pa: float, model: SensorModel) -> None:
+        """Count the frame's drained flow pulses (``moved_kg``: the flow count's signed water
+        of the frame, + fills; the pressures [Pa] absolute); refresh, judge. Call it before
+        ``allowance_kg`` of the same frame."""
+        t, pulse_kg = frame.stamp_s, model.pulse_mass_kg
+        dt = min(max(t - self._last_t_s, 0.0), 1.0) if math.isfinite(self._last_t_s) else 0.1
+        self._last_t_s = t
+        drained = max(0, round(-moved_kg / pulse_kg)) if pulse_kg > 0.0 else 0
+        pump_draining = frame.pump_direction < 0 and frame.pump_pwm > 0
+        was, self._draining = self._draining, pump_draining
+        w = self._watch
+        event = ""
+        if w is not None:
+            w.counted += drained
+            w.seen_running |= frame.pulse_state != 0
+            if self.allocator.pulses_cancelled != w.cancelled_at_start:
+                self._end_watch()                     # a non-idle command cancelled it
+            elif (w.seen_running and frame.pulse_state == 0) or \
+                    t >= w.end_s + self.config.judge_timeout_s:
+                event = self._judge(w, t)
+        if (w is None or not w.proof) and drained and (pump_draining or was):
+            passive = self.allocator.sizer.passive_rate_kg_s(
+                -1, sea_pressure_pa, tank_air_pressure_pa) * dt / pulse_kg   # over the frame
+            if drained >= passive + 1.0:
+                event = self._refresh(t, f"a pump drain moved {drained} flow pulses") or event
+        if event:
+            self.events.append(event)
+
+    def _end_watch(self) -> None:
+        if self._watch is not None and self._watch.proof:
+            self.state = IDLE
+        self._watch = None
+
+    def _refresh(self, t_s: float, why: str) -> str:
+        self.proven_until_s = t_s + self.config.validity_s
+        self.stats.refreshed += 1
+        was_dead, self.dead, self.failures = self.dead, "", 0
+        return f"drain path proven again: {why}" if was_dead else ""
+
+    def _judge(self, w: _Watch, t_s: float) -> str:
+        self._end_watch()
+        what = (f"{'proof' if w.proof else 'drain step'} pulse {w.pulse.duration_ms} ms at "
+                f"{w.pulse.voltage_v:.1f} V, {w.depth_m:.1f} m: {w.counted} flow pulses "
+                f"counted, {w.expected:.1f} expected ({w.passive:.1f} by the open valve "
+                "alone)")
+        if not w.judged:
+            return ""
+        if w.proof and w.counted >= w.threshold:
+            self.stats.passed += 1
+            self.stats.last_verdict = f"passed: {what}"
+            self._refresh(t_s, what)
+            return ""
+        if not w.proof and w.counted > 0:
+            return ""
+        if w.proof:
+            self.stats.failed += 1
+        else:
+            self.stats.dry += 1
+        self.failures += 1
+        self.proven_until_s = -math.inf
+        self.stats.last_verdict = f"{'failed' if w.proof else 'dry'}: {what}"
+        if self.failures >= self.config.dry_pulses and not self.dead:
+            self.dead = (f"drain path dead: {self.failures} drain pulses in a row moved "
+                         f"no water (last: {what}); fills past neutral refused")
+            return self.dead
+        return f"pump proof: {self.stats.last_verdict}; fills past the ceiling refused"
+
+    def status(self, t_s: float, water_mass_kg: float) -> tuple[int, str, dict[str, str]]:
+        """(0 OK / 1 WARN / 2 ERROR, message, values) for /diagnostics."""
+        left = self.proven_until_s - t_s
+        values = {"proven_for_s": f"{max(left, 0.0):.1f}", "state": self.state,
+                  "ceiling_kg": f"{self.ceiling_kg:.4f}",
+                  "allowance_kg": f"{self.allowance_kg(t_s, water_mass_kg):.4f}",
+                  "failures_in_a_row": str(self.failures), "proofs": str(self.stats.proofs),
+                  "passed": str(self.stats.passed), "failed": str(self.stats.failed),
+                  "dry_pulses": str(self.stats.dry), "refreshed": str(self.stats.refreshed),
+                  "last_verdict": self.stats.last_verdict, "enabled": str(self.config.enabled)}
+        if self.dead:
+            return 2, self.dead, values
+        if not self.config.enabled:
+            return 0, "disabled", values
+        if self.proven(t_s):
+            return 0, f"drain path proven for {left:.0f} s more", values
+        if water_mass_kg >= self.ceiling_kg:
+            return 1, "drain path unproven: fills past neutral wait for a proof", values
+        return 0, "drain path unproven (below the ceiling: fills allowed)", values

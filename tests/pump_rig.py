@@ -1,0 +1,137 @@
+"""An in-process rig for the driver core on the real plant (no ROS): vbs_sim's Plant behind
+the sim backend's Uno twin (vbs_sim.simulated_uno: pulses timed to the millisecond, the
+signed flow count), the DriverCore answering every frame as the driver node does, and an
+optional controller (vbs_control.depth_loop.DepthLoop, the depth_controller node's logic)
+answering each depth as the node does. Frames at 10 Hz, the physics split at the Uno's
+pulse edges (vbs_sim.uno_stage.advance_plant)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from vbs_control.depth_loop import CMD_EMERGENCY, CMD_IDLE, CMD_MASS_STEP, DepthLoop
+from vbs_control.goal_events import GoalSpec
+from vbs_drivers.allocator import BallastRequest, Mode
+from vbs_drivers.driver_core import NS_PER_S, DriverCore
+from vbs_drivers.driver_outputs import StampedCommand
+from vbs_drivers.nodes.driver_params import CHECKS, PARAMETERS
+from vbs_drivers.telemetry import RawTelemetry
+from vbs_sim.calibration import Calibration
+from vbs_sim.faults import Fault, PlantFaults
+from vbs_sim.parameters import validate
+from vbs_sim.plant import Plant
+from vbs_sim.profile import load_profile
+from vbs_sim.simulated_uno import SimulatedUno, UnoConfig
+from vbs_sim.uno_stage import advance_plant
+
+PROFILE = load_profile("standalone_vbs")
+OWNER = "/vbs/depth_controller"
+FRAME_S = 0.1          # [s] the plant node's 10 Hz frames
+PHYSICS_DT_S = 0.02    # [s] (the node's 0.01 s; pulse edges split it either way)
+
+
+@dataclass
+class Rig:
+    depth_m: float = 30.0
+    water_kg: float = 2.5
+    params: dict = field(default_factory=dict)
+    seed: int = 3
+
+    def __post_init__(self):
+        self.plant = Plant(PROFILE, initial_depth_m=self.depth_m,
+                           initial_water_mass_kg=self.water_kg, seed=self.seed,
+                           faults=PlantFaults())
+        self.uno = SimulatedUno(UnoConfig(), self.plant)
+        values = validate(PARAMETERS, {"initial_water_mass_kg": self.water_kg,
+                                       **self.params}, CHECKS)
+        self.core = DriverCore(PROFILE, values, Calibration(), wall_clock=lambda: self.t_s)
+        self.t_s = 0.0
+        self.outputs = []          # TelemetryOutput per frame
+        self.events: list[tuple[float, str]] = []
+        self.max_depth_m = self.plant.state.depth_m
+        self.pulses_sent = 0
+        self.uno.sample(self.plant, 0.0)
+
+    def fault(self, kind: str) -> None:
+        self.plant.faults.inject(Fault(kind))
+
+    def send(self, sc: StampedCommand | None) -> None:
+        """What the driver node publishes and the plant node gives its Uno (valves first)."""
+        if sc is None:
+            return
+        cmd, pulse = sc.command, sc.pulse
+        pump = (cmd.pump_direction, cmd.pump_voltage_v, 0)
+        valves = (cmd.fill_valve_open, cmd.drain_valve_open, 0)
+        if pulse is not None and pulse.voltage_v > 0.0:
+            pump = (pulse.direction, pulse.voltage_v, pulse.duration_ms)
+        elif pulse is not None:
+            valves = (pulse.direction > 0, pulse.direction < 0, pulse.duration_ms)
+        self.pulses_sent += pulse is not None
+        self.uno.command_valves(valves[0], valves[1], self.t_s, valves[2])
+        self.uno.command_pump(pump[0], pump[1], self.t_s, pump[2])
+
+    def step(self, request: BallastRequest | None = None, controller=None):
+        """One frame: telemetry -> driver -> (controller -> driver) -> physics."""
+        fields = self.uno.telemetry_fields(self.plant)
+        frame = RawTelemetry(stamp_s=self.t_s, stamp_ns=int(round(self.t_s * NS_PER_S)),
+                             **fields)
+        out = self.core.on_telemetry(frame)
+        self.outputs.append(out)
+        self.send(out.command)
+        if controller is not None:
+            request = controller(self, out)
+        if request is not None:
+            self.send(self.core.on_ballast(request, frame.exact_stamp_ns, OWNER, [OWNER]))
+        self.events.extend((self.t_s, e) for e in self.core.take_events())
+        advance_plant(self.plant, self.uno, self.t_s, FRAME_S, PHYSICS_DT_S)
+        self.t_s += FRAME_S
+        self.uno.sample(self.plant, FRAME_S)
+        self.max_depth_m = max(self.max_depth_m, self.plant.state.depth_m)
+        return out
+
+    def run(self, seconds: float, request: BallastRequest | None = None, controller=None,
+            until=None):
+        out = None
+        for _ in range(int(round(seconds / FRAME_S))):
+            out = self.step(request, controller)
+            if until is not None and until(self, out):
+                break
+        return out
+
+
+def fill(rate_kg_s: float = 0.07) -> BallastRequest:
+    return BallastRequest(Mode.RATE, rate_kg_s=rate_kg_s)
+
+
+def step_request(mass_kg: float, step_id: int) -> BallastRequest:
+    return BallastRequest(Mode.MASS_STEP, mass_step_kg=mass_kg, step_id=step_id)
+
+
+class LoopController:
+    """The depth_controller node's logic (vbs_control.depth_loop.DepthLoop) on the driver's
+    outputs: tank, actuators/state, then depth; its command as the node maps it."""
+
+    def __init__(self, strategy: str = "cascaded_pid"):
+        self.loop = DepthLoop(PROFILE, strategy)
+
+    def goal(self, target_m: float, goal_id: str = "g") -> None:
+        self.loop.start_goal(goal_id, GoalSpec(target_m, hold_time_s=1e6, tolerance_m=0.5,
+                                               timeout_s=1e6))
+
+    def __call__(self, rig: Rig, out) -> BallastRequest | None:
+        if not out.pressure_valid:
+            return None
+        a = out.actuators
+        self.loop.on_tank(out.tank.water_mass_kg, out.tank.water_mass_variance_kg2)
+        self.loop.on_actuators(a.pump_energy_j, (a.command.pump_voltage_v,
+                                                 a.command.pump_direction,
+                                                 a.command.fill_valve_open,
+                                                 a.command.drain_valve_open),
+                               (a.last_step_id, a.last_step_mass_kg))
+        cmd = self.loop.on_depth(rig.t_s, out.pressure.depth_m, out.pressure.depth_variance_m2)
+        if cmd.mode == CMD_EMERGENCY:
+            return BallastRequest(Mode.EMERGENCY_SURFACE)
+        if cmd.mode == CMD_IDLE:
+            return BallastRequest(Mode.IDLE)
+        if cmd.mode == CMD_MASS_STEP:
+            return step_request(cmd.mass_step_kg, cmd.step_id)
+        return BallastRequest(Mode.RATE, rate_kg_s=cmd.rate_kg_s)
