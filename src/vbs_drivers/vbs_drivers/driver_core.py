@@ -239,7 +239,7 @@ class DriverCore(CalibrationRunner):
         """The pulse the allocator started (once); the proof watches drain pump pulses."""
         pulse = self.allocator.take_pulse()
         if pulse is not None and self._last_pressure is not None:
-            self.proof.on_pulse(pulse, t_s, self._last_reading, self.converter.model,
+            self.proof.on_pulse(pulse, t_s, self._last_reading, self.converter.flow,
                                 self._last_pressure.depth_m)
         return pulse
 
@@ -351,8 +351,7 @@ class DriverCore(CalibrationRunner):
             if valid:
                 self.recovery.update(frame.stamp_s, pressure.depth_m, tank.water_mass_kg,
                                      math.sqrt(pressure.depth_variance_m2))
-            self.proof.on_frame(frame, self.converter.flow.last_moved_kg, sea_pa,
-                                tank.air_pressure_pa, self.converter.model)
+            self.proof.on_frame(frame, self.converter.flow, sea_pa, tank.air_pressure_pa)
             reading = TankReading(tank.water_mass_kg, sea_pa, tank.air_pressure_pa,
                                   self.recovery.state.fill_allowance_kg,
                                   self.proof.allowance_kg(frame.stamp_s, tank.water_mass_kg))
@@ -387,7 +386,7 @@ class DriverCore(CalibrationRunner):
             else:
                 cmd, limited, forced = self._allocate(stamp_ns, frame.stamp_s)
                 if limited == PUMP_PROOF and valid:
-                    self.proof.start(frame.stamp_s, reading, self.converter.model,
+                    self.proof.start(frame.stamp_s, reading, self.converter.flow,
                                      pressure.depth_m)
                 pulse = self._take_pulse(frame.stamp_s)
                 if forced or not valid:

@@ -28,7 +28,8 @@ holding at depth (../../shared/notes/safety.md: a pressure reading at rest is st
 - ``pump_no_flow``: the Uno reports the pump on, the pump model expects at least
   ``no_flow_min_lpm`` at the applied voltage against the present head, and not one flow
   pulse for ``no_flow_s`` of telemetry time. A pump that is off, or that runs against a
-  head it cannot overcome, is not judged. Also (``FrameFacts.drain_dead``) while the drain
+  head it cannot overcome, is not judged, nor a drain while the tank may be empty (the
+  water estimate within 3 sigma + one pulse of the empty limit). Also (``FrameFacts.drain_dead``) while the drain
   path's proof (vbs_drivers.pump_proof) judges the drain path dead: timed drain pulses
   (its proof pulses, the hold's drain steps) that moved no water, twice in a row; present
   until a pump drain moves water again. A pulse expected to move less than a few flow
@@ -127,7 +128,13 @@ def frame_facts(frame: RawTelemetry, pressure: PressureEstimate, valid: bool,
     proof's verdict (``drain_dead``)."""
     pump_on = frame.pump_direction != 0 and frame.pump_pwm > 0
     expected = 0.0
-    if pump_on and math.isfinite(reading.sea_pressure_pa + reading.tank_air_pressure_pa):
+    # a drain from a tank that may be empty (the estimate within 3 sigma + a pulse of the
+    # empty limit) is expected to move nothing
+    empty = flow.model.tank_empty_water_mass_kg + 3.0 * flow.water_std_kg + \
+        flow.model.pulse_mass_kg
+    maybe_empty = frame.pump_direction < 0 and reading.water_mass_kg <= empty
+    if pump_on and not maybe_empty and math.isfinite(reading.sea_pressure_pa
+                                                     + reading.tank_air_pressure_pa):
         q = pump.flow_m3ps(pump_voltage_for_pwm(frame.pump_pwm),
                            pump_head_pa(frame.pump_direction, reading))
         expected = max(0.0, q) * M3PS_TO_LPM

@@ -11,10 +11,13 @@ heavy; then nothing can bring it back (README, "The fault matrix"). So:
   neutral water + ``unproven_excess_kg``: the ``pump_unproven`` interlock refuses fills past
   it and clips mass steps to it (``allowance_kg``). The surface's first dive fills from a
   light vehicle up to neutral unproven; an empty tank is never asked to prove anything.
-- **Validity.** A proof holds ``validity_s``. Any drain with the pump running that moved more
-  flow pulses than the passive flow alone would have (``passive_rate_kg_s`` of the open drain
-  path, which at the surface pushes water out without the pump) refreshes it: a controller's
-  drain, a hold's drain step, an emergency drain.
+- **Validity.** A proof holds ``validity_s`` (10 s). Any drain with the pump running that
+  moved more flow pulses than the passive flow alone would have (``passive_rate_kg_s`` of
+  the open drain path, which at the surface pushes water out without the pump) refreshes
+  it: a controller's drain, a hold's drain step, an emergency drain. A fill it allowed is
+  not cut for a new proof while it keeps moving water (``FILL_GRACE_S`` from its last
+  frame): once heavy, a dead drain path loses the vehicle whatever a later proof says, so
+  what counts is the proof when the fill starts going past neutral.
 - **Proof.** A fill refused by ``pump_unproven`` asks for a proof (``want``): the driver holds
   (``limited_by = pump_proof``), waits for the valves to close and settle, and sends ONE
   timed drain pump pulse (protocol 2 ``U``, the Uno times it) at the pump's top voltage
@@ -39,10 +42,13 @@ heavy; then nothing can bring it back (README, "The fault matrix"). So:
   shut-off), and while the path is unproven the fills are refused anyway, so waiting for a
   second verdict (~1-2 s) costs no safety.
 
-Exposure: a drain path that fails within ``validity_s`` of its last proof, just before a fill
-past neutral, is not caught before the fill (the fault matrix's descent cases: a drop weight's
-job). What it costs: one ~18 g drain (the controller refills it) and ~1 s before a fill goes
-past neutral when no drain moved water in the last ``validity_s``.
+Exposure: a drain path that fails within ``validity_s`` of its last proof (or drain), just
+before a fill past neutral, is not caught before that fill; one that fails while the vehicle
+is heavy (the fault matrix's descent cases) or holding a few grams heavy close to the rated
+depth (its hold60 cases: 1-2 g sink 0.5 m in ~30 s) cannot be undone by any software: that
+is the drop weight's job. What it costs: one ~18 g drain (the controller refills it) and
+~1 s before a fill goes past neutral when no drain moved water in the last ``validity_s``:
+about once per descent leg, and in a hold only when its own drain steps did not refresh it.
 """
 from __future__ import annotations
 
@@ -57,11 +63,12 @@ from vbs_uno.protocol import PULSE_MS_MAX, VALVE_SETTLE_MS
 from vbs_drivers.backends.base import Pulse
 from vbs_drivers.interlocks import TankReading
 from vbs_drivers.pulses import MS_PER_S, PulseSizer
-from vbs_drivers.telemetry import RawTelemetry, SensorModel
+from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry
 
 PUMP_PROOF = "pump_proof"       # limited_by while the driver holds for its proof pulse
 IDLE, WANTED, RUNNING = "idle", "wanted", "running"
 RETRY_S = 5.0                   # [s] a proof that cannot be sized here is asked again after
+FILL_GRACE_S = 1.0              # [s] a fill moving water under a valid proof keeps it this long
 PASSIVE_NIL_PULSES = 0.5        # [pulses] a dry pulse is judged only below this passive flow
 
 
@@ -71,9 +78,10 @@ class PumpProofConfig:
 
     enabled: bool = param(True, doc="prove the drain path before fills past the ceiling, "
                                     "judge timed drain pulses")
-    validity_s: float = param(30.0, "s", 1.0, 3600.0,
+    validity_s: float = param(10.0, "s", 1.0, 3600.0,
                               doc="a proof, or a pump drain that moved flow pulses, allows "
-                                  "fills past the ceiling this long")
+                                  "fills past the ceiling this long (and a fill it allowed "
+                                  "while it moves water)")
     unproven_excess_kg: float = param(0.0, "kg", -5.0, 5.0,
                                       doc="ceiling without a valid proof: the neutral water "
                                           "+ this")
@@ -93,8 +101,8 @@ class PumpProofConfig:
                                    doc="a pulse the Uno never reported finished is judged "
                                        "this long after its nominal end")
     min_water_kg: float = param(0.05, "kg", 0.0, 10.0,
-                                doc="judged only with this much water above the empty limit "
-                                    "beyond what the pulse moves")
+                                doc="judged only with this much water (and 3 sigma of the "
+                                    "estimate) above the empty limit beyond the pulse's")
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -141,8 +149,8 @@ class ProofStats:
 @dataclass
 class DrainProof:
     """The proof's state; ``allocator`` is the driver's (pulses, the sizer's models); what it
-    decides goes to ``events`` (the driver's log). ``model`` arguments are the driver's
-    sensor conversion (its flow pulse mass)."""
+    decides goes to ``events`` (the driver's log). ``flow`` arguments are the driver's
+    flow count (its pulse mass, the water estimate's variance)."""
 
     config: PumpProofConfig
     allocator: PulseStarter
@@ -194,26 +202,27 @@ class DrainProof:
                                           reading.tank_air_pressure_pa)
         return max(sizer.pump_rate_kg_s(-1, voltage_v, reading), passive), passive
 
-    def _water_for(self, reading: TankReading, mass_kg: float) -> bool:
+    def _water_for(self, reading: TankReading, mass_kg: float, flow: FlowIntegrator) -> bool:
+        """Water to drain for sure: the estimate less 3 sigma (an empty tank moves nothing)."""
         room = reading.water_mass_kg - self.empty_water_mass_kg
-        return room >= mass_kg + self.config.min_water_kg
+        return room >= mass_kg + max(self.config.min_water_kg, 3.0 * flow.water_std_kg)
 
     def _watch_for(self, pulse: Pulse, proof: bool, t_s: float, reading: TankReading,
-                   pulse_kg: float, depth_m: float) -> _Watch:
-        run_s = pulse.duration_ms / MS_PER_S
+                   flow: FlowIntegrator, depth_m: float) -> _Watch:
+        run_s, pulse_kg = pulse.duration_ms / MS_PER_S, flow.model.pulse_mass_kg
         settle_s = 2.0 * VALVE_SETTLE_MS / MS_PER_S
         path, passive = self._rates(reading, pulse.voltage_v)
         expected = (path * run_s + passive * settle_s) / pulse_kg
         passive_n = passive * (run_s + settle_s) / pulse_kg
         extra = (path - passive) * run_s / pulse_kg
         judged = proof or (extra >= self.config.dry_min_pulses and passive_n < PASSIVE_NIL_PULSES
-                           and self._water_for(reading, expected * pulse_kg))
+                           and self._water_for(reading, expected * pulse_kg, flow))
         return _Watch(pulse, proof, judged, t_s + run_s + settle_s, expected, passive_n,
                       passive_n + self.config.pass_fraction * self.config.pulses, depth_m,
                       self.allocator.pulses_cancelled)
 
-    def plan(self, reading: TankReading, pulse_kg: float) -> tuple[Pulse | None, str]:
-        """The proof pulse at ``reading`` (pulse mass ``pulse_kg`` [kg]), or (None, why)."""
+    def plan(self, reading: TankReading, flow: FlowIntegrator) -> tuple[Pulse | None, str]:
+        """The proof pulse at ``reading``, or (None, why)."""
         values = (reading.water_mass_kg, reading.sea_pressure_pa, reading.tank_air_pressure_pa)
         if not all(math.isfinite(v) for v in values):
             return None, "no valid estimate"
@@ -221,22 +230,23 @@ class DrainProof:
         path, passive = self._rates(reading, v)
         if path - passive <= 0.0:
             return None, "the pump cannot drain against this head"
+        pulse_kg = flow.model.pulse_mass_kg
         ms = math.ceil(self.config.pulses * pulse_kg / (path - passive) * MS_PER_S)
         if ms > PULSE_MS_MAX:
             return None, (f"{self.config.pulses:g} pulses need {ms} ms at {v:g} V here, "
                           f"more than one pulse ({PULSE_MS_MAX} ms)")
         mass = path * ms / MS_PER_S + passive * 2.0 * VALVE_SETTLE_MS / MS_PER_S
-        if not self._water_for(reading, mass):
+        if not self._water_for(reading, mass, flow):
             return None, f"too little water to drain {mass * 1e3:.0f} g"
         return Pulse(-1, v, ms), ""
 
-    def start(self, t_s: float, reading: TankReading, model: SensorModel,
+    def start(self, t_s: float, reading: TankReading, flow: FlowIntegrator,
               depth_m: float) -> None:
         """While wanted: the proof pulse, started through the allocator once the valves are
         closed and settled (the caller takes it with ``take_pulse``)."""
         if self.state != WANTED:
             return
-        pulse, why = self.plan(reading, model.pulse_mass_kg)
+        pulse, why = self.plan(reading, flow)
         if pulse is None:
             self.state, self._retry_s = IDLE, t_s + RETRY_S
             self.events.append(f"pump proof not possible here ({why}): fills past the "
@@ -244,26 +254,24 @@ class DrainProof:
         elif self.allocator.start_pulse(pulse, t_s):   # else valves still closing
             self.state = RUNNING
             self.stats.proofs += 1
-            self._watch = self._watch_for(pulse, True, t_s, reading, model.pulse_mass_kg,
-                                          depth_m)
+            self._watch = self._watch_for(pulse, True, t_s, reading, flow, depth_m)
 
-    def on_pulse(self, pulse: Pulse, t_s: float, reading: TankReading, model: SensorModel,
+    def on_pulse(self, pulse: Pulse, t_s: float, reading: TankReading, flow: FlowIntegrator,
                  depth_m: float) -> None:
         """A pulse the allocator started for a controller's step: watch it if it drains with
         the pump (a proof pulse is watched already)."""
         if self._watch is not None and self._watch.pulse is pulse:
             return
         if pulse.direction < 0 and pulse.voltage_v > 0.0 and self.config.enabled:
-            self._watch = self._watch_for(pulse, False, t_s, reading, model.pulse_mass_kg,
-                                          depth_m)
+            self._watch = self._watch_for(pulse, False, t_s, reading, flow, depth_m)
 
     # -- per frame ------------------------------------------------------------------------
-    def on_frame(self, frame: RawTelemetry, moved_kg: float, sea_pressure_pa: float,
-                 tank_air_pressure_pa: float, model: SensorModel) -> None:
-        """Count the frame's drained flow pulses (``moved_kg``: the flow count's signed water
-        of the frame, + fills; the pressures [Pa] absolute); refresh, judge. Call it before
+    def on_frame(self, frame: RawTelemetry, flow: FlowIntegrator, sea_pressure_pa: float,
+                 tank_air_pressure_pa: float) -> None:
+        """Count the frame's drained flow pulses (the flow count's signed water of the frame,
+        ``flow.last_moved_kg``; the pressures [Pa] absolute); refresh, judge. Call it before
         ``allowance_kg`` of the same frame."""
-        t, pulse_kg = frame.stamp_s, model.pulse_mass_kg
+        t, pulse_kg, moved_kg = frame.stamp_s, flow.model.pulse_mass_kg, flow.last_moved_kg
         dt = min(max(t - self._last_t_s, 0.0), 1.0) if math.isfinite(self._last_t_s) else 0.1
         self._last_t_s = t
         drained = max(0, round(-moved_kg / pulse_kg)) if pulse_kg > 0.0 else 0
@@ -279,6 +287,8 @@ class DrainProof:
             elif (w.seen_running and frame.pulse_state == 0) or \
                     t >= w.end_s + self.config.judge_timeout_s:
                 event = self._judge(w, t)
+        if moved_kg > 0.0 and self.proven(t):     # one fill is not cut for a new proof
+            self.proven_until_s = max(self.proven_until_s, t + FILL_GRACE_S)
         if (w is None or not w.proof) and drained and (pump_draining or was):
             passive = self.allocator.sizer.passive_rate_kg_s(
                 -1, sea_pressure_pa, tank_air_pressure_pa) * dt / pulse_kg   # over the frame

@@ -259,6 +259,11 @@ class FlowIntegrator:
         self._last_direction = previous._last_direction
         self.air_content = previous.air_content
 
+    @property
+    def water_std_kg(self) -> float:
+        """[kg] 1-sigma of the water estimate."""
+        return math.sqrt(self.variance_kg2)
+
     def air_pressure_pa(self) -> float:
         """Eq. 4 for the estimated water volume and the estimated air content."""
         v_water = self.water_mass_kg / self.model.water_density_kgpm3

@@ -1,0 +1,160 @@
+"""The drain path's proof and the dry-pulse detector (vbs_drivers.pump_proof, issue 10) on the
+driver core against the real plant (tests/pump_rig.py: vbs_sim's Plant behind the Uno twin,
+faults through vbs_sim.faults): a healthy pump passes at 5/30/60 m at several fills; a dead
+pump and a drain valve stuck closed fail it, fire pump_no_flow and leave the fill refused;
+the surface's first dive fills to neutral unproven; an empty tank is no false alarm; a
+closed-loop dive with holds fires nothing; a pump failure in a settled hold strands the
+vehicle near neutral instead of letting the next leg's fill make it heavy."""
+from __future__ import annotations
+
+import pytest
+from pump_rig import FRAME_S, PROFILE, LoopController, Rig, fill, step_request
+from vbs_drivers.allocator import BallastRequest, Mode
+from vbs_drivers.backends.base import LinkHealth
+from vbs_drivers.failsafes import PUMP_NO_FLOW
+from vbs_drivers.interlocks import PUMP_UNPROVEN
+from vbs_drivers.pump_proof import PUMP_PROOF
+from vbs_sim.faults import DRAIN_VALVE_STUCK_CLOSED, PUMP_FAILURE
+
+IDLE = BallastRequest(Mode.IDLE)
+PULSE_KG = 1.0e-3 / PROFILE.sensor.flow.pulses_per_litre * PROFILE.sea.density_kgpm3
+NEUTRAL_KG = PROFILE.neutral_water_mass_kg
+DEAD_PATH = (PUMP_FAILURE, DRAIN_VALVE_STUCK_CLOSED)
+
+
+def diag(rig: Rig, name: str):
+    statuses = rig.core.diagnostics(LinkHealth("sim", True, "streaming"))
+    return next(d for d in statuses if d.name == name)
+
+
+@pytest.mark.parametrize("depth_m", [5.0, 30.0, 60.0])
+@pytest.mark.parametrize("water_kg", [1.0, 2.5, 4.0])
+def test_a_healthy_pump_passes_the_proof_at_depth_at_several_fills(depth_m, water_kg):
+    rig = Rig(depth_m, water_kg)
+    rig.step(IDLE)
+    rig.core.proof.want(rig.t_s)
+    rig.run(3.0, IDLE)
+    stats = rig.core.proof.stats
+    assert (stats.proofs, stats.passed, stats.failed) == (1, 1, 0), stats.last_verdict
+    assert rig.core.proof.proven(rig.t_s) and not rig.core.failsafe_active
+    # what it costs: ~8 flow pulses (18 g) out of the tank, the plant's truth
+    drained = water_kg - rig.plant.state.water_mass_kg
+    assert 6 * PULSE_KG < drained < 20 * PULSE_KG, drained   # 8 + the open valve's flow
+
+
+@pytest.mark.parametrize("fault", DEAD_PATH)
+@pytest.mark.parametrize("depth_m", [30.0, 59.0])
+def test_a_dead_drain_path_fails_the_proof_fires_pump_no_flow_and_refuses_the_fill(
+        fault, depth_m):
+    rig = Rig(depth_m, NEUTRAL_KG)
+    rig.fault(fault)
+    rig.run(6.0, fill(0.07))
+    proof = rig.core.proof
+    assert proof.stats.failed == 2 and proof.dead, proof.stats
+    assert PUMP_NO_FLOW in rig.core.monitor.latched
+    assert "drain path dead" in rig.core.monitor.latched[PUMP_NO_FLOW].detail
+    # the fill never went past neutral (the plant's water, within one flow pulse)
+    assert rig.plant.state.water_mass_kg <= NEUTRAL_KG + PULSE_KG
+    status = diag(rig, "vbs_driver: pump_proof")
+    assert status.level == 2 and "drain path dead" in status.message
+    ok, msg = rig.core.clear_failsafe()                 # the condition is still present
+    assert not ok and PUMP_NO_FLOW in msg
+    out = rig.run(2.0, fill(0.07))                       # ascending: never a fill
+    assert out.command.command.fill_valve_open is False
+    assert rig.plant.state.water_mass_kg <= NEUTRAL_KG + PULSE_KG
+
+
+def test_the_first_dive_fills_to_neutral_unproven_and_proves_at_the_surface():
+    rig = Rig(0.0, 0.1)                                  # near empty, light at the surface
+    rig.run(40.0, fill(0.09), until=lambda r, o: r.plant.state.water_mass_kg > 2.7)
+    stats = rig.core.proof.stats
+    assert rig.plant.state.water_mass_kg > 2.7 and not rig.core.failsafe_active
+    assert (stats.proofs, stats.passed) == (1, 1), stats.last_verdict
+    assert "by the open valve alone" in stats.last_verdict   # the passive flow counted
+
+
+def test_a_drain_valve_stuck_closed_at_the_surface_stops_the_first_dive_at_neutral():
+    rig = Rig(0.0, 2.3)
+    rig.fault(DRAIN_VALVE_STUCK_CLOSED)
+    rig.run(12.0, fill(0.09))
+    assert PUMP_NO_FLOW in rig.core.monitor.latched, rig.core.proof.stats
+    # a rate fill stops at the first frame past the ceiling: one frame of 0.09 kg/s over
+    assert rig.plant.state.water_mass_kg <= NEUTRAL_KG + 0.09 * FRAME_S + PULSE_KG
+
+
+@pytest.mark.parametrize("depth_m", [0.0, 30.0])
+@pytest.mark.parametrize("estimate_kg, true_kg", [(0.02, 0.02), (0.06, 0.0)])
+def test_draining_an_empty_tank_is_no_false_alarm(depth_m, estimate_kg, true_kg):
+    rig = Rig(depth_m, true_kg, params={"initial_water_mass_kg": estimate_kg})
+    for i in range(1, 6):                      # the hold's drain steps, then a rate drain
+        rig.run(2.0, step_request(-0.01, i))
+    rig.run(5.0, BallastRequest(Mode.RATE, rate_kg_s=-0.05))
+    assert not rig.core.failsafe_active, rig.core.failsafe_reason
+    assert rig.core.proof.stats.dry == 0 and not rig.core.proof.dead
+
+
+def test_two_dry_drain_steps_fire_pump_no_flow_and_small_steps_are_not_judged():
+    for fault in (None, PUMP_FAILURE):
+        rig = Rig(30.0, NEUTRAL_KG)
+        rig.run(0.5, IDLE)
+        if fault:
+            rig.fault(fault)
+        for i, mass in enumerate((-0.004, -0.004, -0.004), start=1):   # ~1.8 pulses each
+            rig.run(2.0, step_request(mass, i))
+        proof = rig.core.proof
+        assert proof.stats.dry == 0 and not rig.core.failsafe_active
+        rig.run(2.0, step_request(-0.01, 4))                 # ~4.4 pulses: judged
+        if fault is None:
+            assert proof.stats.dry == 0 and proof.proven(rig.t_s)
+            continue
+        assert proof.stats.dry == 1 and not proof.proven(rig.t_s)   # a fill now needs a proof
+        assert not rig.core.failsafe_active                  # one dry pulse is not a verdict
+        rig.run(2.0, step_request(-0.01, 5))
+        assert PUMP_NO_FLOW in rig.core.monitor.latched
+
+
+def _dive(rig: Rig, ctl: LoopController, legs: list[tuple[float, float]], fault_at_s=None,
+          fault=None):
+    """The legs [(start time [s], target [m])], the fault at fault_at_s."""
+    pending = sorted(legs)
+
+    def controller(r, out):
+        while pending and r.t_s >= pending[0][0] - 1e-9:
+            ctl.goal(pending.pop(0)[1], f"g{len(pending)}")
+        if fault is not None and abs(r.t_s - fault_at_s) < FRAME_S / 2:
+            r.fault(fault)
+        return ctl(r, out)
+    return controller
+
+
+def test_a_closed_loop_dive_and_hold_fires_no_pump_no_flow():
+    """From the surface at neutral (the first fill past it needs the proof) to 30 m and a
+    minute's hold with the hold's gram steps both ways."""
+    rig, ctl = Rig(0.0, NEUTRAL_KG), LoopController()
+    limited = []
+    controller = _dive(rig, ctl, [(0.0, 30.0)])
+    for _ in range(int(130.0 / FRAME_S)):
+        limited.append(rig.step(controller=controller).actuators.limited_by)
+    stats = rig.core.proof.stats
+    assert rig.core.monitor.fired_count == {} and not rig.core.failsafe_active
+    assert stats.failed == 0 and stats.dry == 0 and stats.passed >= 1, stats
+    assert PUMP_PROOF in limited and PUMP_UNPROVEN in limited       # it did have to prove
+    assert ctl.loop.phase == "hold" and abs(rig.plant.state.depth_m - 30.0) < 0.5
+
+
+@pytest.mark.parametrize("fault", DEAD_PATH)
+def test_a_dead_drain_path_in_a_settled_hold_strands_the_vehicle_near_neutral(fault):
+    """The fault matrix's hold30 in process: the drain path dies mid-hold at 30 m, the next
+    leg (59.5 m) asks to fill heavy; before the proof its fill valve sank the vehicle to
+    ~166 m."""
+    rig, ctl = Rig(30.0, NEUTRAL_KG), LoopController()
+    # the leg 15 s after the fault: past the proof's 10 s validity (a fault within it of
+    # the leg's start is not caught before the fill: pump_proof's "Exposure")
+    controller = _dive(rig, ctl, [(0.0, 30.0), (65.0, 59.5)], 50.0, fault)
+    rig.run(50.0, controller=controller)
+    water_at_fault = rig.plant.state.water_mass_kg
+    rig.run(90.0, controller=controller)
+    assert PUMP_NO_FLOW in rig.core.monitor.latched
+    assert rig.plant.state.water_mass_kg <= water_at_fault + 0.005   # no fill went through
+    # near neutral: the grams it had at the fault drift it metres in the 90 s, not 130 m
+    assert rig.max_depth_m < 40.0, (rig.max_depth_m, water_at_fault)
