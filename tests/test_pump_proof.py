@@ -27,7 +27,7 @@ def diag(rig: Rig, name: str):
     return next(d for d in statuses if d.name == name)
 
 
-@pytest.mark.parametrize("depth_m", [5.0, 30.0, 60.0])
+@pytest.mark.parametrize("depth_m", [5.0, 30.0, 59.5])
 @pytest.mark.parametrize("water_kg", [1.0, 2.5, 4.0])
 def test_a_healthy_pump_passes_the_proof_at_depth_at_several_fills(depth_m, water_kg):
     rig = Rig(depth_m, water_kg)
@@ -37,9 +37,27 @@ def test_a_healthy_pump_passes_the_proof_at_depth_at_several_fills(depth_m, wate
     stats = rig.core.proof.stats
     assert (stats.proofs, stats.passed, stats.failed) == (1, 1, 0), stats.last_verdict
     assert rig.core.proof.proven(rig.t_s) and not rig.core.failsafe_active
-    # what it costs: ~8 flow pulses (18 g) out of the tank, the plant's truth
-    drained = water_kg - rig.plant.state.water_mass_kg
-    assert 6 * PULSE_KG < drained < 20 * PULSE_KG, drained   # 8 + the open valve's flow
+    # what it costs: ~8 flow pulses (18 g, more with the open valve's flow) out, then put
+    # back: the plant's water within a pulse or two of where it was; 1.5 kg heavy at
+    # 59.5 m the no-return interlock refuses the refill (the vehicle stays lighter)
+    if depth_m > 59.0 and water_kg > NEUTRAL_KG:
+        assert any("not put back (no_return)" in e for _, e in rig.events)
+        assert water_kg - rig.plant.state.water_mass_kg > 6 * PULSE_KG
+    else:
+        assert 6 * PULSE_KG < stats.refilled_kg < 20 * PULSE_KG, stats.refilled_kg
+        assert abs(water_kg - rig.plant.state.water_mass_kg) < 2.5 * PULSE_KG
+    assert rig.core.proof.state == "idle"
+
+
+def test_at_the_rated_depth_the_proof_passes_and_leaves_its_grams_out():
+    rig = Rig(60.0, NEUTRAL_KG)
+    rig.step(IDLE)
+    rig.core.proof.want(rig.t_s)
+    rig.run(3.0, IDLE)
+    stats = rig.core.proof.stats
+    assert stats.passed == 1 and stats.refilled_kg == 0.0      # rated_depth: no fill at 60 m
+    assert NEUTRAL_KG - rig.plant.state.water_mass_kg > 6 * PULSE_KG     # lighter: safe
+    assert any("not put back (rated_depth)" in e for _, e in rig.events)
 
 
 @pytest.mark.parametrize("fault", DEAD_PATH)

@@ -24,7 +24,8 @@ heavy; then nothing can bring it back (README, "The fault matrix"). So:
   (the largest flow over the passive one, the shortest pulse), sized so that the pump curve
   (vbs_sim.pump, section 4.2) at the present head, sea - tank air, moves ``pulses`` flow
   pulses beyond the passive flow: 8 pulses are ~18 g (2.3 g a pulse), 0.2 s at the surface,
-  0.3 s at 30 m, 1.1 s at 60 m. It passes when the Uno's count over the pulse reaches the
+  0.3 s at 30 m, 1.1 s at 60 m, then puts the counted water back (one fill pulse sized as a
+  mass step; a failed proof leaves the vehicle that much lighter). It passes when the Uno's count over the pulse reaches the
   passive expectation + ``pass_fraction`` x ``pulses`` (4 of 8 at depth, where the passive
   flow is nil: a pump at half the model's flow still passes; at the surface with the neutral
   2.5 kg, 9.6 of the 13.6 expected, while an open drain valve alone gives 5.6).
@@ -46,7 +47,7 @@ Exposure: a drain path that fails within ``validity_s`` of its last proof (or dr
 before a fill past neutral, is not caught before that fill; one that fails while the vehicle
 is heavy (the fault matrix's descent cases) or holding a few grams heavy close to the rated
 depth (its hold60 cases: 1-2 g sink 0.5 m in ~30 s) cannot be undone by any software: that
-is the drop weight's job. What it costs: one ~18 g drain (the controller refills it) and
+is the drop weight's job. What it costs: ~18 g out and back in (net within a pulse) and
 ~1 s before a fill goes past neutral when no drain moved water in the last ``validity_s``:
 about once per descent leg, and in a hold only when its own drain steps did not refresh it.
 """
@@ -61,12 +62,12 @@ from vbs_sim.parameters import check_fields, param
 from vbs_uno.protocol import PULSE_MS_MAX, VALVE_SETTLE_MS
 
 from vbs_drivers.backends.base import Pulse
-from vbs_drivers.interlocks import TankReading
+from vbs_drivers.interlocks import PUMP_UNPROVEN, TankReading, blocked_directions, first_blocking
 from vbs_drivers.pulses import MS_PER_S, PulseSizer
 from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry
 
 PUMP_PROOF = "pump_proof"       # limited_by while the driver holds for its proof pulse
-IDLE, WANTED, RUNNING = "idle", "wanted", "running"
+IDLE, WANTED, RUNNING, REFILL = "idle", "wanted", "running", "refill"
 RETRY_S = 5.0                   # [s] a proof that cannot be sized here is asked again after
 FILL_GRACE_S = 1.0              # [s] a fill moving water under a valid proof keeps it this long
 PASSIVE_NIL_PULSES = 0.5        # [pulses] a dry pulse is judged only below this passive flow
@@ -131,6 +132,7 @@ class _Watch:
     passive: float              # [pulses] the open drain path alone
     threshold: float            # [pulses] a proof passes with at least this many
     depth_m: float
+    pulse_kg: float             # [kg] the flow sensor's pulse
     cancelled_at_start: int     # the allocator's cancel count when it started
     counted: int = 0            # [pulses] drained so far
     seen_running: bool = False  # the Uno reported it running
@@ -143,6 +145,7 @@ class ProofStats:
     failed: int = 0
     dry: int = 0                # dry controller pulses
     refreshed: int = 0          # pump drains that proved the path
+    refilled_kg: float = 0.0    # [kg] put back after passed proofs
     last_verdict: str = ""
 
 
@@ -164,6 +167,8 @@ class DrainProof:
     stats: ProofStats = field(default_factory=ProofStats)
     _watch: _Watch | None = None
     _retry_s: float = -math.inf
+    _refill_kg: float = 0.0     # [kg] what the passed proof drained (its count), to put back
+    _refill_end_s: float = math.nan
     _draining: bool = False     # the pump drained in the last frame
     _last_t_s: float = math.nan
 
@@ -219,7 +224,7 @@ class DrainProof:
                            and self._water_for(reading, expected * pulse_kg, flow))
         return _Watch(pulse, proof, judged, t_s + run_s + settle_s, expected, passive_n,
                       passive_n + self.config.pass_fraction * self.config.pulses, depth_m,
-                      self.allocator.pulses_cancelled)
+                      pulse_kg, self.allocator.pulses_cancelled)
 
     def plan(self, reading: TankReading, flow: FlowIntegrator) -> tuple[Pulse | None, str]:
         """The proof pulse at ``reading``, or (None, why)."""
@@ -243,7 +248,10 @@ class DrainProof:
     def start(self, t_s: float, reading: TankReading, flow: FlowIntegrator,
               depth_m: float) -> None:
         """While wanted: the proof pulse, started through the allocator once the valves are
-        closed and settled (the caller takes it with ``take_pulse``)."""
+        closed and settled (the caller takes it with ``take_pulse``); after a passed proof,
+        the refill pulse."""
+        if self.state == REFILL:
+            self._start_refill(t_s, reading)
         if self.state != WANTED:
             return
         pulse, why = self.plan(reading, flow)
@@ -255,6 +263,28 @@ class DrainProof:
             self.state = RUNNING
             self.stats.proofs += 1
             self._watch = self._watch_for(pulse, True, t_s, reading, flow, depth_m)
+
+    def _start_refill(self, t_s: float, reading: TankReading) -> None:
+        """Put back what a passed proof drained (one pulse sized as a mass step, through the
+        fill direction's interlocks), so the controller sees no lasting disturbance."""
+        if math.isfinite(self._refill_end_s):
+            return                                     # running: on_frame ends it
+        active = blocked_directions(self.allocator.sizer.limits, reading)   # (rated depth:
+        # at 60 m the vehicle stays the proof's grams lighter)
+        active.pop(PUMP_UNPROVEN, None)
+        blocked = first_blocking(active, 1)
+        lim = self.allocator.sizer.limits
+        mass = min(self._refill_kg, reading.fill_allowance_kg,
+                   lim.tank_full_water_mass_kg - reading.water_mass_kg)
+        plan = None if blocked or mass <= 0.0 else self.allocator.sizer.size(mass, reading)
+        if plan is None or plan.pulse is None:
+            self.state = IDLE
+            self.events.append(f"pump proof: {self._refill_kg * 1e3:.1f} g not put back "
+                               f"({blocked or 'too small for a pulse'})")
+        elif self.allocator.start_pulse(plan.pulse, t_s):
+            settle = 2 * VALVE_SETTLE_MS if plan.pulse.voltage_v > 0.0 else 0
+            self._refill_end_s = t_s + (plan.pulse.duration_ms + settle) / MS_PER_S + 0.1
+            self.stats.refilled_kg += plan.mass_kg
 
     def on_pulse(self, pulse: Pulse, t_s: float, reading: TankReading, flow: FlowIntegrator,
                  depth_m: float) -> None:
@@ -277,6 +307,8 @@ class DrainProof:
         drained = max(0, round(-moved_kg / pulse_kg)) if pulse_kg > 0.0 else 0
         pump_draining = frame.pump_direction < 0 and frame.pump_pwm > 0
         was, self._draining = self._draining, pump_draining
+        if self.state == REFILL and t >= self._refill_end_s:
+            self.state, self._refill_end_s = IDLE, math.nan
         w = self._watch
         event = ""
         if w is not None:
@@ -320,6 +352,7 @@ class DrainProof:
             self.stats.passed += 1
             self.stats.last_verdict = f"passed: {what}"
             self._refresh(t_s, what)
+            self.state, self._refill_kg = REFILL, w.counted * w.pulse_kg
             return ""
         if not w.proof and w.counted > 0:
             return ""
