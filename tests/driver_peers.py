@@ -70,12 +70,18 @@ class UnoSource:
         self._thread.join(timeout=2)
 
 
+SYNTHETIC_WATER = "pump_proof.enabled:=false"   # no water moves: the drain proof off
+
+
 def start_driver(start_python, tmp_path, *extra: str, name: str = "driver"):
     """The driver node (sim backend) with its own calibration file; waits for "driver ready"
-    (or, lifecycle, "driver ... unconfigured"); ``extra`` are ``-p`` overrides."""
+    (or, lifecycle, "driver ... unconfigured"); ``extra`` are ``-p`` overrides. The drain
+    path's proof is off (``SYNTHETIC_WATER``): a synthetic Uno moves no water, so every
+    proof would fail (its own tests: tests/test_pump_proof.py)."""
     args = ["-m", "vbs_drivers.nodes.driver_node", "--ros-args",
             "-p", f"calibration_file:={tmp_path / 'cal.yaml'}",
-            "-p", "initial_water_mass_kg:=2.5", "-p", "diagnostics_period_s:=0.2"]
+            "-p", "initial_water_mass_kg:=2.5", "-p", "diagnostics_period_s:=0.2",
+            "-p", SYNTHETIC_WATER]
     for e in extra:
         args += ["-p", e]
     p = start_python(*args, name=name)

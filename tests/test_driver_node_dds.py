@@ -79,6 +79,7 @@ def driver(start_python, tmp_path):
                      "-p", f"calibration_file:={tmp_path / 'cal.yaml'}",
                      "-p", "command_timeout_s:=0.5", "-p", "failsafe_action:=drain",
                      "-p", "initial_water_mass_kg:=2.5", "-p", "diagnostics_period_s:=0.2",
+                     "-p", "pump_proof.enabled:=false",   # synthetic telemetry: no water
                      name="driver")
     assert p.wait_for_output("driver ready", 30), p.output()
     return p

@@ -219,7 +219,9 @@ def test_driver_node_serial_backend_publishes_the_firmware_telemetry(emu, ros, s
                         "-p", "backend:=serial", "-p", f"port:={emu.pty_path}",
                         "-p", "serial.banner_timeout_s:=0.5",
                         "-p", f"calibration_file:={tmp_path / 'cal.yaml'}",
-                        "-p", "initial_water_mass_kg:=2.5", name="serial_driver")
+                        "-p", "initial_water_mass_kg:=2.5",
+                        "-p", "pump_proof.enabled:=false",   # the firmware alone: no water
+                        name="serial_driver")
     assert node.wait_for_output("driver ready", 30), node.output()
     raw = ros.collect(UnoTelemetry, "uno/telemetry")
     depths = ros.collect(PoseWithCovarianceStamped, "depth")

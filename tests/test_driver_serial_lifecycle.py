@@ -54,7 +54,8 @@ def start(start_python, emu, tmp_path, *extra):
     args = ["-m", "vbs_drivers.nodes.driver_node", "--ros-args", "-p", "backend:=serial",
             "-p", f"port:={emu.pty_path}", "-p", "serial.banner_timeout_s:=10.0",
             "-p", f"calibration_file:={tmp_path / 'cal.yaml'}", "-p", "autostart:=false",
-            "-p", "diagnostics_period_s:=0.2", "-p", "initial_water_mass_kg:=2.5"]
+            "-p", "diagnostics_period_s:=0.2", "-p", "initial_water_mass_kg:=2.5",
+            "-p", "pump_proof.enabled:=false"]      # the firmware alone: no water moves
     for e in extra:
         args += ["-p", e]
     p = start_python(*args, name="serial_driver")
