@@ -154,8 +154,12 @@ class DepthController(ABC):
                               or abs(w) > HOLD_EXIT_SPEED_HYSTERESIS * w_max
                               or abs(target - self._hold_target_m) > self.cfg.hold_band_m):
             self._leave_hold(z, w, b)
-        if not self._holding and abs(self.reference.z - z) > self.cfg.resync_error_m:
-            self.reference.reset(z, w, b)           # anti-windup of the reference itself
+        if not self._holding and (abs(self.reference.z - z) > self.cfg.resync_error_m or abs(
+                self.reference.b - b) > self.cfg.resync_buoyancy_kg):
+            # anti-windup of the reference itself: a reference that ran on while the ballast
+            # was held back (the driver's pump proof holds it ~2 s at a descent's start)
+            # would be chased, and the chase overshoots
+            self.reference.reset(z, w, b)
             self._reset_strategy()
         ref = self.reference.step(dt, target, bias)
         if not self._holding and self._arrived(target, ref, z, w, b, m_w):
