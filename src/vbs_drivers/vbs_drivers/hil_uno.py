@@ -18,7 +18,10 @@ but the data path is the real one:
 - plant -> pins (`sample`): A0 = the transducer's noise-free output (the harness adds the
   profile's transducer noise at every conversion, so the 16x reading dithers as on
   hardware; eq. 8-10 happen in the firmware's ADC and the driver), clipped to the ADC's
-  0..5 V input range; D2 = hall pulses at |water flow| x the profile's pulses per litre (the
+  0..5 V input range, times SIMAVR_ADC_SCALE: simavr converts floor(mV 1023 / V_ref) where
+  the ATmega328P converts floor(V 1024 / V_ref) (datasheet; the driver's bin-centre
+  conversion), which read 1/1024 of the count shallow: 0.05 m at 30 m, 0.08 m at 60 m, held
+  by the controller as a true depth error; D2 = hall pulses at |water flow| x the profile's pulses per litre (the
   rotor stalls below its minimum flow), the flow averaged over the last frame so that the
   pulses add up to the volume that moved (the firmware sees it one frame,
   1/telemetry_rate_hz, late).
@@ -38,11 +41,14 @@ from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import VehicleProfile
 from vbs_sim.sensors import LPM_PER_M3PS, M3_PER_LITRE
 from vbs_sim.uno_stage import UnoStage
-from vbs_uno.board import ADC_REFERENCE_MV, PUMP_SUPPLY_MV
+from vbs_uno.board import ADC_MAX_COUNT, ADC_REFERENCE_MV, PUMP_SUPPLY_MV
 from vbs_uno.simavr import EmulatorError, PinState, SimavrBoard
 
 MV_PER_V = 1000.0
 MS_PER_S = 1000.0
+# A0 voltage that simavr's converter, floor(mV * 1023 / V_ref), turns into the ATmega328P's
+# floor(V * 1024 / V_ref) (module doc)
+SIMAVR_ADC_SCALE = (ADC_MAX_COUNT + 1.0) / ADC_MAX_COUNT
 
 
 @dataclass(frozen=True)
@@ -219,7 +225,7 @@ class HilUno(UnoStage):
         self.booted = False
         self.fill, self.drain, self.pump = PinTimer(), PinTimer(), PinTimer()
         self._pump_direction, self._pump_voltage_v = 0, 0.0   # of the pump's last run
-        board.set_adc0_noise(config.adc_noise_std_v)
+        board.set_adc0_noise(config.adc_noise_std_v * SIMAVR_ADC_SCALE)
 
     def boot(self) -> None:
         """Release the firmware (the harness starts paused); time it from here on."""
@@ -269,7 +275,7 @@ class HilUno(UnoStage):
         back (a fresh state line) and time the emulator against the wall clock."""
         s = plant.state
         self.adc0_v = adc_input_v(plant.transducer.ideal_voltage_v(s.sea_pressure_pa), self.cfg)
-        self.board.set_adc0_voltage(self.adc0_v)
+        self.board.set_adc0_voltage(min(self.adc0_v * SIMAVR_ADC_SCALE, self.cfg.adc_max_v))
         volume = s.water_volume_m3
         change = 0.0 if self._last_volume_m3 is None else volume - self._last_volume_m3
         self._last_volume_m3 = volume
