@@ -42,10 +42,6 @@ class ControllerConfig:
                                doc="minimum pump-off time before a small (< 9 V flow) pulse")
     resync_error_m: float = param(3.0, "m", 0.5, 100.0,
                                   doc="reference re-synced to the estimate beyond this error")
-    resync_buoyancy_kg: float = param(0.06, "kg", 0.01, 10.0,
-                                      doc="reference re-synced when its net buoyancy is this far "
-                                          "from the estimate (the ballast held back: a pump "
-                                          "proof, an interlock)")
     hold_band_m: float = param(0.5, "m", 0.01, 10.0,
                                doc='phase "hold" when the reference is this close to the '
                                    "setpoint")

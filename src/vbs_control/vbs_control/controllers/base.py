@@ -47,6 +47,8 @@ PHASE_SAFE = "safe"
 HOLD_EXIT_SPEED_HYSTERESIS = 1.5
 # economy: the reference's |dB| cap over the cruise's own (room to accelerate and correct)
 ECONOMY_BUOYANCY_MARGIN = 1.3
+HELD_RATE_KGPS = 0.01     # [kg/s] a transit command this large must move water ...
+HELD_AFTER_S = 0.3        # [s] ... within this long (a drain's valve opens before its pump)
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,7 @@ class DepthController(ABC):
         self._hold_target_m = math.nan
         self.hold.reset()
         self._reset_strategy()
+        self._asked_kgps, self._last_water_kg, self._held_s = 0.0, math.nan, 0.0
 
     def set_safe_mode(self, enabled: bool) -> None:
         self._safe = bool(enabled)
@@ -154,11 +157,12 @@ class DepthController(ABC):
                               or abs(w) > HOLD_EXIT_SPEED_HYSTERESIS * w_max
                               or abs(target - self._hold_target_m) > self.cfg.hold_band_m):
             self._leave_hold(z, w, b)
-        if not self._holding and (abs(self.reference.z - z) > self.cfg.resync_error_m or abs(
-                self.reference.b - b) > self.cfg.resync_buoyancy_kg):
-            # anti-windup of the reference itself: a reference that ran on while the ballast
-            # was held back (the driver's pump proof holds it ~2 s at a descent's start)
-            # would be chased, and the chase overshoots
+        held = self._ballast_held(dt, m_w)
+        if not self._holding and (abs(self.reference.z - z) > self.cfg.resync_error_m
+                                  or held):
+            # anti-windup of the reference itself: off by metres, or run on while the
+            # ballast was held back (the driver's pump proof holds it ~2 s at a descent's
+            # start): a reference chased from behind ends in an overshoot
             self.reference.reset(z, w, b)
             self._reset_strategy()
         ref = self.reference.step(dt, target, bias)
@@ -174,7 +178,20 @@ class DepthController(ABC):
         saturated = u != u_raw
         self._after_limits(u_raw, u)
         u = self._output_stage(t_s, u, z, m_w)
+        self._asked_kgps = u
         return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated, PHASE_TRANSIT, u_raw)
+
+    def _ballast_held(self, dt: float, water_kg: float) -> bool:
+        """True while the water has not moved the way the last transit command asked
+        (|rate| >= HELD_RATE_KGPS) for HELD_AFTER_S: the driver held the ballast back (its
+        pump proof, an interlock), so the reference waits with the vehicle."""
+        asked, last = self._asked_kgps, self._last_water_kg
+        self._asked_kgps, self._last_water_kg = 0.0, water_kg
+        if abs(asked) < HELD_RATE_KGPS or math.isnan(last) or (water_kg - last) * asked > 0.0:
+            self._held_s = 0.0
+            return False
+        self._held_s += dt
+        return self._held_s >= HELD_AFTER_S
 
     # -- hold -----------------------------------------------------------------------------
     def _arrived(self, target: float, ref: ReferencePoint, z: float, w: float, b: float,
