@@ -10,6 +10,7 @@ from vbs_drivers.link import CommandRejected, CommandTimeout, UnoLink
 from vbs_uno.frames import (
     Ack,
     Banner,
+    DropWeightRelease,
     GuardRequest,
     Heartbeat,
     Nak,
@@ -34,13 +35,16 @@ ALL_FRAMES = [
     SetWatchdog(7, protocol.WATCHDOG_MS_MAX), Heartbeat(protocol.SEQ_MAX), SampleRequest(9, 64),
     ValvePulse(15, +1, 1), ValvePulse(16, -1, protocol.PULSE_MS_MAX),
     PumpPulse(17, -1, board.PUMP_MV_MAX, 12), PumpPulse(18, +1, board.PUMP_MV_MIN, 1),
-    GuardRequest(19),
-    Banner("0.2.0", 2, board.MCUSR_WDRF, 14800, 16, 0x63),
+    GuardRequest(19), DropWeightRelease(24),
+    Banner(protocol.FIRMWARE_VERSION, protocol.PROTOCOL_VERSION, board.MCUSR_WDRF, 14800, 16,
+           0x63),
     Telemetry(protocol.U32_MAX, protocol.U32_MAX, 16 * 1023, 16, protocol.U32_MAX,
-              protocol.I32_MIN, 255, -1, True, True, 3, 2, 2, 3),
+              protocol.I32_MIN, 255, -1, True, True, 3, 2, 2, protocol.U32_MAX,
+              max(protocol.DropWeight)),
     Telemetry(1, 2, 16 * 400, 16, 7, protocol.I32_MAX, 0, 0, False, False, 0, 0, 0, 0),
     Ack(10, "P", (207,)), Ack(11, "V"), Ack(12, "H", (2000, 100)), Ack(13, "S", (4, 40, 9, 11)),
-    Ack(20, "O"), Ack(21, "U", (241,)), Ack(22, "G", (416, 421, 413, 103, 2000, 3000, 0x63)),
+    Ack(20, "O"), Ack(21, "U", (241,)), Ack(22, "G", (416, 421, 413, 103, 2000, 3000, 437, 20000, 0x15)),
+    Ack(25, "D", (int(protocol.DropWeight.HOST),)),
     Nak(protocol.SEQ_UNKNOWN, Reason.BAD_CHECKSUM), Nak(14, Reason.OUT_OF_RANGE),
     Nak(23, Reason.REFUSED),
 ]
@@ -54,7 +58,8 @@ def test_crc8_is_the_smbus_crc():
 @pytest.mark.parametrize("frame", ALL_FRAMES, ids=lambda f: type(f).__name__)
 def test_every_frame_type_roundtrips_through_encode_and_parse(frame):
     line = codec.encode(frame)
-    assert line.endswith(b"\n") and line.startswith(b"$VBS2,")
+    assert line.endswith(b"\n") and line.startswith(
+        f"$VBS{protocol.PROTOCOL_VERSION},".encode())
     assert codec.parse_line(line) == frame
     assert codec.parse_line(line.replace(b"\n", b"\r\n")) == frame
 
@@ -65,20 +70,23 @@ def test_commands_fit_the_uno_receive_buffer_and_reports_the_line_limit():
     assert len(longest) <= protocol.COMMAND_LINE_MAX + 1 < board.UNO_RX_BUFFER_BYTES
     widest = codec.encode(Telemetry(protocol.U32_MAX, protocol.U32_MAX, 64 * 1023, 64,
                                     protocol.U32_MAX, protocol.I32_MIN, 255, -1, True, True, 3,
-                                    2, 2, protocol.U32_MAX))
+                                    2, 2, protocol.U32_MAX, max(protocol.DropWeight)))
     assert len(widest) - 1 <= protocol.REPORT_LINE_MAX
 
 
 def test_guard_config_crc_covers_its_values_in_wire_order():
-    guard = GuardConfig(416, 421, 413, 103, 2000, 3000)
-    assert guard.wire_text() == b"416,421,413,103,2000,3000"
+    guard = GuardConfig(416, 421, 413, 103, 2000, 3000, 437, 20000)
+    assert guard.wire_text() == b"416,421,413,103,2000,3000,437,20000"
     assert guard.crc() == protocol.crc8(guard.wire_text())
     assert GuardConfig.from_wire(guard.wire_values()) == guard
-    assert GuardConfig(417, 421, 413, 103, 2000, 3000).crc() != guard.crc()
+    assert GuardConfig(417, 421, 413, 103, 2000, 3000, 437, 20000).crc() != guard.crc()
+    assert GuardConfig(416, 421, 413, 103, 2000, 3000, 438, 20000).crc() != guard.crc()
     with pytest.raises(ValueError, match="ordered"):
-        GuardConfig(421, 416, 413, 103, 2000, 3000)
+        GuardConfig(421, 416, 413, 103, 2000, 3000, 437, 20000)
+    with pytest.raises(ValueError, match="ordered"):      # the release is past critical
+        GuardConfig(416, 421, 413, 103, 2000, 3000, 421, 20000)
     with pytest.raises(ValueError, match="persist_ms"):
-        GuardConfig(416, 421, 413, 103, 50, 3000)
+        GuardConfig(416, 421, 413, 103, 50, 3000, 437, 20000)
 
 
 @pytest.mark.parametrize("frame, field", [
@@ -114,7 +122,7 @@ def test_nak_of_a_bad_command_carries_its_seq_only_when_trusted():
 def test_telemetry_mean_and_sum_bound():
     t = codec.parse_line(codec.encode(next(f for f in ALL_FRAMES if isinstance(f, Telemetry))))
     assert t.pressure_adc == pytest.approx(1023.0)
-    too_big = codec.frame_line("T", [0, 0, 16 * 1023 + 1, 16, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
+    too_big = codec.frame_line("T", [0, 0, 16 * 1023 + 1, 16, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
     assert codec.parse_line(too_big).reason is Reason.OUT_OF_RANGE
 
 

@@ -28,7 +28,8 @@ def test_committed_guard_header_is_the_default_profiles():
         "GUARD_PROFILE=standalone_vbs` (or python -m vbs_sim.uno_guard --header)")
     guard = guard_config(load_profile(DEFAULT_PROFILE))
     for name, value in zip(("WARN_COUNTS", "CRITICAL_COUNTS", "FILL_FLOOR_COUNTS",
-                            "SURFACE_COUNTS", "PERSIST_MS", "DRY_MS"), guard.wire_values(),
+                            "SURFACE_COUNTS", "PERSIST_MS", "DRY_MS", "RELEASE_COUNTS",
+                            "RELEASE_DRAIN_MS"), guard.wire_values(),
                            strict=True):
         assert f"#define VBS_GUARD_{name} {value}" in committed
 

@@ -1,33 +1,24 @@
 """The driver's logic without ROS: ballast commands and telemetry in, actuator commands,
 engineering-unit estimates and diagnostics out. The node only adapts messages to this.
 
-Stamps are integer nanoseconds on the node's clock (sim or wall time). Actuator commands
-carry the stamp they must be published with:
-- on a ballast command: that command's stamp (lockstep: the plant waits for commands stamped
-  >= its telemetry stamp, which the controller copied through the depth message);
-- on telemetry while the controller is fresh: a command only when the allocator's output
-  changed (an interlock fired, a valve finished settling, a pulse started), with the *last
-  ballast* stamp, so the lockstep plant is not released before the controller has answered;
-  and on a frame whose reading is not published (out of range: no depth for the controller
-  to answer) with the telemetry stamp;
-- on telemetry in every other mode: a command on every frame with the telemetry stamp, so
-  the plant never stalls and the Uno's watchdog stays fed.
+Stamps: integer ns on the node's clock (sim or wall time); which stamp a command carries and
+which frames are answered: src/vbs_drivers/README.md, "Stamps and lockstep".
 
 Which request is in force (``_forced``), most important first:
 1. a calibration procedure runs: its commands;
 2. not armed (lifecycle not active): hold (pump off, valves closed) - nothing actuates;
 3. a latched failsafe (vbs_drivers.failsafes: sensor/actuator faults, an emergency surface
    from a non-owner): ascend, an emergency drain through the allocator's interlocks, until
-   the condition is gone and ``clear_failsafe`` is called;
+   the condition is gone and ``clear_failsafe`` is called; a released drop weight
+   (vbs_drivers.drop_weight_policy) the same, for good;
 4. no ballast command yet: hold, unless the Uno was draining by itself (link loss or its
    depth guard) when the driver started: then the drain goes on (a respawned driver must
    not stop the Uno's rescue of a heavy vehicle before a controller commands);
 5. ballast commands stale (telemetry stamp - last valid ballast stamp > command_timeout_s):
    ``stale_commands``, the ``failsafe_action`` (drain or hold), ownership released; clears
-   when commands come back;
-6. the owner's last accepted request.
-Command authority (vbs_drivers.authority) decides whose commands are accepted; the
-no-return interlock (vbs_drivers.recovery) gives the allocator its fill allowance.
+   when commands come back;  6. the owner's last accepted request.
+Command authority (vbs_drivers.authority) decides whose commands are accepted; the no-return
+interlock (vbs_drivers.recovery) gives the allocator its fill allowance.
 """
 from __future__ import annotations
 
@@ -53,6 +44,7 @@ from vbs_drivers.backends.base import LinkHealth
 from vbs_drivers.driver_calibration import CalibrationRunner
 from vbs_drivers.driver_diagnostics import DiagStatus, driver_diagnostics
 from vbs_drivers.driver_outputs import ActuatorEstimate, StampedCommand, TelemetryOutput
+from vbs_drivers.drop_weight_policy import DropWeightPolicy
 from vbs_drivers.failsafes import (
     EMERGENCY_FROM_OTHER,
     STALE_COMMANDS,
@@ -138,6 +130,7 @@ class DriverCore(CalibrationRunner):
         self.failsafe_config = from_flat(FailsafeConfig, params, "failsafe.")
         self.monitor = FailsafeMonitor(self.failsafe_config)
         self.authority = CommandAuthority()
+        self.drop_weight = DropWeightPolicy.from_params(params, self.limits)
         self.scale = BallastScale(self.limits.tank_empty_water_mass_kg,
                                   profile.neutral_water_mass_kg,
                                   self.limits.tank_full_water_mass_kg)
@@ -223,8 +216,8 @@ class DriverCore(CalibrationRunner):
         """(the driver's own request and its label) or (None, '') for the owner's."""
         if not self.armed:
             return HOLD, NOT_ACTIVE
-        if self.monitor.latched:
-            return ASCEND, FAILSAFE
+        if self.monitor.latched or self.drop_weight.released:
+            return ASCEND, FAILSAFE if self.monitor.latched else "drop_weight_released"
         if self.last_ballast_ns is None:
             return (ASCEND, UNO_DRAIN) if self.uno_drain_seen else (HOLD, NO_COMMAND)
         if self.stale(stamp_ns):
@@ -247,6 +240,7 @@ class DriverCore(CalibrationRunner):
         elif self.allocator.request != self.last_ballast_request:
             self.allocator.force(self.last_ballast_request)   # back from a driver mode
         cmd, limited = self.allocator.update(self._last_reading, t_s)
+        cmd = self.drop_weight.apply(cmd)
         return cmd, (limited or label) if forced is not None else limited, forced is not None
 
     # -- inputs ---------------------------------------------------------------------------
@@ -336,6 +330,11 @@ class DriverCore(CalibrationRunner):
             self.events.append(f"clear_failsafe: {msg}")
             return ok, msg
 
+    def release_drop_weight(self) -> tuple[bool, str]:
+        """The operator's release (irreversible): every command from now carries it."""
+        with self._lock:
+            return self.drop_weight.operator_release(self._last_frame, self.events)
+
     def _pump_power_w(self, cmd: ActuatorCommand | None, reading: TankReading) -> float:
         """P_el of the pump model for a command at the head of ``reading`` [W]."""
         if cmd is None or cmd.pump_direction == 0 or not math.isfinite(
@@ -369,6 +368,9 @@ class DriverCore(CalibrationRunner):
             for reason in self.monitor.on_frame(facts, wall):
                 self.events.append(f"failsafe {reason}: "
                                    f"{self.monitor.latched[reason].detail}; ascending")
+            self.drop_weight.on_frame(facts, frame, reading, self.recovery.state,
+                                      self.monitor.latched, self.pump,
+                                      self.converter.flow.model.pulse_mass_kg, self.events)
             if self.last_ballast_ns is None and frame.autonomy_state in AUTONOMY_DRAINS \
                     and not self.uno_drain_seen:
                 self.uno_drain_seen = True
@@ -408,7 +410,8 @@ class DriverCore(CalibrationRunner):
             limited_by, self.failsafe_active, st.rejected_count,
             st.pulse_active or frame.pulse_state != 0, st.last_step_id or 0,
             st.last_step_mass_kg, self.failsafe_reason, frame.autonomy_state,
-            frame.guard_level, self.authority.owner, self.recovery.state.margin_m)
+            frame.guard_level, self.authority.owner, self.recovery.state.margin_m,
+            self.drop_weight.released or frame.drop_weight_state != 0, self.drop_weight.reason)
 
     def on_wall_tick(self) -> StampedCommand | None:
         """The wall clock (no telemetry needed): a depth_stale failsafe fires here, and while

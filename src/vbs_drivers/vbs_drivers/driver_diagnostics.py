@@ -10,6 +10,7 @@ No ROS in here (the node turns DiagStatus into diagnostic_msgs).
 | `vbs_driver: failsafes` | ERROR any latched | each latched reason with its detail and whether its condition is gone (clearable) |
 | `vbs_driver: interlocks` | WARN any active | active interlocks and the directions they block |
 | `vbs_driver: no_return` | WARN when the present state would stop deeper than the limit | margin to the no-return depth, fill allowance, stop depth, excess, velocity |
+| `vbs_driver: drop_weight` | ERROR released (the mission is over: ascending) | attached/released, reason, time, detail, the Uno's latch, the flooding check (inflow vs the pump's drain), thresholds |
 | `vbs_driver: calibration` | WARN no file | the calibration record in use |
 | `vbs_driver: estimates` | OK | depth, water, percent, recovered water |
 """
@@ -29,7 +30,9 @@ AUTONOMY_NAMES = {0: "HOST", 1: "LINK_LOSS_DRAIN", 2: "GUARD_DRAIN", 3: "SAFE_HO
 GUARD_NAMES = {0: "OK", 1: "WARNING", 2: "CRITICAL"}
 PULSE_NAMES = {0: "NONE", 1: "VALVE", 2: "PUMP"}
 GUARD_LEVELS = {"warn_counts": "warning", "critical_counts": "critical",
-                "fill_floor_counts": "fill_floor", "surface_counts": "surface"}
+                "fill_floor_counts": "fill_floor", "surface_counts": "surface",
+                "release_counts": "drop_weight_release"}
+DROP_NAMES = {0: "ATTACHED", 1: "HOST", 2: "DEPTH", 3: "GUARD_DRAIN"}   # protocol.DropWeight
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,7 @@ def link_status(core: Any, link: LinkHealth) -> DiagStatus:
             values[f"guard_{label}_depth_m"] = f"{depth:.2f}"
         values["guard_persist_ms"] = str(guard.persist_ms)
         values["guard_dry_ms"] = str(guard.dry_ms)
+        values["guard_release_drain_ms"] = str(guard.release_drain_ms)
     if link.guard_crc is not None:
         values["guard_crc"] = f"0x{link.guard_crc:02x}"
     values["guard_crc_match"] = "unchecked" if guard_match is None else str(guard_match)
@@ -179,7 +183,24 @@ def safety_statuses(core: Any) -> list[DiagStatus]:
          "stop_depth_m": _fmt(r.stop_depth_m, ".2f"), "excess_kg": _fmt(r.excess_kg, ".4f"),
          "velocity_mps": _fmt(r.velocity_mps, ".3f"), "stop_limit_m": f"{guard.stop_limit_m:.1f}",
          "delay_s": f"{guard.cfg.delay_s:.1f}"}))
+    out.append(drop_weight_status(core))
     return out
+
+
+def drop_weight_status(core: Any) -> DiagStatus:
+    p, frame = core.drop_weight, core._last_frame
+    uno = DROP_NAMES.get(frame.drop_weight_state, "?") if frame is not None else "no frame"
+    values = {"released": str(p.released), "reason": p.reason, "detail": p.detail,
+              "released_t_s": _fmt(p.released_t_s, ".2f"), "uno_latch": uno,
+              "flooding_kgps": f"{p.flooding_kgps:.4f}",
+              "pump_drain_kgps": _fmt(p.pump_drain_kgps, ".4f"),
+              **{f"drop_weight.{k}": str(v) for k, v in vars(p.cfg).items()}}
+    if p.released:
+        return DiagStatus("vbs_driver: drop_weight", ERROR,
+                          f"released ({p.reason}) at {p.released_t_s:.1f} s: {p.detail}; "
+                          "ascending, the mission is over", values)
+    return DiagStatus("vbs_driver: drop_weight", WARN if uno != "ATTACHED" and frame else OK,
+                      "attached", values)
 
 
 def other_statuses(core: Any) -> list[DiagStatus]:

@@ -37,6 +37,8 @@ class ActuatorEstimate:
     uno_guard_level: int = 0
     command_source: str = ""
     no_return_margin_m: float = math.inf
+    drop_weight_released: bool = False   # the driver released it or the Uno reports it gone
+    drop_weight_reason: str = ""         # vbs_drivers.drop_weight_policy
 
 
 @dataclass(frozen=True)

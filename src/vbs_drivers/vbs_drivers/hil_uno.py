@@ -86,7 +86,8 @@ def actuator_command_from_pins(pins: PinState, pump_supply_v: float) -> Actuator
     direction = (1 if pins.pump_dir_high else -1) if running else 0
     return ActuatorCommand(pump_voltage_v=pins.pump_duty * pump_supply_v if running else 0.0,
                            pump_direction=direction, fill_valve_open=pins.fill_open,
-                           drain_valve_open=pins.drain_open)
+                           drain_valve_open=pins.drain_open,
+                           release_drop_weight=pins.drop_weight)
 
 
 class PinTimer:
@@ -253,7 +254,8 @@ class HilUno(UnoStage):
         return ActuatorCommand(
             pump_voltage_v=self._pump_voltage_v if pump_on else 0.0,
             pump_direction=self._pump_direction if pump_on else 0,
-            fill_valve_open=self.fill.command(t_s), drain_valve_open=self.drain.command(t_s))
+            fill_valve_open=self.fill.command(t_s), drain_valve_open=self.drain.command(t_s),
+            release_drop_weight=pins.drop_weight)   # D4 HIGH: the plant lets the weight go
 
     def next_event_s(self, t_s: float) -> float:
         return min(timer.next_event_s(t_s) for timer in (self.fill, self.drain, self.pump))

@@ -18,6 +18,7 @@ from vbs_uno.frames import (
     Ack,
     Banner,
     Command,
+    DropWeightRelease,
     Frame,
     GuardRequest,
     Heartbeat,
@@ -33,7 +34,7 @@ from vbs_uno.frames import (
     ValvePulse,
 )
 from vbs_uno.guard import GuardConfig
-from vbs_uno.protocol import PROTOCOL_VERSION, SEQ_MAX, Reason
+from vbs_uno.protocol import PROTOCOL_VERSION, SEQ_MAX, DropWeight, Reason
 
 
 class BytePort(Protocol):
@@ -210,6 +211,10 @@ class UnoLink:
                    timeout_s: float = 0.5) -> Ack:
         """U: valve open, settle, pump ms at voltage_mv, settle, valve closed."""
         return self.request(PumpPulse(self._next_seq(), direction, voltage_mv, ms), timeout_s)
+
+    def release_drop_weight(self, timeout_s: float = 0.5) -> DropWeight:
+        """D: release the drop weight (irreversible); the latch's state from the ACK."""
+        return DropWeight(self.request(DropWeightRelease(self._next_seq()), timeout_s).values[0])
 
     def guard_config(self, timeout_s: float = 0.5) -> GuardConfig:
         """G: the firmware's guard configuration; ProtocolError if its CRC does not match

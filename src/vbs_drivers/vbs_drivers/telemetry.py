@@ -74,6 +74,7 @@ class RawTelemetry:
     guard_level: int = 0
     pulse_state: int = 0
     net_flow_pulses: int = 0
+    drop_weight_state: int = 0   # protocol 3: UnoTelemetry.DROP_WEIGHT_* (0 attached)
 
     @property
     def exact_stamp_ns(self) -> int:

@@ -18,3 +18,5 @@ uint32 last_step_id            # BallastCommand.step_id of the last MODE_MASS_ST
 float64 last_step_mass_kg      # [kg] water mass that step moved (model estimate), + fills
 string command_source          # the node whose ballast commands the driver obeys ("" = none yet)
 float64 no_return_margin_m     # [m] depth margin above the no-return depth for the present ballast (inf when light)
+bool drop_weight_released      # the drop weight is gone (the driver released it, or the Uno reports it released)
+string drop_weight_reason      # "" or why: dead_drain, tank_flooding, no_return, operator, uno_<DropWeight name>

@@ -27,3 +27,9 @@ uint8 PULSE_VALVE = 1              # a timed valve pulse is running
 uint8 PULSE_PUMP = 2               # a timed pump pulse (with its valve settle phases) is running
 uint8 pulse_state
 int32 net_flow_pulses              # [pulses] signed since boot: + while the fill path is open, - while the drain path is
+# The drop weight (protocol 3): the Uno's release latch, and why it let go.
+uint8 DROP_WEIGHT_ATTACHED = 0
+uint8 DROP_WEIGHT_HOST = 1         # released by the host's command
+uint8 DROP_WEIGHT_DEPTH = 2        # released by the firmware: own reading past its release depth
+uint8 DROP_WEIGHT_GUARD_DRAIN = 3  # released by the firmware: its guard drain ran and the vehicle did not rise
+uint8 drop_weight_state

@@ -13,3 +13,4 @@ float64 pump_energy_j          # [J] pump electrical energy since start
 float64 valve_energy_j         # [J] solenoid valve energy since start
 bool on_surface                # partially emerged / floating at the surface
 bool on_floor                  # resting on the sea floor
+bool drop_weight_released      # ground truth: the drop weight has been released (its mass and volume gone)

@@ -19,6 +19,10 @@ Hardware faults (vbs_sim.faults): ``Plant(..., faults=PlantFaults(schedule))`` i
 for what breaks in the vehicle (pump, valves, transducer, a leak into the tank); the plant asks
 it at the start of every step and applies it where the hardware fails.
 
+Drop weight (vbs_sim.drop_weight): a command with ``release_drop_weight`` (the Uno's
+release output) or ``release_drop_weight()`` takes its mass and volume out of the dry mass
+and V_di of eq. 14-16 for good; ``PlantState.drop_weight_released`` says so.
+
 Sign conventions (docs/contracts.md): z, w positive down; dB = m_total - rho V_sub > 0 sinks;
 water flow positive INTO the tank; pressures absolute [Pa].
 """
@@ -26,7 +30,7 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from vbs_sim.disturbance import Disturbance
 from vbs_sim.faults import PlantFaults
@@ -42,11 +46,13 @@ from vbs_sim.valves import HydraulicCircuit
 
 @dataclass(frozen=True, slots=True)
 class ActuatorCommand:
-    """What the driver asks of the hardware. pump_direction: +1 fill, -1 drain, 0 off."""
+    """What the driver asks of the hardware. pump_direction: +1 fill, -1 drain, 0 off.
+    release_drop_weight: the drop-weight release output (latched by the hardware)."""
     pump_voltage_v: float = 0.0
     pump_direction: int = 0
     fill_valve_open: bool = False
     drain_valve_open: bool = False
+    release_drop_weight: bool = False
 
     def __post_init__(self) -> None:
         if self.pump_direction not in (-1, 0, 1):
@@ -81,6 +87,8 @@ class PlantState:
     on_surface: bool
     on_floor: bool
     flow_pulses: int               # cumulative hall sensor pulses (both directions)
+    drop_weight_released: bool = False   # the drop weight is gone (vbs_sim.drop_weight)
+    drop_weight_release_t_s: float = float("nan")   # [s] when (nan: attached)
 
 
 class Plant:
@@ -162,7 +170,29 @@ class Plant:
         self._air, _ = self.tank.vent(v_w, self._air, self.sea.pressure_pa(z))
         self._pump_energy = 0.0
         self._valve_energy = 0.0
+        self._release_t = math.nan                       # drop weight attached
         self.state = self._make_state(0.0, 0.0, False)
+
+    # ------------------------------------------------------------------ drop weight
+    @property
+    def drop_weight_released(self) -> bool:
+        return not math.isnan(self._release_t)
+
+    def release_drop_weight(self) -> bool:
+        """Let the drop weight go now (irreversible; True if it was attached): eq. 14-16
+        without its mass m_dw and volume V_dw (vbs_sim.drop_weight)."""
+        if self.drop_weight_released or self.profile.drop_weight.mass_kg <= 0.0:
+            return False
+        dw = self.profile.drop_weight
+        self._m_dry -= dw.mass_kg
+        self._v_di -= dw.volume_m3
+        self._release_t = self._t
+        self.state = replace(self.state, drop_weight_released=True,
+                             drop_weight_release_t_s=self._t,
+                             net_buoyancy_kg=self._net_buoyancy(self._z, self._m_w,
+                                                                self._density(self._z)),
+                             total_mass_kg=self._m_dry + self._m_w)
+        return True
 
     # ------------------------------------------------------------------ physics
     def _density(self, z: float) -> float:
@@ -228,6 +258,8 @@ class Plant:
             f.observe(self._t, self._z)
             cmd = f.command(cmd)
             self._pump_failed, self._leak_kgps = f.pump_failed, f.leak_kgps
+        if cmd.release_drop_weight and not self.drop_weight_released:
+            self.release_drop_weight()
         n = 1 if dt_s <= self.max_substep_s else math.ceil(dt_s / self.max_substep_s)
         if n == 1:
             self.state = self._substep(dt_s, cmd)
@@ -313,7 +345,9 @@ class Plant:
             water_flow_kgps=water_flow_kgps, pump_power_w=pump_power_w,
             pump_energy_j=self._pump_energy, valve_energy_j=self._valve_energy,
             relief_valve_open=vented, on_surface=z <= self._awash, on_floor=on_floor,
-            flow_pulses=self.flow_sensor.pulses)
+            flow_pulses=self.flow_sensor.pulses,
+            drop_weight_released=self.drop_weight_released,
+            drop_weight_release_t_s=self._release_t)
 
     # ------------------------------------------------------------------ sensors
     def sensor_voltage_v(self) -> float:

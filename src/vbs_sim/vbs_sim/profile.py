@@ -26,8 +26,10 @@ from vbs_sim.added_mass import heave_added_mass_kg
 from vbs_sim.mappings import deep_merge
 from vbs_sim.parameters import specs_of
 from vbs_sim.profile_schema import (
+    OPTIONAL_SECTIONS,
     SECTIONS,
     DesignParams,
+    DropWeightParams,
     HullParams,
     LimitsParams,
     MaterialParams,
@@ -60,6 +62,7 @@ class VehicleProfile:
     sea: SeaParams
     sensor: SensorParams
     limits: LimitsParams
+    drop_weight: DropWeightParams
     design: DesignParams
     source_path: str
     raw: dict
@@ -148,6 +151,15 @@ def _cross_checks(p: VehicleProfile) -> None:
     if w0 is not None and w0 > w_max:
         raise ProfileError(f"{p.name}: tank.initial_water_mass_kg = {w0} kg exceeds the tank "
                            f"capacity {w_max:.3f} kg [0, {w_max:.3f}]")
+    dw, hull = p.drop_weight, p.hull
+    if dw.mass_kg > 0.0 and not (dw.mass_kg < hull.dry_mass_kg
+                                 and dw.volume_m3 < hull.displaced_volume_m3
+                                 and dw.mass_kg > p.surface_density_kgpm3 * dw.volume_m3):
+        raise ProfileError(
+            f"{p.name}: drop_weight.mass_kg = {dw.mass_kg} kg, volume_m3 = {dw.volume_m3} m^3: "
+            f"must be part of hull.dry_mass_kg ({hull.dry_mass_kg} kg) and "
+            f"hull.displaced_volume_m3 ({hull.displaced_volume_m3} m^3) and denser than the "
+            f"sea ({p.surface_density_kgpm3:g} kg/m^3)")
     if p.sensor.transducer.offset_v >= p.sensor.transducer.supply_v:
         raise ProfileError(f"{p.name}: sensor.transducer.offset_v must be below supply_v [V]")
     if p.design.materials and p.tank.shell_material not in {m.name for m in p.design.materials}:
@@ -220,7 +232,7 @@ def load_profile(name_or_path: str | Path = DEFAULT_PROFILE,
         raise ProfileError(f"{name}: unknown section(s) {unknown}; allowed: {sorted(allowed)}")
     sections = {}
     for key, cls in SECTIONS.items():
-        data = raw.get(key, {} if key == "design" else None)
+        data = raw.get(key, {} if key in OPTIONAL_SECTIONS else None)
         if data is None:
             raise ProfileError(f"{name}: section {key!r} is missing")
         sections[key] = build_section(cls, data, f"{name}: {key}")

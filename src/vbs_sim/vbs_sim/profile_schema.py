@@ -182,6 +182,25 @@ class LimitsParams:
     guard_dry_run_s: float = param(
         3.0, "s", 0.5, 60.0,
         doc="an autonomous drain stops when its pump ran this long without a flow pulse")
+    guard_release_depth_m: float = param(
+        65.0, "m", 0.0, 12000.0, lo_open=True,
+        doc="firmware releases the drop weight past this depth (persistence filtered); "
+            "deeper than guard_critical_depth_m")
+    guard_release_drain_s: float = param(
+        20.0, "s", 1.0, 600.0,
+        doc="firmware releases the drop weight when its guard drain ran this long and its "
+            "reading is not shallower than at the drain's start")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DropWeightParams:
+    """The drop weight (vbs_sim.drop_weight): part of hull.dry_mass_kg and
+    hull.displaced_volume_m3 while attached (trim unchanged); a release takes its mass and
+    volume out of eq. 13-18. mass_kg 0: no drop weight fitted."""
+    mass_kg: float = param(0.0, "kg", 0.0, 10000.0,
+                           doc="mass of the weight (included in hull.dry_mass_kg)")
+    volume_m3: float = param(0.0, "m^3", 0.0, 10.0,
+                             doc="its volume (included in hull.displaced_volume_m3)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -244,4 +263,5 @@ LIST_ITEM_TYPES = {("DesignParams", "materials"): MaterialParams,
 # The typed top-level sections of a profile file, in file order.
 SECTIONS = {"hull": HullParams, "tank": TankParams, "pump": PumpParams, "valves": ValveParams,
             "sea": SeaParams, "sensor": SensorParams, "limits": LimitsParams,
-            "design": DesignParams}
+            "drop_weight": DropWeightParams, "design": DesignParams}
+OPTIONAL_SECTIONS = ("drop_weight", "design")   # absent: every field's default

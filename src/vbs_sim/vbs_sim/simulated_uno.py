@@ -4,7 +4,8 @@ plant and the driver's sim backend. The same decisions as the compiled firmware
 REFUSED, PWM quantisation of the pump voltage, timed valve and pump pulses to the
 millisecond, the signed net flow count, the depth guard on its own oversampled A0 reading
 (eq. 8, single conversions of the plant's transducer, noise included), the link-loss drain
-with the pump to the surface, GUARD_DRAIN and SAFE_HOLD.
+with the pump to the surface, GUARD_DRAIN and SAFE_HOLD, the drop-weight release (the host's D
+and the firmware's own; the plant applies it through ActuatorCommand.release_drop_weight).
 
 Time: the plant's seconds, on the twin's millisecond clock. The plant node splits its physics
 steps at `next_event_s` (a pulse edge, a drain starting, a guard reading) so that a 12 ms
@@ -18,7 +19,16 @@ from dataclasses import dataclass
 
 from vbs_uno.board import OVERSAMPLE, PUMP_MV_MAX, PUMP_SUPPLY_MV, pump_duty_for_pwm
 from vbs_uno.firmware_model import FirmwareModel
-from vbs_uno.frames import Ack, Nak, PumpPulse, SetPump, SetValves, Telemetry, ValvePulse
+from vbs_uno.frames import (
+    Ack,
+    DropWeightRelease,
+    Nak,
+    PumpPulse,
+    SetPump,
+    SetValves,
+    Telemetry,
+    ValvePulse,
+)
 from vbs_uno.guard import GuardConfig
 from vbs_uno.protocol import SAMPLE_COUNT_MAX, SAMPLE_COUNT_MIN, SEQ_MAX, WATCHDOG_MS_DEFAULT
 
@@ -128,6 +138,10 @@ class SimulatedUno(UnoStage):
             command = SetValves(self._next_seq(), bool(fill_open), bool(drain_open))
         return not isinstance(self._command(command, t_s), Nak)
 
+    def command_drop_weight(self, t_s: float) -> bool:
+        """ValveCommand.release_drop_weight: D (the Uno latches it; a repeat changes nothing)."""
+        return not isinstance(self._command(DropWeightRelease(self._next_seq()), t_s), Nak)
+
     # --- what reaches the plant --------------------------------------------------------
     def _catch_up_flow(self, t_s: float) -> None:
         """The hall pulses of the step that just ended, signed by the outputs it ran with."""
@@ -152,7 +166,8 @@ class SimulatedUno(UnoStage):
         voltage = pump_duty_for_pwm(out.pump_pwm) * self.cfg.pump_supply_v \
             if out.pump_direction else 0.0
         return ActuatorCommand(pump_voltage_v=voltage, pump_direction=out.pump_direction,
-                               fill_valve_open=out.fill_open, drain_valve_open=out.drain_open)
+                               fill_valve_open=out.fill_open, drain_valve_open=out.drain_open,
+                               release_drop_weight=out.drop_weight_released)
 
     @property
     def failsafe_active(self) -> bool:
@@ -192,4 +207,4 @@ class SimulatedUno(UnoStage):
                     fill_valve_open=t.fill_valve_open, drain_valve_open=t.drain_valve_open,
                     failsafe_active=t.failsafe_active, rejected_commands=t.rejected_commands,
                     autonomy_state=t.autonomy, guard_level=t.guard, pulse_state=t.pulse,
-                    net_flow_pulses=t.net_flow_pulses)
+                    net_flow_pulses=t.net_flow_pulses, drop_weight_state=t.drop_weight)

@@ -31,6 +31,7 @@ GO_TO_DEPTH = "go_to_depth"              # vbs_interfaces/action/GoToDepth
 # driver
 CALIBRATE = "calibrate"                  # vbs_interfaces/srv/Calibrate
 CLEAR_FAILSAFE = "clear_failsafe"        # std_srvs/srv/Trigger: release latched failsafes
+RELEASE_DROP_WEIGHT = "release_drop_weight"   # std_srvs/srv/Trigger: drop the weight (for good)
 # actuator-level interface of the driver (stacks with their own depth loop)
 BALLAST_PERCENT_COMMAND = "ballast/percent_command"      # std_msgs/Float64, 0-100 %, 50 neutral
 BALLAST_WATER_SETPOINT = "ballast/water_mass_setpoint"   # std_msgs/Float64 [kg] tank water

@@ -2,7 +2,8 @@
 
 The profile's ``limits:`` keys (units and ranges in vbs_sim.profile.LimitsParams):
 ``guard_fill_floor_depth_m``, ``guard_warning_depth_m``, ``guard_critical_depth_m``,
-``guard_surface_depth_m``, ``guard_persist_s``, ``guard_dry_run_s``. Each depth becomes the
+``guard_surface_depth_m``, ``guard_persist_s``, ``guard_dry_run_s``, ``guard_release_depth_m``
+(the drop weight's release depth), ``guard_release_drain_s``. Each depth becomes the
 count the Uno's ADC reads there without noise (transducer eq. 10 inverted, then the
 ATmega328P conversion floor(V 2^bits / V_ref), vbs_sim.sensors): the firmware compares the
 mean of its 16x reading with it (deeper = more counts).
@@ -28,7 +29,8 @@ MS_PER_S = 1000.0
 DEPTH_KEYS = {"warn_counts": "guard_warning_depth_m",
               "critical_counts": "guard_critical_depth_m",
               "fill_floor_counts": "guard_fill_floor_depth_m",
-              "surface_counts": "guard_surface_depth_m"}
+              "surface_counts": "guard_surface_depth_m",
+              "release_counts": "guard_release_depth_m"}
 
 
 def adc_counts_at_depth(profile: VehicleProfile, depth_m: float) -> int:
@@ -56,7 +58,8 @@ def guard_config(profile: VehicleProfile) -> GuardConfig:
               for name, key in DEPTH_KEYS.items()}
     try:
         return GuardConfig(**counts, persist_ms=round(limits.guard_persist_s * MS_PER_S),
-                           dry_ms=round(limits.guard_dry_run_s * MS_PER_S))
+                           dry_ms=round(limits.guard_dry_run_s * MS_PER_S),
+                           release_drain_ms=round(limits.guard_release_drain_s * MS_PER_S))
     except ValueError as exc:
         depths = ", ".join(f"limits.{key} = {getattr(limits, key)} m -> {counts[name]} counts"
                            for name, key in DEPTH_KEYS.items())
@@ -73,6 +76,8 @@ def header_text(profile: VehicleProfile) -> str:
                 for name, key in DEPTH_KEYS.items()}
     comments["persist_ms"] = f"limits.guard_persist_s = {limits.guard_persist_s:g} s"
     comments["dry_ms"] = f"limits.guard_dry_run_s = {limits.guard_dry_run_s:g} s"
+    comments["release_drain_ms"] = (f"limits.guard_release_drain_s = "
+                                    f"{limits.guard_release_drain_s:g} s")
     return guard_header(config, profile.name, comments)
 
 
@@ -97,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:18s} {value:5d} counts  (limits.{key} = "
               f"{getattr(profile.limits, key):g} m; the host reads {depth_at_counts(profile, value):.2f} m)")
     print(f"persist_ms         {config.persist_ms:5d} ms\ndry_ms             {config.dry_ms:5d} ms")
+    print(f"release_drain_ms   {config.release_drain_ms:5d} ms")
     print(f"crc                 0x{config.crc():02X}")
     return 0
 

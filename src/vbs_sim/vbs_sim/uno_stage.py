@@ -48,6 +48,11 @@ class UnoStage(ABC):
         """A valve command (pulse_ms > 0: a timed pulse of the one valve set open) at plant
         time t_s [s]; False if refused (or not taken)."""
 
+    def command_drop_weight(self, t_s: float) -> bool:
+        """Release the drop weight (ValveCommand.release_drop_weight) at plant time t_s [s];
+        False if refused or not taken on this path (the HIL firmware gets it over serial)."""
+        return False
+
     @property
     def autonomy_name(self) -> str:
         """What the firmware does on its own while `failsafe_active` (for diagnostics)."""

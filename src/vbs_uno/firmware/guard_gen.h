@@ -11,6 +11,8 @@
 #define VBS_GUARD_SURFACE_COUNTS 103   /* 0.3 m (limits.guard_surface_depth_m) */
 #define VBS_GUARD_PERSIST_MS 2000   /* limits.guard_persist_s = 2 s */
 #define VBS_GUARD_DRY_MS 3000   /* limits.guard_dry_run_s = 3 s */
-/* CRC-8 of "416,421,413,103,2000,3000": 0x63 (the firmware computes it at boot) */
+#define VBS_GUARD_RELEASE_COUNTS 437   /* 65 m (limits.guard_release_depth_m) */
+#define VBS_GUARD_RELEASE_DRAIN_MS 20000   /* limits.guard_release_drain_s = 20 s */
+/* CRC-8 of "416,421,413,103,2000,3000,437,20000": 0x15 (the firmware computes it at boot) */
 
 #endif /* VBS_GUARD_GEN_H */

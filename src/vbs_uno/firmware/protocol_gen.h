@@ -3,8 +3,8 @@
 #ifndef VBS_PROTOCOL_GEN_H
 #define VBS_PROTOCOL_GEN_H
 
-#define VBS_PROTOCOL_VERSION 2
-#define VBS_FIRMWARE_VERSION "0.2.0"
+#define VBS_PROTOCOL_VERSION 3
+#define VBS_FIRMWARE_VERSION "0.3.0"
 #define VBS_TALKER "VBS"
 #define VBS_BAUD_RATE 115200UL
 #define VBS_COMMAND_LINE_MAX 40
@@ -29,6 +29,9 @@
 #define VBS_PIN_STATUS_LED 13      /* on-board LED: on while the failsafe holds */
 #define VBS_PIN_STATUS_LED_PORT 'B'
 #define VBS_PIN_STATUS_LED_BIT 5
+#define VBS_PIN_DROP_WEIGHT 4      /* drop-weight release driver (burn wire / latch solenoid MOSFET): HIGH = release; latched HIGH once released */
+#define VBS_PIN_DROP_WEIGHT_PORT 'D'
+#define VBS_PIN_DROP_WEIGHT_BIT 4
 #define VBS_PIN_PRESSURE 14      /* A0: pressure transducer output (analogRead, eq. 8) */
 #define VBS_PIN_PRESSURE_PORT 'C'
 #define VBS_PIN_PRESSURE_BIT 0
@@ -78,6 +81,10 @@
 #define VBS_PULSE_NONE 0
 #define VBS_PULSE_VALVE 1
 #define VBS_PULSE_PUMP 2
+#define VBS_DROP_ATTACHED 0
+#define VBS_DROP_HOST 1
+#define VBS_DROP_DEPTH 2
+#define VBS_DROP_GUARD_DRAIN 3
 
 #define VBS_TYPE_PUMP 'P'
 #define VBS_TYPE_VALVES 'V'
@@ -88,6 +95,7 @@
 #define VBS_TYPE_VALVE_PULSE 'O'
 #define VBS_TYPE_PUMP_PULSE 'U'
 #define VBS_TYPE_GUARD_CONFIG 'G'
+#define VBS_TYPE_DROP_WEIGHT 'D'
 #define VBS_TYPE_BANNER 'B'
 #define VBS_TYPE_TELEMETRY 'T'
 #define VBS_TYPE_ACK 'A'

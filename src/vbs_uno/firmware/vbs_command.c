@@ -105,7 +105,8 @@ void vbs_parse_command(const char *line, size_t len, vbs_command_t *out) {
     case VBS_TYPE_PUMP: case VBS_TYPE_VALVES: expected_args = 3; break;
     case VBS_TYPE_TELEMETRY_PERIOD: case VBS_TYPE_WATCHDOG: case VBS_TYPE_SAMPLE:
       expected_args = 2; break;
-    case VBS_TYPE_HEARTBEAT: case VBS_TYPE_GUARD_CONFIG: expected_args = 1; break;
+    case VBS_TYPE_HEARTBEAT: case VBS_TYPE_GUARD_CONFIG: case VBS_TYPE_DROP_WEIGHT:
+      expected_args = 1; break;
     case VBS_TYPE_VALVE_PULSE: expected_args = 3; break;
     case VBS_TYPE_PUMP_PULSE: expected_args = 4; break;
     default: out->reason = VBS_REASON_UNKNOWN_TYPE; return;

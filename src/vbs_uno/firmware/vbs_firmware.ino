@@ -1,9 +1,11 @@
 // VBS Arduino Uno firmware: pressure (A0, oversampled), hall flow pulses (INT0, total and
 // signed net), pump PWM (Timer0 OC0B, fast PWM) and direction, fill/drain solenoids,
-// telemetry, command protocol v2, millisecond valve/pump pulses (Timer2 1 kHz tick), and
+// telemetry, command protocol v3, millisecond valve/pump pulses (Timer2 1 kHz tick), and
 // the autonomy that needs no host: link-loss drain with the pump to the surface, a depth
 // guard on its own A0 reading (warning/critical with persistence, GUARD_DRAIN past
-// critical, fills refused below the fill floor), safe hold. Protocol and every constant:
+// critical, fills refused below the fill floor), safe hold, and the drop-weight release
+// (D4, latched: the host's D, or by itself past the release depth or after a guard drain
+// that does not make the vehicle rise). Protocol and every constant:
 // docs/protocol.md, protocol_gen.h (src/vbs_uno/vbs_uno/c_header.py) and guard_gen.h (the
 // vehicle's guard levels, `python -m vbs_sim.uno_guard --header`). The Python twin of this
 // logic is src/vbs_uno/vbs_uno/firmware_model.py (tests/test_firmware_conformance.py holds
@@ -30,7 +32,8 @@ static_assert(VBS_COMMAND_LINE_MAX + 2 < SERIAL_RX_BUFFER_SIZE, "command must fi
 static_assert((uint32_t)VBS_SAMPLE_COUNT_MAX * VBS_ADC_MAX_COUNT <= 65535UL, "ADC sum overflows");
 static_assert(VBS_GUARD_SURFACE_COUNTS < VBS_GUARD_FILL_FLOOR_COUNTS &&
               VBS_GUARD_FILL_FLOOR_COUNTS <= VBS_GUARD_WARN_COUNTS &&
-              VBS_GUARD_WARN_COUNTS < VBS_GUARD_CRITICAL_COUNTS, "guard levels out of order");
+              VBS_GUARD_WARN_COUNTS < VBS_GUARD_CRITICAL_COUNTS &&
+              VBS_GUARD_CRITICAL_COUNTS < VBS_GUARD_RELEASE_COUNTS, "guard levels out of order");
 
 // MCUSR survives in .noinit: read and cleared before main (the watchdog stays armed after
 // a watchdog reset and must be turned off at once).
@@ -96,6 +99,16 @@ struct Guard {
 };
 static Guard g;
 static uint8_t g_guard_crc;
+
+// The drop weight's release latch (twin: vbs_uno/release_latch.py). Once set, D4 stays HIGH.
+struct Release {
+  uint8_t state;                 // VBS_DROP_*
+  Since deep;                    // reading at/past the release level, since
+  bool ref_on;                   // GUARD_DRAIN reference reading: its time and sum
+  uint32_t ref_ms;
+  uint16_t ref_sum;
+};
+static Release rel;
 
 static char g_rx[VBS_COMMAND_LINE_MAX + 2];  // + optional '\r' + terminator
 static uint8_t g_rx_len = 0;
@@ -261,10 +274,11 @@ static void send_nak(int32_t seq, uint8_t reason) {
 
 // The guard configuration as comma-joined decimals: what its CRC covers and what G returns.
 static int format_guard(char *buf, size_t n) {
-  return snprintf(buf, n, "%u,%u,%u,%u,%u,%u", (unsigned)VBS_GUARD_WARN_COUNTS,
+  return snprintf(buf, n, "%u,%u,%u,%u,%u,%u,%u,%lu", (unsigned)VBS_GUARD_WARN_COUNTS,
                   (unsigned)VBS_GUARD_CRITICAL_COUNTS, (unsigned)VBS_GUARD_FILL_FLOOR_COUNTS,
                   (unsigned)VBS_GUARD_SURFACE_COUNTS, (unsigned)VBS_GUARD_PERSIST_MS,
-                  (unsigned)VBS_GUARD_DRY_MS);
+                  (unsigned)VBS_GUARD_DRY_MS, (unsigned)VBS_GUARD_RELEASE_COUNTS,
+                  (unsigned long)VBS_GUARD_RELEASE_DRAIN_MS);
 }
 
 static void send_banner() {
@@ -308,6 +322,30 @@ static void stop_fills() {
   if (g_fill_open) set_valves(false, g_drain_open);
 }
 
+// --- drop weight ------------------------------------------------------------------------
+static void release_weight(uint8_t why) {
+  if (rel.state != VBS_DROP_ATTACHED) return;   // latched: the first reason stays
+  rel.state = why;
+  digitalWrite(VBS_PIN_DROP_WEIGHT, HIGH);
+}
+
+// At every guard reading: past the release level for persist_ms, or a GUARD_DRAIN that has
+// run release_drain_ms since its first reading without the reading getting shallower.
+static void release_reading(uint16_t sum, uint8_t n, uint32_t now) {
+  track(&rel.deep, sum >= (uint16_t)VBS_GUARD_RELEASE_COUNTS * n, now);
+  if (st.autonomy != VBS_AUTONOMY_GUARD_DRAIN) {
+    rel.ref_on = false;
+  } else if (!rel.ref_on) {
+    rel.ref_on = true;
+    rel.ref_ms = now;
+    rel.ref_sum = sum;
+  }
+  if (rel.state != VBS_DROP_ATTACHED) return;
+  if (held(&rel.deep, now)) release_weight(VBS_DROP_DEPTH);
+  else if (rel.ref_on && now - rel.ref_ms >= VBS_GUARD_RELEASE_DRAIN_MS && sum >= rel.ref_sum)
+    release_weight(VBS_DROP_GUARD_DRAIN);
+}
+
 // One 16x reading of A0 (n samples summing to sum) at now: levels with persistence.
 static void guard_reading(uint16_t sum, uint8_t n, uint32_t now) {
   g.last_reading_ms = now;
@@ -322,6 +360,7 @@ static void guard_reading(uint16_t sum, uint8_t n, uint32_t now) {
   if (held(&g.critical, now)) g.level = VBS_GUARD_CRITICAL;
   else if (g.level == VBS_GUARD_OK && held(&g.warn, now)) g.level = VBS_GUARD_WARNING;
   else if (g.level != VBS_GUARD_OK && held(&g.shallow, now)) g.level = VBS_GUARD_OK;
+  release_reading(sum, n, now);
   if (g.fill_floor && st.autonomy == VBS_AUTONOMY_HOST) stop_fills();
 }
 
@@ -402,10 +441,11 @@ static void send_telemetry(uint32_t now) {
   bool fill = g_fill_open, drain = g_drain_open;
   interrupts();
   snprintf(g_tx, sizeof g_tx,
-           VBS_TALKER "%d,%c,%lu,%lu,%u,%d,%lu,%ld,%u,%d,%d,%d,%u,%u,%u,%lu",
+           VBS_TALKER "%d,%c,%lu,%lu,%u,%d,%lu,%ld,%u,%d,%d,%d,%u,%u,%u,%lu,%u",
            VBS_PROTOCOL_VERSION, VBS_TYPE_TELEMETRY, (unsigned long)st.telemetry_seq++,
            (unsigned long)now, s.sum, VBS_OVERSAMPLE, (unsigned long)pulses, (long)net, pwm,
-           dir, fill, drain, st.autonomy, g.level, pulse_state(), (unsigned long)st.rejected);
+           dir, fill, drain, st.autonomy, g.level, pulse_state(), (unsigned long)st.rejected,
+           rel.state);
   send_body(g_tx);
 }
 
@@ -449,7 +489,7 @@ static void handle_line(const char *line, uint8_t len, uint32_t now) {
   if (st.autonomy == VBS_AUTONOMY_LINK_LOSS_DRAIN || st.autonomy == VBS_AUTONOMY_SAFE_HOLD)
     end_drain(VBS_AUTONOMY_HOST, now);       // pump off, valves closed, then the command
   bool keep_pulse = g_phase != PH_NONE && is_idle(&cmd);
-  char values[40] = "";
+  char values[56] = "";
   switch (cmd.type) {
     case VBS_TYPE_PUMP:
       if (!keep_pulse) {
@@ -495,6 +535,10 @@ static void handle_line(const char *line, uint8_t len, uint32_t now) {
       snprintf(values + 1 + n, sizeof values - 1 - n, ",%u", g_guard_crc);
       break;
     }
+    case VBS_TYPE_DROP_WEIGHT:                 // irreversible; a repeat changes nothing
+      release_weight(VBS_DROP_HOST);
+      snprintf(values, sizeof values, ",%u", rel.state);
+      break;
   }
   send_ack(cmd.seq, cmd.type, values);
 }
@@ -553,12 +597,14 @@ void setup() {
   pinMode(VBS_PIN_FILL_VALVE, OUTPUT);
   pinMode(VBS_PIN_DRAIN_VALVE, OUTPUT);
   pinMode(VBS_PIN_STATUS_LED, OUTPUT);
+  digitalWrite(VBS_PIN_DROP_WEIGHT, LOW);   // attached (an output, driven LOW, from boot)
+  pinMode(VBS_PIN_DROP_WEIGHT, OUTPUT);
   pinMode(VBS_PIN_FLOW, INPUT_PULLUP);
   st.telemetry_period_ms = VBS_TELEMETRY_PERIOD_MS_DEFAULT;
   st.watchdog_ms = VBS_WATCHDOG_MS_DEFAULT;
   set_idle();
   set_autonomy(VBS_AUTONOMY_HOST);
-  char text[40];
+  char text[48];
   g_guard_crc = vbs_crc8(text, (size_t)format_guard(text, sizeof text));
   attachInterrupt(digitalPinToInterrupt(VBS_PIN_FLOW), flow_isr, FALLING);
   start_pulse_tick();

@@ -9,7 +9,7 @@
  *   state t_ms=<sim ms> pwm_ocr=<OCR0B> pwm_connected=<0|1> pump_duty=<0..1> pump_dir=<0|1>
  *         fill=<0|1> drain=<0|1> led=<0|1> adc0_mv=<mV> flow_hz=<Hz> pulses_sent=<n>
  *         resets=<n> rx_dropped=<n> tx_lost=<n> pump_high_us=<us> fill_high_us=<us>
- *         drain_high_us=<us> adc_conversions=<n>
+ *         drain_high_us=<us> adc_conversions=<n> drop=<0|1>
  *   ok <command>   |   err <message>
  * The *_high_us are the simulated microseconds each pin has been HIGH since the start (the
  * pump pin's counts its PWM high phases): a pulse's length is the difference across it.
@@ -87,6 +87,7 @@ static avr_irq_t *uart_in_irq, *flow_irq;
 
 /* pin levels seen on the output IRQs */
 static int pump_level = 0, dir_level = 0, fill_level = 0, drain_level = 0, led_level = 0;
+static int drop_level = 0;              /* D4: the drop-weight release output */
 static avr_cycle_count_t pump_rise = 0, pump_prev_rise = 0, pump_fall = 0, pump_edge = 0;
 /* high-time accumulators [cycles] and the cycle of the last rising edge of each pin */
 static avr_cycle_count_t pump_high = 0, fill_high = 0, drain_high = 0;
@@ -143,13 +144,13 @@ static void print_state(void) {
           "state t_ms=%.3f pwm_ocr=%u pwm_connected=%d pump_duty=%.5f pump_dir=%d fill=%d "
           "drain=%d led=%d adc0_mv=%u flow_hz=%.3f pulses_sent=%llu resets=%u rx_dropped=%llu "
           "tx_lost=%llu pump_high_us=%.2f fill_high_us=%.2f drain_high_us=%.2f "
-          "adc_conversions=%llu\n",
+          "adc_conversions=%llu drop=%d\n",
           avr->cycle * 1000.0 / avr->frequency, pwm_ocr(), pwm_connected(), pump_duty(),
           dir_level, fill_level, drain_level, led_level, adc0_mv, flow_hz,
           (unsigned long long)pulses_sent, resets, (unsigned long long)rx_dropped,
           (unsigned long long)tx_lost, high_us(pump_high, pump_level, pump_rise),
           high_us(fill_high, fill_level, fill_rise), high_us(drain_high, drain_level, drain_rise),
-          (unsigned long long)adc_conversions);
+          (unsigned long long)adc_conversions, drop_level);
   fflush(out);
 }
 
@@ -490,6 +491,8 @@ int main(int argc, char **argv) {
                           level_hook, &drain_level);
   avr_irq_register_notify(pin_irq(VBS_PIN_STATUS_LED_PORT, VBS_PIN_STATUS_LED_BIT), level_hook,
                           &led_level);
+  avr_irq_register_notify(pin_irq(VBS_PIN_DROP_WEIGHT_PORT, VBS_PIN_DROP_WEIGHT_BIT), level_hook,
+                          &drop_level);
   avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER),
                           adc_trigger_hook, NULL);
   flow_irq = pin_irq(VBS_PIN_FLOW_PORT, VBS_PIN_FLOW_BIT);

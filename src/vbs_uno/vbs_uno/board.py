@@ -27,8 +27,10 @@ PIN_PUMP_DIR = Pin(7, "D", 7, "pump routing/direction relay: HIGH = fill, LOW = 
 PIN_FILL_VALVE = Pin(8, "B", 0, "fill (sea inlet) solenoid driver: HIGH = energised = open")
 PIN_DRAIN_VALVE = Pin(9, "B", 1, "drain (outlet) solenoid driver: HIGH = energised = open")
 PIN_STATUS_LED = Pin(13, "B", 5, "on-board LED: on while the failsafe holds")
+PIN_DROP_WEIGHT = Pin(4, "D", 4, "drop-weight release driver (burn wire / latch solenoid "
+                                 "MOSFET): HIGH = release; latched HIGH once released")
 PINS = (PIN_PRESSURE, PIN_FLOW, PIN_PUMP_PWM, PIN_PUMP_DIR, PIN_FILL_VALVE, PIN_DRAIN_VALVE,
-        PIN_STATUS_LED)
+        PIN_STATUS_LED, PIN_DROP_WEIGHT)
 PRESSURE_ADC_CHANNEL = 0            # A0
 
 ADC_MAX_COUNT = 1023                # 10-bit analogRead (eq. 8)

@@ -24,6 +24,7 @@ from vbs_uno.board import (  # noqa: E402 - after the path set-up above
     HW_WATCHDOG_MS,
     OVERSAMPLE,
     PIN_DRAIN_VALVE,
+    PIN_DROP_WEIGHT,
     PIN_FILL_VALVE,
     PIN_FLOW,
     PIN_PRESSURE,
@@ -59,6 +60,7 @@ from vbs_uno.protocol import (  # noqa: E402
     WATCHDOG_MS_MAX,
     WATCHDOG_MS_MIN,
     Autonomy,
+    DropWeight,
     FrameType,
     GuardLevel,
     PulseState,
@@ -87,7 +89,8 @@ def generate() -> str:
     ]
     for pin, name in ((PIN_FLOW, "FLOW"), (PIN_PUMP_PWM, "PUMP_PWM"), (PIN_PUMP_DIR, "PUMP_DIR"),
                       (PIN_FILL_VALVE, "FILL_VALVE"), (PIN_DRAIN_VALVE, "DRAIN_VALVE"),
-                      (PIN_STATUS_LED, "STATUS_LED"), (PIN_PRESSURE, "PRESSURE")):
+                      (PIN_STATUS_LED, "STATUS_LED"), (PIN_DROP_WEIGHT, "DROP_WEIGHT"),
+                      (PIN_PRESSURE, "PRESSURE")):
         lines += [f"#define VBS_PIN_{name} {pin.arduino}      /* {pin.role} */",
                   f"#define VBS_PIN_{name}_PORT '{pin.port}'",
                   f"#define VBS_PIN_{name}_BIT {pin.bit}"]
@@ -121,6 +124,7 @@ def generate() -> str:
     lines += [f"#define VBS_AUTONOMY_{a.name} {int(a)}" for a in Autonomy]
     lines += [f"#define VBS_GUARD_{g.name} {int(g)}" for g in GuardLevel]
     lines += [f"#define VBS_PULSE_{p.name} {int(p)}" for p in PulseState]
+    lines += [f"#define VBS_DROP_{d.name} {int(d)}" for d in DropWeight]
     lines += [""]
     lines += [f"#define VBS_TYPE_{t.name} '{t.value}'" for t in FrameType]
     lines += ["", "#endif /* VBS_PROTOCOL_GEN_H */", ""]
@@ -143,7 +147,8 @@ def guard_header(config: GuardConfig, source: str, comments: dict[str, str] | No
         f'#define VBS_GUARD_SOURCE "{source}"',
     ]
     for name, value in zip(("WARN_COUNTS", "CRITICAL_COUNTS", "FILL_FLOOR_COUNTS",
-                            "SURFACE_COUNTS", "PERSIST_MS", "DRY_MS"), config.wire_values(),
+                            "SURFACE_COUNTS", "PERSIST_MS", "DRY_MS", "RELEASE_COUNTS",
+                            "RELEASE_DRAIN_MS"), config.wire_values(),
                            strict=True):
         note = comments.get(name.lower(), "")
         lines.append(f"#define VBS_GUARD_{name} {value}" + (f"   /* {note} */" if note else ""))

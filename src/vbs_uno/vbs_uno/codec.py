@@ -15,6 +15,7 @@ from vbs_uno.frames import (
     Ack,
     Banner,
     Command,
+    DropWeightRelease,
     Frame,
     GuardRequest,
     Heartbeat,
@@ -97,12 +98,14 @@ def wire_fields(frame: Frame) -> tuple[str, list[int | str]]:
         return "U", [frame.seq, frame.direction, frame.voltage_mv, frame.ms]
     if isinstance(frame, GuardRequest):
         return "G", [frame.seq]
+    if isinstance(frame, DropWeightRelease):
+        return "D", [frame.seq]
     if isinstance(frame, Telemetry):
         return "T", [frame.seq, frame.uno_time_ms, frame.pressure_adc_sum,
                      frame.pressure_adc_samples, frame.flow_pulses, frame.net_flow_pulses,
                      frame.pump_pwm, frame.pump_direction, int(frame.fill_valve_open),
                      int(frame.drain_valve_open), frame.autonomy, frame.guard, frame.pulse,
-                     frame.rejected_commands]
+                     frame.rejected_commands, frame.drop_weight]
     if isinstance(frame, Ack):
         return "A", [frame.seq, frame.command, *frame.values]
     if isinstance(frame, Nak):
@@ -233,6 +236,8 @@ def _parse(line: bytes, allowed: frozenset[str]) -> Frame | ProtocolError:
         return PumpPulse(*numbers)
     if kind == "G":
         return GuardRequest(*numbers)
+    if kind == "D":
+        return DropWeightRelease(*numbers)
     if kind == "T":
         t = Telemetry(*numbers[:8], bool(numbers[8]), bool(numbers[9]), *numbers[10:])
         if t.pressure_adc_sum > t.pressure_adc_samples * ADC_MAX_COUNT:

@@ -3,14 +3,14 @@
 Same decisions as the firmware, on an integer millisecond clock: command parsing results
 (the codec is the firmware's parser), ACK values, NAK REFUSED, the idle-P/V rule, timed
 pulses on the 1 kHz tick, the signed net flow count, the depth guard with its persistence
-filter, the link-loss drain, GUARD_DRAIN, SAFE_HOLD, and the telemetry fields.
-`vbs_sim.simulated_uno.SimulatedUno` runs on it (the sim backend's Uno);
+filter, the link-loss drain, GUARD_DRAIN, SAFE_HOLD, the drop-weight release (release_latch)
+and the telemetry fields. `vbs_sim.simulated_uno.SimulatedUno` (the sim backend's Uno) runs it;
 tests/test_firmware_conformance.py drives the same scripted inputs into it and into the
 compiled firmware in simavr and compares.
 
     model = FirmwareModel(guard, adc=lambda n: [412] * n)   # adc: n single conversions
     banner = model.boot(0)                  # takes its first guard reading
-    reply = model.handle_line(b"$VBS2,O,1,1,12*2E\\n", now_ms=5)    # Ack / Nak
+    reply = model.handle(ValvePulse(1, 1, 12), now_ms=5)    # Ack / Nak (or handle_line)
     model.advance(40)                       # run the clock: pulse edges, autonomy
     model.flow(3, now_ms=40)                # 3 hall pulses (signed by the actuators)
     frame = model.telemetry(100)            # a 16x reading, then the T frame's fields
@@ -18,9 +18,9 @@ compiled firmware in simavr and compares.
 The caller advances time monotonically and splits its own steps at `next_event_ms()` (an
 actuator changes by itself, or a guard reading is due) to see every edge at its millisecond.
 
-How a firmware tick maps here: a pulse armed at t has its first edge on the tick at t + 1
-and its edges N ms apart; the firmware's loop (guard reading every GUARD_SAMPLE_MS, the
-autonomy update) runs at every millisecond in between. Standard library only.
+A pulse armed at t has its first edge on the firmware's tick at t + 1 and its edges N ms
+apart; its loop (guard reading every GUARD_SAMPLE_MS, the autonomy update) runs at every
+millisecond in between. Standard library only.
 """
 from __future__ import annotations
 
@@ -33,6 +33,7 @@ from vbs_uno.frames import (
     Ack,
     Banner,
     Command,
+    DropWeightRelease,
     GuardRequest,
     Heartbeat,
     Nak,
@@ -60,6 +61,7 @@ from vbs_uno.protocol import (
     PulseState,
     Reason,
 )
+from vbs_uno.release_latch import ReleaseLatch
 
 I32_MOD = 1 << 32
 AdcSampler = Callable[[int], list[int]]   # n single analogRead(A0) conversions
@@ -98,10 +100,11 @@ class Outputs:
     pump_pwm: int            # Timer0 compare value, 0 when off
     fill_open: bool
     drain_open: bool
+    drop_weight_released: bool = False   # PIN_DROP_WEIGHT HIGH (latched)
 
 
 class FirmwareModel:
-    """One Uno running firmware 0.2.0 (see the module doc)."""
+    """One Uno running firmware 0.3.0 (see the module doc)."""
 
     def __init__(self, guard: GuardConfig, adc: AdcSampler, *,
                  supply_mv: int = PUMP_SUPPLY_MV, oversample: int = OVERSAMPLE,
@@ -143,6 +146,7 @@ class FirmwareModel:
         self.last_reading: tuple[int, int] = (0, oversample)   # (sum, samples)
         self._warn, self._critical = _Since(), _Since()
         self._shallow, self._surface, self._submerged = _Since(), _Since(), _Since()
+        self.release = ReleaseLatch(guard)
 
     # --- boot ---------------------------------------------------------------------------
     def boot(self, now_ms: int = 0) -> Banner:
@@ -159,7 +163,8 @@ class FirmwareModel:
     # --- outputs --------------------------------------------------------------------------
     @property
     def outputs(self) -> Outputs:
-        return Outputs(self.pump_direction, self.pump_pwm, self.fill_open, self.drain_open)
+        return Outputs(self.pump_direction, self.pump_pwm, self.fill_open, self.drain_open,
+                       self.release.released)
 
     @property
     def flow_sign(self) -> int:
@@ -249,6 +254,7 @@ class FirmwareModel:
             self.guard_level = GuardLevel.WARNING
         elif self.guard_level != GuardLevel.OK and self._shallow.held(now_ms, persist):
             self.guard_level = GuardLevel.OK
+        self.release.reading(total, n, now_ms, self.autonomy == Autonomy.GUARD_DRAIN)
         if self.fill_floor and self.autonomy == Autonomy.HOST:
             self._stop_fills()
 
@@ -424,6 +430,8 @@ class FirmwareModel:
             return Ack(c.seq, "S", (c.count, sum(counts), min(counts), max(counts)))
         if isinstance(c, GuardRequest):
             return Ack(c.seq, "G", (*self.guard_config.wire_values(), self.guard_config.crc()))
+        if isinstance(c, DropWeightRelease):
+            return Ack(c.seq, "D", (int(self.release.command(now_ms)),))
         raise TypeError(f"not a command: {c!r}")
 
     # --- telemetry ------------------------------------------------------------------------
@@ -437,6 +445,6 @@ class FirmwareModel:
                           self.flow_pulses, self.net_flow_pulses, self.pump_pwm,
                           self.pump_direction, self.fill_open, self.drain_open,
                           int(self.autonomy), int(self.guard_level), int(self.pulse),
-                          self.rejected_commands)
+                          self.rejected_commands, int(self.release.state))
         self.telemetry_seq += 1
         return frame

@@ -87,6 +87,15 @@ class GuardRequest:
     seq: int
 
 
+@dataclass(frozen=True)
+class DropWeightRelease:
+    """D,<seq>: release the drop weight (irreversible; the ACK carries protocol.DropWeight,
+    the latch's state: HOST, or the autonomous reason if it had already let go). Accepted in
+    every autonomy state, never REFUSED; a repeat is acknowledged and changes nothing."""
+
+    seq: int
+
+
 # --- Uno -> host reports --------------------------------------------------------------------
 @dataclass(frozen=True)
 class Banner:
@@ -123,6 +132,7 @@ class Telemetry:
     guard: int                     # protocol.GuardLevel
     pulse: int                     # protocol.PulseState
     rejected_commands: int
+    drop_weight: int = 0           # protocol.DropWeight (protocol 3)
 
     @property
     def failsafe_active(self) -> bool:
@@ -138,8 +148,8 @@ class Telemetry:
 @dataclass(frozen=True)
 class Ack:
     """A,<seq>,<command type>[,values]: P and U -> (pwm,), H -> (watchdog ms, period ms),
-    S -> (count, sum, min, max), G -> (the guard configuration..., its CRC); other commands
-    no values."""
+    S -> (count, sum, min, max), G -> (the guard configuration..., its CRC), D -> (the drop
+    weight's state,); other commands no values."""
 
     seq: int
     command: str
@@ -155,7 +165,7 @@ class Nak:
 
 
 Command = (SetPump | SetValves | SetTelemetryPeriod | SetWatchdog | Heartbeat | SampleRequest
-           | ValvePulse | PumpPulse | GuardRequest)
+           | ValvePulse | PumpPulse | GuardRequest | DropWeightRelease)
 Report = Banner | Telemetry | Ack | Nak
 Frame = Command | Report
 ACTUATION_FRAMES = (SetPump, SetValves, ValvePulse, PumpPulse)   # the commands that move water

@@ -12,7 +12,11 @@ them from the vehicle profile's depths). Deeper is more counts:
   link-loss drain has surfaced;
 - ``persist_ms``: persistence filter of every level (also for the way back above warning);
 - ``dry_ms``: an autonomous drain whose pump ran this long with no flow pulse stops
-  (tank empty, or nothing moves).
+  (tank empty, or nothing moves);
+- ``release_counts``: past it (mean >= counts) for ``persist_ms`` the firmware releases the
+  drop weight (protocol.DropWeight.DEPTH), in every autonomy state;
+- ``release_drain_ms``: a GUARD_DRAIN that has run this long while the reading is not
+  shallower (fewer counts) than at its start releases it (DropWeight.GUARD_DRAIN).
 
 The firmware gets it as the generated header ``firmware/guard_gen.h`` (`guard_header`),
 reports its CRC-8 in the banner and the values in the ACK of ``G``; the host compares the
@@ -34,6 +38,8 @@ class GuardConfig:
     surface_counts: int
     persist_ms: int
     dry_ms: int
+    release_counts: int
+    release_drain_ms: int
 
     def __post_init__(self):
         for spec, value in zip(GUARD_FIELDS, astuple(self), strict=True):
@@ -41,11 +47,11 @@ class GuardConfig:
                 raise ValueError(f"guard {spec.name} = {value!r}: allowed integer "
                                  f"[{spec.lo}, {spec.hi}]")
         if not (self.surface_counts < self.fill_floor_counts <= self.warn_counts
-                < self.critical_counts):
+                < self.critical_counts < self.release_counts):
             raise ValueError(
                 "guard levels must be ordered surface < fill floor <= warning < critical "
-                f"(counts {self.surface_counts}, {self.fill_floor_counts}, "
-                f"{self.warn_counts}, {self.critical_counts})")
+                f"< release (counts {self.surface_counts}, {self.fill_floor_counts}, "
+                f"{self.warn_counts}, {self.critical_counts}, {self.release_counts})")
 
     def wire_values(self) -> tuple[int, ...]:
         """The values in wire order (the G ACK, before the CRC)."""

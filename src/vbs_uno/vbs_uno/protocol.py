@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from vbs_uno.board import ADC_MAX_COUNT, PUMP_MV_MAX, PUMP_MV_MIN, PWM_TOP
 
 # --- versions and link --------------------------------------------------------------------
-PROTOCOL_VERSION = 2
-FIRMWARE_VERSION = "0.2.0"          # the firmware built from src/vbs_uno/firmware
+PROTOCOL_VERSION = 3                # 3: the drop weight (D command, T field, guard release)
+FIRMWARE_VERSION = "0.3.0"          # the firmware built from src/vbs_uno/firmware
 TALKER = "VBS"
 BAUD_RATE = 115200                  # [bit/s] 8N1
 COMMAND_LINE_MAX = 40               # [chars] host->Uno line, without '\n' (< 64 B RX buffer)
@@ -80,6 +80,18 @@ class Autonomy(enum.IntEnum):
     SAFE_HOLD = 3         # an autonomous drain ended (surfaced, or dry): pump off, valves closed
 
 
+class DropWeight(enum.IntEnum):
+    """The drop weight's latch (telemetry `drop`, D's ACK): attached, or why it was
+    released. Irreversible: once released it stays released until the board resets (the
+    weight is gone then anyway)."""
+
+    ATTACHED = 0
+    HOST = 1              # the host's D command
+    DEPTH = 2             # own reading past the guard's release level (persistence filtered)
+    GUARD_DRAIN = 3       # GUARD_DRAIN ran release_drain_ms and the reading is not shallower
+                          # than where it started
+
+
 class GuardLevel(enum.IntEnum):
     """The depth guard's level (persistence filtered), telemetry `guard`."""
 
@@ -109,6 +121,7 @@ class FrameType(str, enum.Enum):
     VALVE_PULSE = "O"
     PUMP_PULSE = "U"
     GUARD_CONFIG = "G"
+    DROP_WEIGHT = "D"
     # Uno -> host reports
     BANNER = "B"
     TELEMETRY = "T"
@@ -116,7 +129,7 @@ class FrameType(str, enum.Enum):
     NAK = "N"
 
 
-COMMAND_TYPES = frozenset("PVRWHSOUG")
+COMMAND_TYPES = frozenset("PVRWHSOUGD")
 ACTUATION_TYPES = frozenset("PVOU")    # refused while GUARD_DRAIN runs
 REPORT_TYPES = frozenset("BTAN")
 
@@ -145,6 +158,7 @@ FIELDS: dict[str, tuple[FieldSpec, ...]] = {
     "U": (SEQ_FIELD, _PULSE_DIRECTION, FieldSpec("voltage_mv", PUMP_MV_MIN, PUMP_MV_MAX),
           _PULSE_MS),
     "G": (SEQ_FIELD,),
+    "D": (SEQ_FIELD,),
     "T": (FieldSpec("seq", 0, U32_MAX), FieldSpec("uno_time_ms", 0, U32_MAX),
           FieldSpec("pressure_adc_sum", 0, SAMPLE_COUNT_MAX * ADC_MAX_COUNT),
           FieldSpec("pressure_adc_samples", 1, SAMPLE_COUNT_MAX),
@@ -153,19 +167,24 @@ FIELDS: dict[str, tuple[FieldSpec, ...]] = {
           FieldSpec("pump_direction", -1, 1), FieldSpec("fill_valve_open", *_BOOL),
           FieldSpec("drain_valve_open", *_BOOL), FieldSpec("autonomy", 0, max(Autonomy)),
           FieldSpec("guard", 0, max(GuardLevel)), FieldSpec("pulse", 0, max(PulseState)),
-          FieldSpec("rejected_commands", 0, U32_MAX)),
+          FieldSpec("rejected_commands", 0, U32_MAX),
+          FieldSpec("drop_weight", 0, max(DropWeight))),
     "N": (FieldSpec("seq", SEQ_UNKNOWN, SEQ_MAX), FieldSpec("reason", 1, max(Reason))),
 }
 # The guard configuration (vbs_uno.guard.GuardConfig) in wire order: the G ACK's values
 # before its CRC, and the bytes the CRC covers (comma-joined decimals).
 GUARD_PERSIST_MS_MIN, GUARD_PERSIST_MS_MAX = 100, 60000
 GUARD_DRY_MS_MIN, GUARD_DRY_MS_MAX = 500, 60000
+GUARD_RELEASE_DRAIN_MS_MIN, GUARD_RELEASE_DRAIN_MS_MAX = 1000, 600000
 GUARD_FIELDS = (FieldSpec("warn_counts", 0, ADC_MAX_COUNT),
                 FieldSpec("critical_counts", 0, ADC_MAX_COUNT),
                 FieldSpec("fill_floor_counts", 0, ADC_MAX_COUNT),
                 FieldSpec("surface_counts", 0, ADC_MAX_COUNT),
                 FieldSpec("persist_ms", GUARD_PERSIST_MS_MIN, GUARD_PERSIST_MS_MAX),
-                FieldSpec("dry_ms", GUARD_DRY_MS_MIN, GUARD_DRY_MS_MAX))
+                FieldSpec("dry_ms", GUARD_DRY_MS_MIN, GUARD_DRY_MS_MAX),
+                FieldSpec("release_counts", 0, ADC_MAX_COUNT),
+                FieldSpec("release_drain_ms", GUARD_RELEASE_DRAIN_MS_MIN,
+                          GUARD_RELEASE_DRAIN_MS_MAX))
 # ACK values per acknowledged command type.
 ACK_VALUES: dict[str, tuple[FieldSpec, ...]] = {
     "P": (FieldSpec("pwm", 0, PWM_TOP),),
@@ -178,6 +197,7 @@ ACK_VALUES: dict[str, tuple[FieldSpec, ...]] = {
     "O": (),
     "U": (FieldSpec("pwm", 0, PWM_TOP),),
     "G": GUARD_FIELDS + (FieldSpec("crc", 0, 255),),
+    "D": (FieldSpec("drop_weight", 1, max(DropWeight)),),
 }
 # The banner's numbers after its N.N.N firmware version.
 BANNER_FIELDS = (FieldSpec("protocol_version", 0, SEQ_MAX), FieldSpec("reset_flags", 0, 255),

@@ -80,6 +80,7 @@ class PinState:
     fill_high_us: float = 0.0   # [us] time D8 (fill valve) was HIGH since start
     drain_high_us: float = 0.0  # [us] time D9 (drain valve) was HIGH since start
     adc_conversions: int = 0    # ADC conversions the firmware started
+    drop_weight: bool = False   # D4 level: the drop-weight release output (HIGH = release)
 
     def pump_voltage_v(self, supply_mv: int = PUMP_SUPPLY_MV) -> float:
         """[V] average voltage the PWM driver puts on the pump."""
@@ -97,7 +98,7 @@ class PinState:
             resets=int(kv["resets"]), rx_dropped=int(kv["rx_dropped"]),
             tx_lost=int(kv["tx_lost"]), pump_high_us=float(kv["pump_high_us"]),
             fill_high_us=float(kv["fill_high_us"]), drain_high_us=float(kv["drain_high_us"]),
-            adc_conversions=int(kv["adc_conversions"]))
+            adc_conversions=int(kv["adc_conversions"]), drop_weight=kv.get("drop") == "1")
 
 
 class SimavrBoard:

@@ -34,6 +34,7 @@ from vbs_sim.plant import ActuatorCommand
 from vbs_uno.frames import (
     Banner,
     Command,
+    DropWeightRelease,
     Heartbeat,
     ProtocolError,
     PumpPulse,
@@ -95,7 +96,7 @@ def raw_from_protocol(t: Telemetry, stamp_ns: int) -> RawTelemetry:
                         drain_valve_open=t.drain_valve_open, failsafe_active=t.failsafe_active,
                         rejected_commands=t.rejected_commands, stamp_ns=stamp_ns,
                         autonomy_state=t.autonomy, guard_level=t.guard, pulse_state=t.pulse,
-                        net_flow_pulses=t.net_flow_pulses)
+                        net_flow_pulses=t.net_flow_pulses, drop_weight_state=t.drop_weight)
 
 
 def pulse_frame(seq: int, pulse: Pulse) -> ValvePulse | PumpPulse:
@@ -365,7 +366,11 @@ class SerialBackend(Backend):
 
     def _apply(self, link: UnoLink, new: ActuatorCommand,
                old: ActuatorCommand | None) -> ActuatorCommand | None:
-        """Pump off first if it stops or turns, then the valves, then the pump on."""
+        """The drop-weight release first (D, once acknowledged; again after a reconnect),
+        then the pump off if it stops or turns, then the valves, then the pump on."""
+        if new.release_drop_weight and (old is None or not old.release_drop_weight) and \
+                not self._request(link, DropWeightRelease(link.next_seq())):
+            return None
         mv = int(round(new.pump_voltage_v * MV_PER_V)) if new.pump_direction else 0
         pump_changes = old is None or (old.pump_direction, old.pump_voltage_v) != (
             new.pump_direction, new.pump_voltage_v)

@@ -59,6 +59,7 @@ class DriverIO:
         valves.header.stamp = stamp
         valves.fill_valve_open = bool(cmd.fill_valve_open)
         valves.drain_valve_open = bool(cmd.drain_valve_open)
+        valves.release_drop_weight = bool(cmd.release_drop_weight)
         if pulse is not None and pulse.voltage_v > 0.0:      # pump pulse (U)
             pump.direction, pump.voltage_v = int(pulse.direction), float(pulse.voltage_v)
             pump.pulse_ms = int(pulse.duration_ms)
@@ -123,6 +124,8 @@ class DriverIO:
         act.last_step_mass_kg = float(a.last_step_mass_kg)
         act.command_source = a.command_source
         act.no_return_margin_m = float(a.no_return_margin_m)
+        act.drop_weight_released = bool(a.drop_weight_released)
+        act.drop_weight_reason = a.drop_weight_reason
         self.actuator_pub.publish(act)
 
     def _uno_msg(self, f: RawTelemetry, stamp_ns: int) -> UnoTelemetry:
@@ -136,6 +139,7 @@ class DriverIO:
         m.failsafe_active, m.rejected_commands = bool(f.failsafe_active), int(f.rejected_commands)
         m.autonomy_state, m.guard_level = int(f.autonomy_state), int(f.guard_level)
         m.pulse_state, m.net_flow_pulses = int(f.pulse_state), int(f.net_flow_pulses)
+        m.drop_weight_state = int(f.drop_weight_state)
         return m
 
     def _publish_diagnostics(self, stamp_ns: int) -> None:

@@ -31,6 +31,7 @@ configure on:
   pub  /diagnostics     diagnostic_msgs/DiagnosticArray
   srv  calibrate        vbs_interfaces/Calibrate
   srv  clear_failsafe   std_srvs/Trigger                    release latched failsafes
+  srv  release_drop_weight std_srvs/Trigger                 drop the weight (irreversible)
 """
 from __future__ import annotations
 
@@ -135,6 +136,8 @@ class DriverNode(DriverIO, LifecycleNode):
         add(self.create_service(Calibrate, topics.CALIBRATE, self._on_calibrate,
                                 callback_group=MutuallyExclusiveCallbackGroup()))
         add(self.create_service(Trigger, topics.CLEAR_FAILSAFE, self._on_clear_failsafe))
+        add(self.create_service(Trigger, topics.RELEASE_DROP_WEIGHT,
+                                self._on_release_drop_weight))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # link-down reporting and the stale-depth failsafe must not depend on telemetry
         add(self.create_timer(p["diagnostics_period_s"], self._on_diag_timer, clock=steady))
@@ -254,7 +257,7 @@ class DriverNode(DriverIO, LifecycleNode):
             failsafe_active=msg.failsafe_active, rejected_commands=msg.rejected_commands,
             stamp_ns=stamp_to_ns(msg.header.stamp), autonomy_state=msg.autonomy_state,
             guard_level=msg.guard_level, pulse_state=msg.pulse_state,
-            net_flow_pulses=msg.net_flow_pulses))
+            net_flow_pulses=msg.net_flow_pulses, drop_weight_state=msg.drop_weight_state))
 
     def _on_frame(self, frame: RawTelemetry) -> None:
         """A telemetry frame from the backend (executor thread or the serial thread)."""
@@ -292,6 +295,12 @@ class DriverNode(DriverIO, LifecycleNode):
 
     def _on_clear_failsafe(self, request: Trigger.Request, response: Trigger.Response):
         response.success, response.message = self.core.clear_failsafe()
+        self._log_events()
+        return response
+
+    def _on_release_drop_weight(self, request: Trigger.Request, response: Trigger.Response):
+        response.success, response.message = self.core.release_drop_weight()
+        self.get_logger().warning(f"release_drop_weight: {response.message}")
         self._log_events()
         return response
 

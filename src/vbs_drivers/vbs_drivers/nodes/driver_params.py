@@ -13,6 +13,7 @@ from vbs_sim.calibration import DEFAULT_CALIBRATION_FILE
 from vbs_sim.parameters import ParameterError, ParamSpec, specs_of
 from vbs_sim.profile import DEFAULT_PROFILE
 
+from vbs_drivers.drop_weight_policy import DropWeightConfig
 from vbs_drivers.failsafes import FailsafeConfig
 from vbs_drivers.limits import AllocatorTuning
 from vbs_drivers.recovery import NoReturnConfig
@@ -60,6 +61,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     *specs_of(AllocatorTuning, "limits."),
     *specs_of(FailsafeConfig, "failsafe."),
     *specs_of(NoReturnConfig, "no_return."),
+    *specs_of(DropWeightConfig, "drop_weight."),
     ParamSpec("serial.banner_timeout_s", 5.0, "s", 0.1, 60.0,
               doc="wait for the firmware's ready banner (the Uno resets on open)"),
     ParamSpec("serial.response_timeout_s", 0.5, "s", 0.01, 10.0,

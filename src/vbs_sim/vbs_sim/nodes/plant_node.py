@@ -121,6 +121,8 @@ class PlantNode(Node):
             with self.uno_lock:
                 self.uno.command_valves(msg.fill_valve_open, msg.drain_valve_open, self.t_s,
                                         msg.pulse_ms)
+                if msg.release_drop_weight:
+                    self.uno.command_drop_weight(self.t_s)
         with self.answered:
             self.valve_stamp_s = max(self.valve_stamp_s, stamp_to_s(msg.header.stamp))
             self.answered.notify_all()
@@ -204,7 +206,8 @@ class PlantNode(Node):
             net_buoyancy_kg=s.net_buoyancy_kg, total_mass_kg=s.total_mass_kg,
             water_density_kgpm3=s.water_density_kgpm3, sea_pressure_pa=s.sea_pressure_pa,
             pump_power_w=s.pump_power_w, pump_energy_j=s.pump_energy_j,
-            valve_energy_j=s.valve_energy_j, on_surface=s.on_surface, on_floor=s.on_floor))
+            valve_energy_j=s.valve_energy_j, on_surface=s.on_surface, on_floor=s.on_floor,
+            drop_weight_released=s.drop_weight_released))
         self.tank_pub.publish(TankState(
             header=header, water_mass_kg=s.water_mass_kg, water_volume_m3=s.water_volume_m3,
             fill_fraction=s.fill_fraction, inner_volume_m3=self.plant.tank.inner_volume_m3,
@@ -223,13 +226,18 @@ class PlantNode(Node):
             level, message = DiagnosticStatus.WARN, f"Uno autonomy: {self.uno.autonomy_name}"
         if self.faults.active:
             level, message = DiagnosticStatus.WARN, f"faults: {self.faults.describe_active()}"
+        if self.plant.drop_weight_released:
+            level, message = DiagnosticStatus.WARN, message + "; drop weight released"
         status = diagnostic_status("vbs: plant", level, message, (
             ("faults", self.faults.describe_active()),
             ("sim_time_s", f"{self.t_s:.2f}"),
             ("real_time_factor", f"{self.t_s / wall:.2f}" if wall > 0 else "nan"),
             ("lockstep_timeouts", self.lockstep_timeouts),
             ("rejected_commands", self.uno.rejected_commands),
-            ("depth_m", f"{self.plant.state.depth_m:.3f}")), hardware_id="vbs_sim")
+            ("depth_m", f"{self.plant.state.depth_m:.3f}"),
+            ("drop_weight_released", self.plant.drop_weight_released),
+            ("drop_weight_release_t_s", f"{self.plant.state.drop_weight_release_t_s:.2f}")),
+            hardware_id="vbs_sim")
         self.diag_pub.publish(DiagnosticArray(header=header, status=[status]))
 
     def stop(self):

@@ -88,6 +88,16 @@ limits:
   guard_surface_depth_m: 0.3        # assumed: a link-loss drain has surfaced above this
   guard_persist_s: 2.0              # assumed: persistence of each level (ArduSub's ~2 s)
   guard_dry_run_s: 3.0              # assumed: drain pump this long with no flow pulse: stop
+  guard_release_depth_m: 65.0       # assumed: the firmware drops the weight past this (from 65 m the pump cannot stop +0.25 kg)
+  guard_release_drain_s: 20.0       # assumed: ... or when its guard drain ran 20 s and the reading is not shallower
+
+# The drop weight (vbs_sim.drop_weight): part of hull.dry_mass_kg and displaced_volume_m3
+# while attached. Sized so the released vehicle rises with the tank flooded (7.24 kg, a fill
+# valve stuck open) down to limits.sensor_max_depth_m: net 6.4 - 1025 x 5.644e-4 = 5.82 kg
+# against the flooded excess 7.24 - 2.50 = 4.74 kg: 1.08 kg margin (flooded_margin_kg).
+drop_weight:
+  mass_kg: 6.4                      # assumed: lead (11340 kg/m^3) on an electromagnet/burn-wire latch
+  volume_m3: 5.644e-4               # derived: 6.4 kg / 11340 kg/m^3
 
 design:
   buoyancy_changes_kg: [1.0, 1.5, 2.0]          # paper Fig. 8, 9
