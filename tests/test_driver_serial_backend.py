@@ -10,6 +10,7 @@ import select
 import threading
 import time
 import tty
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -20,6 +21,7 @@ from vbs_uno.frames import (
     Ack,
     Banner,
     Command,
+    DropWeightRelease,
     GuardRequest,
     Heartbeat,
     Nak,
@@ -39,8 +41,8 @@ from vbs_uno import board, codec, protocol
 FILL = ActuatorCommand(pump_voltage_v=12.0, pump_direction=1, fill_valve_open=True,
                        drain_valve_open=False)
 OFF = ActuatorCommand()
-GUARD = GuardConfig(416, 421, 413, 103, 2000, 3000)
-OTHER_GUARD = GuardConfig(300, 310, 290, 103, 2000, 3000)
+GUARD = GuardConfig(416, 421, 413, 103, 2000, 3000, 437, 20000)
+OTHER_GUARD = GuardConfig(300, 310, 290, 103, 2000, 3000, 330, 20000)
 
 
 class FakeUno:
@@ -95,9 +97,11 @@ class FakeUno:
             values = (2000, 100)
         elif isinstance(cmd, GuardRequest):
             values = (*self.guard.wire_values(), self.guard.crc())
+        elif isinstance(cmd, DropWeightRelease):
+            values = (int(protocol.DropWeight.HOST),)
         type_char = {SetPump: "P", SetValves: "V", SetTelemetryPeriod: "R",
                      SetWatchdog: "W", Heartbeat: "H", ValvePulse: "O", PumpPulse: "U",
-                     GuardRequest: "G"}[type(cmd)]
+                     GuardRequest: "G", DropWeightRelease: "D"}[type(cmd)]
         time.sleep(0.005)   # the board takes a moment: a second command now would be a bug
         ready, _, _ = select.select([self.master], [], [], 0)
         if ready:
@@ -267,6 +271,24 @@ def test_commands_one_in_flight_valves_before_pump_and_pump_off_first(rig):
     assert isinstance(tail[0], SetPump) and tail[0].direction == 0   # pump off first
     assert uno.in_flight_violations == 0
     assert all(len(codec.encode(c)) <= board.UNO_RX_BUFFER_BYTES for c in uno.commands)
+
+
+def test_a_release_goes_out_once_as_d_before_the_actuators(rig):
+    backend, state, frames, _, _ = rig
+    uno = state["uno"]
+    wait_for(lambda: backend.health().state == "waiting_banner")
+    uno.boot()
+    wait_for(lambda: len(frames) >= 2)
+    backend.send(FILL)
+    wait_for(lambda: any(isinstance(c, SetPump) and c.direction == 1 for c in uno.commands))
+    n = len(uno.commands)
+    backend.send(replace(OFF, release_drop_weight=True))
+    wait_for(lambda: any(isinstance(c, SetValves) for c in uno.commands[n:]), what="V")
+    backend.send(replace(OFF, drain_valve_open=True, release_drop_weight=True))
+    wait_for(lambda: any(isinstance(c, SetValves) and c.drain_open for c in uno.commands[n:]))
+    tail = uno.commands[n:]
+    assert isinstance(tail[0], DropWeightRelease)           # first, before the pump stops
+    assert sum(isinstance(c, DropWeightRelease) for c in tail) == 1
 
 
 def test_malformed_lines_and_naks_are_counted(rig):

@@ -1,8 +1,9 @@
 """The twin (vbs_uno.firmware_model.FirmwareModel, which the sim backend's Uno runs on) and
 the compiled firmware in simavr get the same scripted inputs (A0 voltage, hall pulse rate,
 command lines at given milliseconds) and must agree: every reply (ACK values, NAK reasons,
-REFUSED), the autonomy and guard transitions (within a telemetry period plus the guard's
-reading interval), and each pin's active time over the script (pulses within the 1 ms tick).
+REFUSED), the autonomy, guard and drop-weight transitions (within a telemetry period plus
+the guard's reading interval), each pin's active time over the script (pulses within the
+1 ms tick) and the drop-weight pin (D4) at the end.
 """
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from vbs_sim.profile import load_profile
 from vbs_sim.uno_guard import guard_config
 from vbs_uno.firmware_model import FirmwareModel
 from vbs_uno.frames import (
+    DropWeightRelease,
     GuardRequest,
     Heartbeat,
     PumpPulse,
@@ -26,7 +28,7 @@ from vbs_uno.frames import (
     Telemetry,
     ValvePulse,
 )
-from vbs_uno.protocol import GUARD_SAMPLE_MS, Autonomy
+from vbs_uno.protocol import GUARD_SAMPLE_MS, Autonomy, DropWeight
 
 from vbs_uno import board, codec
 
@@ -67,6 +69,8 @@ class Result:
     fill_ms: float
     drain_ms: float
     pump_high_ms: float                  # the pump pin's PWM high time (duty x time running)
+    drop: list[tuple[int, int]] = None   # (ms, protocol.DropWeight) at each change
+    drop_pin: bool = False               # D4 (the release output) at the end
 
 
 def _changes(frames: list[Telemetry], field: str) -> list[tuple[int, int]]:
@@ -96,7 +100,8 @@ def run_firmware(rig, script: list[Ev], end_ms: int) -> Result:
     return Result(replies, _changes(rig.telemetry, "autonomy"), _changes(rig.telemetry, "guard"),
                   (pins.fill_high_us - start.fill_high_us) / 1000.0,
                   (pins.drain_high_us - start.drain_high_us) / 1000.0,
-                  (pins.pump_high_us - start.pump_high_us) / 1000.0)
+                  (pins.pump_high_us - start.pump_high_us) / 1000.0,
+                  _changes(rig.telemetry, "drop_weight"), pins.drop_weight)
 
 
 def run_twin(script: list[Ev], end_ms: int) -> Result:
@@ -135,12 +140,14 @@ def run_twin(script: list[Ev], end_ms: int) -> Result:
         drain += out.drain_open
         pump += board.pump_duty_for_pwm(out.pump_pwm)
     return Result(replies, _changes(frames, "autonomy"), _changes(frames, "guard"),
-                  fill, drain, pump)
+                  fill, drain, pump, _changes(frames, "drop_weight"),
+                  model.outputs.drop_weight_released)
 
 
 def assert_same(twin: Result, fw: Result) -> None:
     assert twin.replies == fw.replies
-    for name in ("autonomy", "guard"):
+    assert twin.drop_pin == fw.drop_pin
+    for name in ("autonomy", "guard", "drop"):
         a, b = getattr(twin, name), getattr(fw, name)
         assert [v for _, v in a] == [v for _, v in b], f"{name}: twin {a} firmware {b}"
         for (ta, _), (tb, _) in zip(a[1:], b[1:], strict=True):
@@ -170,6 +177,7 @@ def _script_pulses_and_refusals() -> list[Ev]:
         c(1500, SetValves(18, True, False)), c(1520, ValvePulse(19, +1, 10)),
         c(1540, PumpPulse(20, +1, 12000, 10)), c(1560, SetPump(21, -1, 12000)),
         c(1580, ValvePulse(22, -1, 25)), c(1700, SetPump(23, 0, 0)),
+        c(1800, DropWeightRelease(24)), c(1850, DropWeightRelease(25)),   # host; a repeat
     ]
 
 
@@ -203,22 +211,42 @@ def _script_guard() -> list[Ev]:
     ], key=lambda e: e.t_ms)
 
 
+def _script_drop_weight_by_depth() -> list[Ev]:
+    """Past the release depth (and critical): GUARD_DRAIN and, after the persistence, the
+    firmware drops the weight by itself; the host's D then reports why."""
+    c = lambda t, cmd: Ev(t, "cmd", cmd)   # noqa: E731
+    hb = [c(t, Heartbeat(100 + t // 500)) for t in range(500, 4000, 500)]
+    return sorted(hb + [
+        c(30, SetTelemetryPeriod(1, PERIOD_MS)), Ev(30, "adc", 300),
+        c(200, GuardRequest(2)),                       # the release level is in the config
+        Ev(600, "adc", GUARD.release_counts + 1), Ev(600, "flow", 30.0),
+        c(3500, DropWeightRelease(3)), c(3600, DropWeightRelease(4)),
+    ], key=lambda e: e.t_ms)
+
+
 H, LL, GD, SH = (Autonomy.HOST, Autonomy.LINK_LOSS_DRAIN, Autonomy.GUARD_DRAIN,
                   Autonomy.SAFE_HOLD)
 
 
-@pytest.mark.parametrize("script, end_ms, expected", [
-    (_script_pulses_and_refusals(), 2000, [H]),
-    (_script_link_loss(), 16500, [H, LL, SH, LL, SH, H]),
-    (_script_guard(), 16000, [H, GD, H, GD, SH]),
-], ids=["pulses_and_refusals", "link_loss", "guard"])
-def test_twin_and_firmware_agree_on_the_same_script(lockstep, script, end_ms, expected):
+# (the GUARD_DRAIN release needs release_drain_ms = 20 s of guard drain: too long for
+# the suite in simavr; its rule is checked on the twin in tests/test_drop_weight.py)
+ATT, HOST, DEPTH = DropWeight.ATTACHED, DropWeight.HOST, DropWeight.DEPTH
+
+
+@pytest.mark.parametrize("script, end_ms, expected, drop", [
+    (_script_pulses_and_refusals(), 2000, [H], [ATT, HOST]),
+    (_script_link_loss(), 16500, [H, LL, SH, LL, SH, H], [ATT]),
+    (_script_guard(), 16000, [H, GD, H, GD, SH], [ATT]),
+    (_script_drop_weight_by_depth(), 4000, [H, GD], [ATT, DEPTH]),
+], ids=["pulses_and_refusals", "link_loss", "guard", "drop_weight_depth"])
+def test_twin_and_firmware_agree_on_the_same_script(lockstep, script, end_ms, expected, drop):
     fw = run_firmware(lockstep, script, end_ms)
     twin = run_twin(script, end_ms)
     print(f"autonomy twin {twin.autonomy}\n         firmware {fw.autonomy}\n"
           f"guard twin {twin.guard}\n      firmware {fw.guard}\n"
           f"fill/drain/pump-high ms twin {twin.fill_ms:.1f}/{twin.drain_ms:.1f}/"
           f"{twin.pump_high_ms:.1f} firmware {fw.fill_ms:.3f}/{fw.drain_ms:.3f}/"
-          f"{fw.pump_high_ms:.3f}")
+          f"{fw.pump_high_ms:.3f}\ndrop weight twin {twin.drop} firmware {fw.drop}")
     assert [v for _, v in fw.autonomy] == expected    # the script reaches what it is for
+    assert [v for _, v in fw.drop] == drop and fw.drop_pin == (len(drop) > 1)
     assert_same(twin, fw)

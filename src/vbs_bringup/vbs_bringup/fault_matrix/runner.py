@@ -148,6 +148,10 @@ def _notes(snap: dict, t_fault: float, target: str) -> str:
     if auto:
         out.append("Uno " + ", ".join(f"{AUTONOMY.get(a, a)} +{t - t_fault:.0f} s"
                                       for t, a in auto[:3]))
+    if snap.get("drop_weight") is not None:
+        t, z = snap["drop_weight"]
+        out.append(f"drop weight released ({snap.get('drop_reason') or 'reason not seen'}) "
+                   f"+{t - t_fault:.0f} s at {z:.1f} m")
     sup = snap["supervisors"].get("launcher vehicle", [])
     if sup:
         restarts = {k[:-9]: v for k, v in sup[-1][1].items()
@@ -247,7 +251,9 @@ def run_case(case: Case, out_dir: Path, domain_id: int, rtf: float = 5.0,
     sim_s = float(states[:, 0].max() - states[:, 0].min()) if len(states) > 1 else 0.0
     result = CaseResult(case, verdict, t_fault, bag_text, _notes(snap, t_fault, case.target),
                         _shm_errors(case_dir), wall_s, sim_s / wall_s if wall_s else 0.0,
-                        case_dir, {"action": action, "t_back_s": t_back})
+                        case_dir, {"action": action, "t_back_s": t_back,
+                                   "drop_weight": snap.get("drop_weight"),
+                                   "drop_reason": snap.get("drop_reason", "")})
     (case_dir / "result.yaml").write_text(yaml.safe_dump(result_dict(result), sort_keys=False))
     return result
 
@@ -264,4 +270,9 @@ def result_dict(r: CaseResult) -> dict:
             "outcome_after_s": num(v.outcome_after_s), "passed": v.passed, "why": v.why,
             "bag": r.bag, "notes": r.notes, "shm_errors": r.shm_errors,
             "wall_s": num(r.wall_s), "rtf": num(r.rtf), "action": r.extra.get("action", ""),
-            "t_back_s": num(r.extra.get("t_back_s"))}
+            "t_back_s": num(r.extra.get("t_back_s")),
+            "drop_weight_released_s": (num(r.extra["drop_weight"][0] - r.t_fault_s)
+                                       if r.extra.get("drop_weight") else None),
+            "drop_weight_release_depth_m": (num(r.extra["drop_weight"][1])
+                                            if r.extra.get("drop_weight") else None),
+            "drop_weight_reason": r.extra.get("drop_reason", "")}

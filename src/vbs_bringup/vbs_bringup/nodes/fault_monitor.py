@@ -33,6 +33,8 @@ class FaultMonitor:
         self.node = rclpy.create_node("fault_matrix", context=self.context)
         self._lock = threading.Lock()
         self.states: list[tuple[float, float]] = []           # (t, true depth)
+        self.drop_weight: tuple[float, float] | None = None    # (t, true depth) of the release
+        self.drop_reason = ""                                  # the driver's reason
         self.status: list[tuple[float, float, int]] = []      # (t, reference depth, mode)
         self.supervisors: dict[str, list[tuple[float, dict[str, str]]]] = {}
         self.failsafes: list[tuple[float, str]] = []          # (t, reason) on changes
@@ -59,6 +61,8 @@ class FaultMonitor:
     def _on_state(self, msg: VehicleState) -> None:
         with self._lock:
             self.states.append((stamp_to_s(msg.header.stamp), msg.depth_m))
+            if msg.drop_weight_released and self.drop_weight is None:
+                self.drop_weight = (stamp_to_s(msg.header.stamp), msg.depth_m)
 
     def _on_status(self, msg: ControllerStatus) -> None:
         with self._lock:
@@ -75,6 +79,8 @@ class FaultMonitor:
     def _on_act(self, msg: ActuatorState) -> None:
         reason = msg.failsafe_reason
         with self._lock:
+            if msg.drop_weight_reason and not self.drop_reason:
+                self.drop_reason = msg.drop_weight_reason
             if not self.failsafes or self.failsafes[-1][1] != reason:
                 self.failsafes.append((stamp_to_s(msg.header.stamp), reason))
 
@@ -91,7 +97,8 @@ class FaultMonitor:
         with self._lock:
             return {"states": list(self.states), "status": list(self.status),
                     "supervisors": {k: list(v) for k, v in self.supervisors.items()},
-                    "failsafes": list(self.failsafes), "autonomy": list(self.autonomy)}
+                    "failsafes": list(self.failsafes), "autonomy": list(self.autonomy),
+                    "drop_weight": self.drop_weight, "drop_reason": self.drop_reason}
 
     def inject(self, kind: int, value: float = 0.0, duration_s: float = 0.0,
                timeout_s: float = 5.0) -> tuple[bool, str]:
