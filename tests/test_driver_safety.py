@@ -337,7 +337,7 @@ def test_every_diagnostic_status_is_reported():
     names = [d.name for d in core.diagnostics(_health())]
     assert names == ["vbs_driver: link", "vbs_driver: lifecycle", "vbs_driver: commands",
                      "vbs_driver: authority", "vbs_driver: failsafes",
-                     "vbs_driver: interlocks", "vbs_driver: no_return",
+                     "vbs_driver: interlocks", "vbs_driver: no_return", "vbs_driver: drop_weight",
                      "vbs_driver: calibration", "vbs_driver: estimates"]
     assert dataclasses.is_dataclass(core.diagnostics(_health())[0])
 

@@ -13,9 +13,11 @@ is under the sea pressure) or, shallower, the vehicle sinking faster than
   valves closed and no pulse running (flow pulses over ``flooding_s`` of such frames), at a
   rate above what the pump could drain at full voltage against the present head: a valve
   stuck open floods the tank faster than the pump drains it;
-- ``no_return``: the no-return margin (`vbs_drivers.recovery`) is at or below
-  ``no_return_margin_m`` while sinking faster than ``sinking_speed_mps``: no drain started
-  now could stop the descent.
+- ``no_return``: the no-return margin (`vbs_drivers.recovery`) has been at or below
+  ``no_return_margin_m`` while sinking faster than ``sinking_speed_mps`` for ``no_return_s``
+  (its velocity window: a reading that jumps makes a velocity of a few frames), with no
+  depth failsafe latched (``DEPTH_FAILSAFES``: a depth the driver distrusts is no
+  evidence): no drain started now could stop the descent.
 
 Also latched: ``operator`` (the driver's ``release_drop_weight`` service) and
 ``uno_<reason>`` when the Uno reports that it released by itself (protocol 3
@@ -33,7 +35,14 @@ from vbs_sim.parameters import check_fields, from_flat, param
 from vbs_sim.plant import ActuatorCommand
 from vbs_uno.protocol import DropWeight
 
-from vbs_drivers.failsafes import PUMP_NO_FLOW, FrameFacts
+from vbs_drivers.failsafes import (
+    DEPTH_FROZEN,
+    DEPTH_JUMP,
+    DEPTH_OUT_OF_RANGE,
+    DEPTH_STALE,
+    PUMP_NO_FLOW,
+    FrameFacts,
+)
 from vbs_drivers.interlocks import TankReading, pump_head_pa
 from vbs_drivers.limits import DriverLimits
 from vbs_drivers.recovery import RecoveryState
@@ -45,6 +54,7 @@ NO_RETURN = "no_return"
 OPERATOR = "operator"
 UNO_PREFIX = "uno_"
 DEAD_DRAIN_FAILSAFES = (PUMP_NO_FLOW,)   # latched failsafes that prove the drain path dead
+DEPTH_FAILSAFES = (DEPTH_STALE, DEPTH_OUT_OF_RANGE, DEPTH_FROZEN, DEPTH_JUMP)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -62,7 +72,8 @@ class DropWeightConfig:
         doc="closed-path frames over which uncommanded inflow is measured: tank_flooding")
     no_return_margin_m: float = param(
         0.0, "m", -1000.0, 1000.0,
-        doc="release when the no-return margin is at or below this while sinking")
+        doc="release when the no-return margin is at or below this while sinking ...")
+    no_return_s: float = param(2.0, "s", 0.0, 60.0, doc="... for this long")
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -80,6 +91,7 @@ class DropWeightPolicy:
         self._last_closed_t: float | None = None
         self.flooding_kgps = 0.0          # last window's inflow and the pump's drain rate
         self.pump_drain_kgps = math.nan
+        self._no_return_since: float | None = None
 
     @classmethod
     def from_params(cls, params: dict, limits: DriverLimits) -> DropWeightPolicy:
@@ -154,9 +166,13 @@ class DropWeightPolicy:
         closed = not facts.movement_commanded and frame.autonomy_state == 0
         flooding = self._flooding(facts, closed, pump, reading, pulse_mass_kg)
         if self.released or not math.isfinite(facts.depth_m):
+            self._no_return_since = None
             return ""
         cfg = self.cfg
         sinking = recovery.velocity_mps > cfg.sinking_speed_mps
+        no_return = self._no_return(facts.t_s, sinking
+                                    and recovery.margin_m <= cfg.no_return_margin_m
+                                    and not any(r in latched for r in DEPTH_FAILSAFES))
         if not (facts.depth_m >= cfg.dead_drain_depth_m or sinking):
             return ""
         where = f"at {facts.depth_m:.1f} m, heave {recovery.velocity_mps:+.2f} m/s"
@@ -165,7 +181,16 @@ class DropWeightPolicy:
             self.latch(DEAD_DRAIN, facts.t_s, f"{', '.join(dead)} {where}")
         elif flooding:
             self.latch(TANK_FLOODING, facts.t_s, f"{flooding} {where}")
-        elif sinking and recovery.margin_m <= cfg.no_return_margin_m:
-            self.latch(NO_RETURN, facts.t_s,
-                       f"no-return margin {recovery.margin_m:.1f} m {where}")
+        elif no_return:
+            self.latch(NO_RETURN, facts.t_s, f"no-return margin {recovery.margin_m:.1f} m "
+                       f"for {cfg.no_return_s:g} s {where}")
         return self.reason
+
+    def _no_return(self, t_s: float, condition: bool) -> bool:
+        """The no-return condition has held for no_return_s."""
+        if not condition:
+            self._no_return_since = None
+            return False
+        if self._no_return_since is None or t_s < self._no_return_since:
+            self._no_return_since = t_s
+        return t_s - self._no_return_since >= self.cfg.no_return_s
