@@ -13,6 +13,7 @@ import sys
 import driver_loop
 import pytest
 from vbs_drivers.driver_core import DriverCore
+from vbs_drivers.hil_uno import actuator_command_from_pins
 from vbs_drivers.nodes import driver_params
 from vbs_sim.calibration import Calibration
 from vbs_sim.drop_weight import flooded_margin_kg, net_weight_kg
@@ -25,6 +26,7 @@ from vbs_sim.uno_guard import guard_config
 from vbs_uno.firmware_model import FirmwareModel
 from vbs_uno.frames import Heartbeat
 from vbs_uno.protocol import GUARD_SAMPLE_MS, Autonomy, DropWeight
+from vbs_uno.simavr import PinState
 
 PROFILE = load_profile("standalone_vbs")
 GUARD = guard_config(PROFILE)
@@ -73,6 +75,20 @@ def test_profile_refuses_a_drop_weight_lighter_than_the_sea(tmp_path):
     assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "denser than the sea" in lines[0], r.stderr
+
+
+def test_hil_coupling_lets_the_weight_go_when_the_harness_reports_d4_high():
+    line = ("state t_ms=12.0 pwm_ocr=0 pwm_connected=0 pump_duty=0.00000 pump_dir=0 fill=0 "
+            "drain=0 led=1 adc0_mv=2200 flow_hz=0.000 pulses_sent=0 resets=0 rx_dropped=0 "
+            "tx_lost=0 pump_high_us=0.00 fill_high_us=0.00 drain_high_us=0.00 "
+            "adc_conversions=16 drop=1")
+    pins = PinState.parse(line)
+    cmd = actuator_command_from_pins(pins, 14.8)
+    assert pins.drop_weight and cmd.release_drop_weight
+    plant = Plant(PROFILE, initial_depth_m=64.0)
+    assert plant.step(0.1, cmd).drop_weight_released
+    assert not actuator_command_from_pins(PinState.parse(line[:-1] + "0"), 14.8) \
+        .release_drop_weight
 
 
 def _guard_drain_twin(counts_at) -> FirmwareModel:

@@ -5,7 +5,8 @@ the water ballast has lost, never on a vehicle that could still come back by pum
 driver releases (once; latched, `reason` says why) when, with a valid depth reading at or
 below ``dead_drain_depth_m`` (below a few metres only the pump puts water out: the tank air
 is under the sea pressure) or, shallower, the vehicle sinking faster than
-``sinking_speed_mps``:
+``sinking_speed_mps``, and for the first two not rising faster than ``rising_speed_mps`` (a
+vehicle on its way up comes back by itself; if it stops rising, the rule fires then):
 
 - ``dead_drain``: a dead drain path is latched (``DEAD_DRAIN_FAILSAFES``: ``pump_no_flow``,
   the pump on with no flow pulse, which is also what a drain valve stuck closed gives);
@@ -67,6 +68,9 @@ class DropWeightConfig:
     sinking_speed_mps: float = param(
         0.05, "m/s", 0.0, 10.0,
         doc="... or, shallower, sinking faster than this; no_return needs it at any depth")
+    rising_speed_mps: float = param(
+        0.1, "m/s", 0.0, 10.0,
+        doc="dead_drain and tank_flooding wait while the vehicle rises faster than this")
     flooding_s: float = param(
         1.0, "s", 0.1, 60.0,
         doc="closed-path frames over which uncommanded inflow is measured: tank_flooding")
@@ -177,9 +181,10 @@ class DropWeightPolicy:
             return ""
         where = f"at {facts.depth_m:.1f} m, heave {recovery.velocity_mps:+.2f} m/s"
         dead = [r for r in DEAD_DRAIN_FAILSAFES if r in latched]
-        if dead:
+        rising = recovery.velocity_mps < -cfg.rising_speed_mps
+        if dead and not rising:
             self.latch(DEAD_DRAIN, facts.t_s, f"{', '.join(dead)} {where}")
-        elif flooding:
+        elif flooding and not rising:
             self.latch(TANK_FLOODING, facts.t_s, f"{flooding} {where}")
         elif no_return:
             self.latch(NO_RETURN, facts.t_s, f"no-return margin {recovery.margin_m:.1f} m "
