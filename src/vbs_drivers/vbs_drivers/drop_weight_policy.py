@@ -4,8 +4,8 @@ A release ends the mission (the weight is gone for good), so it is decided on ev
 the water ballast has lost, never on a vehicle that could still come back by pumping. The
 driver releases (once; latched, `reason` says why) when, with a valid depth reading at or
 below ``dead_drain_depth_m`` (below a few metres only the pump puts water out: the tank air
-is under the sea pressure) or, shallower, the vehicle sinking faster than
-``sinking_speed_mps``, and for the first two not rising faster than ``rising_speed_mps`` (a
+is under the sea pressure) or, between ``min_depth_m`` and there, the vehicle sinking faster
+than ``sinking_speed_mps`` (never at the surface: a hull bobbing there has a velocity), and for the first two not rising faster than ``rising_speed_mps`` (a
 vehicle on its way up comes back by itself; if it stops rising, the rule fires then):
 
 - ``dead_drain``: a dead drain path is latched (``DEAD_DRAIN_FAILSAFES``: ``pump_no_flow``,
@@ -65,6 +65,8 @@ class DropWeightConfig:
     dead_drain_depth_m: float = param(
         3.0, "m", 0.0, 1000.0,
         doc="a dead drain path (or flooding, no return) at or below this depth releases")
+    min_depth_m: float = param(
+        1.0, "m", 0.0, 1000.0, doc="never released shallower than this (the vehicle is back)")
     sinking_speed_mps: float = param(
         0.05, "m/s", 0.0, 10.0,
         doc="... or, shallower, sinking faster than this; no_return needs it at any depth")
@@ -177,7 +179,8 @@ class DropWeightPolicy:
         no_return = self._no_return(facts.t_s, sinking
                                     and recovery.margin_m <= cfg.no_return_margin_m
                                     and not any(r in latched for r in DEPTH_FAILSAFES))
-        if not (facts.depth_m >= cfg.dead_drain_depth_m or sinking):
+        if facts.depth_m < cfg.min_depth_m or not (facts.depth_m >= cfg.dead_drain_depth_m
+                                                    or sinking):
             return ""
         where = f"at {facts.depth_m:.1f} m, heave {recovery.velocity_mps:+.2f} m/s"
         dead = [r for r in DEAD_DRAIN_FAILSAFES if r in latched]
