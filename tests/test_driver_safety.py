@@ -341,6 +341,7 @@ def test_every_diagnostic_status_is_reported():
     assert names == ["vbs_driver: link", "vbs_driver: lifecycle", "vbs_driver: commands",
                      "vbs_driver: authority", "vbs_driver: failsafes",
                      "vbs_driver: interlocks", "vbs_driver: no_return", "vbs_driver: pump_proof",
+                     "vbs_driver: drop_weight",
                      "vbs_driver: calibration", "vbs_driver: estimates"]
     assert dataclasses.is_dataclass(core.diagnostics(_health())[0])
 
