@@ -52,12 +52,12 @@ def _write_run_bag(path, run):
                 "plant/state": T["vbs_interfaces/msg/VehicleState"](
                     header, run.depth_m[i], run.true_velocity_mps[i], 0.0,
                     run.net_buoyancy_kg[i], 40.0, 1025.0, 101325.0 + 1025 * 9.81 * run.depth_m[i],
-                    run.pump_power_w[i], energy[i], 0.0, False, False),
+                    run.pump_power_w[i], energy[i], 0.0, False, False, False),
                 "plant/tank": T["vbs_interfaces/msg/TankState"](
                     header, run.water_mass_kg[i], run.water_mass_kg[i] / 1025.0, 0.5, 2e-3,
                     run.tank_pressure_pa[i], 0.0, False, False, False),
                 "valves/command": T["vbs_interfaces/msg/ValveCommand"](
-                    header, bool(run.fill_valve[i] > 0.5), bool(run.drain_valve[i] > 0.5), 0),
+                    header, bool(run.fill_valve[i] > 0.5), bool(run.drain_valve[i] > 0.5), 0, False),
                 "pump/command": T["vbs_interfaces/msg/PumpCommand"](
                     header, 1 if run.pump_power_w[i] > 0 else 0,
                     12.0 if run.pump_power_w[i] > 0 else 0.0, 0),

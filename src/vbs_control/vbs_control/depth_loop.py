@@ -134,6 +134,7 @@ class DepthLoop:
             # off), else what was asked
             rate = self.last_rate_kg_s if self.applied is None else self._applied_rate()
             self.estimator.predict(t_s - self.last_t_s, rate)
+            self.controller.applied_rate_kgps = None if self.applied is None else rate
         self.last_t_s = t_s
         started = self.estimator.started
         self.estimator.update_depth(depth_m, max(variance_m2, 1e-6))

@@ -103,6 +103,7 @@ class FoxgloveNode(Node):
         self._client_channels: dict[tuple[int, int], tuple[str, type]] = {}
         self._offered: dict[str, tuple[object, type]] = {}     # name -> (client, srv class)
         self.forwarded = 0          # messages forwarded to clients
+        self.before_clock = 0       # messages not forwarded before the first /clock
         self.client_messages = 0    # client messages published into the graph
         self._closed = False
 
@@ -229,7 +230,16 @@ class FoxgloveNode(Node):
 
     # -- data to the clients -----------------------------------------------------------------
     def _forward(self, channel: foxglove.Channel, data: bytes) -> None:
-        channel.log(data, log_time=self.get_clock().now().nanoseconds)
+        now_ns = self.get_clock().now().nanoseconds
+        if self._sim_time and now_ns == 0:
+            # no /clock taken yet: a log time of 0 would put the message at the run's start
+            # (seen: 42.6 s before its own stamp); the first frames wait for the clock
+            if not self.before_clock:
+                self.get_logger().info("simulated time: messages before the first /clock "
+                                       "are not forwarded")
+            self.before_clock += 1
+            return
+        channel.log(data, log_time=now_ns)
         self.forwarded += 1
 
     def _on_clock(self, msg: ClockMsg) -> None:

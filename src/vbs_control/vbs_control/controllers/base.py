@@ -47,8 +47,8 @@ PHASE_SAFE = "safe"
 HOLD_EXIT_SPEED_HYSTERESIS = 1.5
 # economy: the reference's |dB| cap over the cruise's own (room to accelerate and correct)
 ECONOMY_BUOYANCY_MARGIN = 1.3
-HELD_RATE_KGPS = 0.01     # [kg/s] a transit command this large must move water ...
-HELD_AFTER_S = 0.3        # [s] ... within this long (a drain's valve opens before its pump)
+HELD_RATE_KGPS = 0.01     # [kg/s] a transit command this large must be applied ...
+HELD_AFTER_S = 0.3        # [s] ... within this long (the sequencer, one frame's lag)
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,7 @@ class DepthController(ABC):
         self._safe = False
         self.heavy_cap: Callable[[float], float] | None = None
         self.economy = False
+        self.applied_rate_kgps: float | None = None   # [kg/s] what the driver applies (loop)
         self.reset()
 
     def set_heavy_cap(self, cap: Callable[[float], float] | None) -> None:
@@ -116,7 +117,7 @@ class DepthController(ABC):
         self._hold_target_m = math.nan
         self.hold.reset()
         self._reset_strategy()
-        self._asked_kgps, self._last_water_kg, self._held_s = 0.0, math.nan, 0.0
+        self._asked_kgps, self._held_s = 0.0, 0.0
 
     def set_safe_mode(self, enabled: bool) -> None:
         self._safe = bool(enabled)
@@ -157,7 +158,7 @@ class DepthController(ABC):
                               or abs(w) > HOLD_EXIT_SPEED_HYSTERESIS * w_max
                               or abs(target - self._hold_target_m) > self.cfg.hold_band_m):
             self._leave_hold(z, w, b)
-        held = self._ballast_held(dt, m_w)
+        held = self._ballast_held(dt)
         if not self._holding and (abs(self.reference.z - z) > self.cfg.resync_error_m
                                   or held):
             # anti-windup of the reference itself: off by metres, or run on while the
@@ -181,13 +182,16 @@ class DepthController(ABC):
         self._asked_kgps = u
         return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated, PHASE_TRANSIT, u_raw)
 
-    def _ballast_held(self, dt: float, water_kg: float) -> bool:
-        """True while the water has not moved the way the last transit command asked
-        (|rate| >= HELD_RATE_KGPS) for HELD_AFTER_S: the driver held the ballast back (its
-        pump proof, an interlock), so the reference waits with the vehicle."""
-        asked, last = self._asked_kgps, self._last_water_kg
-        self._asked_kgps, self._last_water_kg = 0.0, water_kg
-        if abs(asked) < HELD_RATE_KGPS or math.isnan(last) or (water_kg - last) * asked > 0.0:
+    def _ballast_held(self, dt: float) -> bool:
+        """True while the driver has not applied the direction of the last transit command
+        (|rate| >= HELD_RATE_KGPS) for HELD_AFTER_S: it held the ballast back (its pump proof
+        holds ~2 s before a fill past neutral, an interlock refused), so the reference waits
+        with the vehicle. ``applied_rate_kgps`` is the flow the driver reported applying (the
+        loop sets it; None: not known, never held). A dead pump is not held: the driver runs
+        it, the reference goes on and the drain stays asked (its no-flow detectors need it)."""
+        asked, applied = self._asked_kgps, self.applied_rate_kgps
+        self._asked_kgps = 0.0
+        if abs(asked) < HELD_RATE_KGPS or applied is None or applied * asked > 0.0:
             self._held_s = 0.0
             return False
         self._held_s += dt
