@@ -12,7 +12,6 @@ from pump_rig import FRAME_S, PROFILE, LoopController, Rig, fill, step_request
 from vbs_drivers.allocator import BallastRequest, Mode
 from vbs_drivers.backends.base import LinkHealth
 from vbs_drivers.failsafes import PUMP_NO_FLOW
-from vbs_drivers.interlocks import PUMP_UNPROVEN
 from vbs_drivers.pump_proof import PUMP_PROOF
 from vbs_sim.faults import DRAIN_VALVE_STUCK_CLOSED, PUMP_FAILURE
 
@@ -149,14 +148,17 @@ def test_a_closed_loop_dive_and_hold_fires_no_pump_no_flow():
     """From the surface at neutral (the first fill past it needs the proof) to 30 m and a
     minute's hold with the hold's gram steps both ways."""
     rig, ctl = Rig(0.0, NEUTRAL_KG), LoopController()
-    limited = []
+    limited, water = [], []
     controller = _dive(rig, ctl, [(0.0, 30.0)])
     for _ in range(int(130.0 / FRAME_S)):
         limited.append(rig.step(controller=controller).actuators.limited_by)
+        water.append(rig.plant.state.water_mass_kg)
     stats = rig.core.proof.stats
     assert rig.core.monitor.fired_count == {} and not rig.core.failsafe_active
     assert stats.failed == 0 and stats.dry == 0 and stats.passed >= 1, stats
-    assert PUMP_PROOF in limited and PUMP_UNPROVEN in limited       # it did have to prove
+    assert PUMP_PROOF in limited                                     # it did have to prove
+    first_proof = limited.index(PUMP_PROOF)                         # ... before going heavy
+    assert max(water[:first_proof + 1]) <= NEUTRAL_KG + 0.001, max(water[:first_proof + 1])
     assert ctl.loop.phase == "hold" and abs(rig.plant.state.depth_m - 30.0) < 0.5
 
 

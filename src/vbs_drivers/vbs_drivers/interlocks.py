@@ -22,6 +22,11 @@ ESTIMATE_INVALID = "estimate_invalid"        # NaN water mass or pressure: pump 
 NO_RETURN = "no_return"                      # more water would put the vehicle past recovery
 PUMP_UNPROVEN = "pump_unproven"              # past the neutral water without a drain proof
 
+# A fill allowed for a frame runs the whole frame: the fill valve lets ~7 g in per 0.1 s at
+# 30 m (more deeper), so the proof's ceiling blocks fills this far below it (else a fill
+# started just under neutral ends past it, unproven)
+PROOF_FRAME_FILL_KG = 0.012
+
 # Order = priority when several limit one command (the most safety-relevant first).
 PRIORITY = (ESTIMATE_INVALID, PUMP_PRESSURE_LIMIT, RATED_DEPTH, NO_RETURN, PUMP_UNPROVEN,
             TANK_FULL, TANK_EMPTY)
@@ -68,7 +73,7 @@ def blocked_directions(limits: DriverLimits, reading: TankReading) -> dict[str, 
         active[RATED_DEPTH] = {1}
     if not reading.fill_allowance_kg > 0.0:
         active[NO_RETURN] = {1}
-    if not reading.proof_allowance_kg > 0.0:
+    if not reading.proof_allowance_kg > PROOF_FRAME_FILL_KG:
         active[PUMP_UNPROVEN] = {1}
     over = {d for d in (1, -1) if pump_head_pa(d, reading) > limits.pump_max_pressure_pa}
     if over:
