@@ -249,7 +249,8 @@ def test_pulses_go_out_once_as_o_and_u_after_their_idle_command(rig):
     assert backend.health().pulses_sent == 2
 
 
-def test_commands_one_in_flight_valves_before_pump_and_pump_off_first(rig):
+def _booted_and_filling(rig):
+    """The Uno booted and streaming, a fill sent and its pump command seen: (backend, uno)."""
     backend, state, frames, _, _ = rig
     uno = state["uno"]
     wait_for(lambda: backend.health().state == "waiting_banner")
@@ -257,6 +258,11 @@ def test_commands_one_in_flight_valves_before_pump_and_pump_off_first(rig):
     wait_for(lambda: len(frames) >= 2)
     backend.send(FILL)
     wait_for(lambda: any(isinstance(c, SetPump) and c.direction == 1 for c in uno.commands))
+    return backend, uno
+
+
+def test_commands_one_in_flight_valves_before_pump_and_pump_off_first(rig):
+    backend, uno = _booted_and_filling(rig)
     actuation = [c for c in uno.commands if isinstance(c, SetPump | SetValves)]
     # firmware state unknown after connecting: pump off first, then the valve, then the pump
     first_valves = next(i for i, c in enumerate(actuation) if isinstance(c, SetValves))
@@ -274,13 +280,7 @@ def test_commands_one_in_flight_valves_before_pump_and_pump_off_first(rig):
 
 
 def test_a_release_goes_out_once_as_d_before_the_actuators(rig):
-    backend, state, frames, _, _ = rig
-    uno = state["uno"]
-    wait_for(lambda: backend.health().state == "waiting_banner")
-    uno.boot()
-    wait_for(lambda: len(frames) >= 2)
-    backend.send(FILL)
-    wait_for(lambda: any(isinstance(c, SetPump) and c.direction == 1 for c in uno.commands))
+    backend, uno = _booted_and_filling(rig)
     n = len(uno.commands)
     backend.send(replace(OFF, release_drop_weight=True))
     wait_for(lambda: any(isinstance(c, SetValves) for c in uno.commands[n:]), what="V")
