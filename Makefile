@@ -20,7 +20,7 @@ demo: venv
 test: venv
 	scripts/run_tests.sh
 
-# the fault matrix (issue 10): every case on its own ROS domain (180-199), local traffic only;
+# the fault matrix (issue 10): every case on its own ROS domain (203-232, clear of the test suite's 100-202), local traffic only;
 # runs/faults/fault_matrix.md is the table. The HIL case needs the firmware (and simavr).
 faults: venv firmware
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m vbs_bringup.fault_matrix --out runs/faults \

@@ -1,7 +1,7 @@
 """The drop weight, without ROS: the plant's buoyancy after a release against eq. 14, the
 default weight's size, the profile's refusal of a bad one, the twin's GUARD_DRAIN release
 rule, and the driver's release policy through the graph's data path in one process
-(tests/driver_loop.py: plant, the Uno twin, the real DriverCore, the depth loop): nothing on
+(tests/driver_rig.py: plant, the Uno twin, the real DriverCore, the depth loop): nothing on
 a healthy dive, a release on a dead pump while heavy and on a tank flooding at 60 m.
 The firmware's own release (host D and past the release depth) against the twin in simavr:
 tests/test_firmware_conformance.py."""
@@ -10,8 +10,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
-import driver_loop
 import pytest
+from driver_rig import run_mission
 from vbs_drivers.driver_core import DriverCore
 from vbs_drivers.hil_uno import actuator_command_from_pins
 from vbs_drivers.nodes import driver_params
@@ -118,7 +118,7 @@ def test_twin_drops_the_weight_when_its_guard_drain_does_not_make_the_vehicle_ri
 
 
 def test_driver_does_not_release_on_a_healthy_dive():
-    run = driver_loop.run(DIVE, 520.0)
+    run = run_mission(DIVE, 520.0)
     assert run.reason == "" and run.released_t_s != run.released_t_s   # nan: attached
     assert run.legs_done == 2 and run.max_depth_m <= 60.0
     assert run.min_margin_m > 2.0     # the no_return rule's threshold (0 m) is far away
@@ -129,7 +129,7 @@ def test_driver_does_not_release_on_a_healthy_dive():
     ({"kind": "fill_valve_stuck_open", "at_depth_m": 59.3}, 260.0, "tank_flooding"),
 ], ids=["pump_failure_descent", "fill_valve_stuck_open_hold60"])
 def test_driver_releases_when_ballast_cannot_bring_the_vehicle_up(fault, duration_s, reason):
-    run = driver_loop.run(DIVE, duration_s, [fault])
+    run = run_mission(DIVE, duration_s, [fault])
     print(f"max {run.max_depth_m:.2f} m, {run.reason} at {run.released_t_s:.1f} s")
     assert run.reason == reason and run.released_t_s == run.released_t_s
     assert run.max_depth_m <= 60.0

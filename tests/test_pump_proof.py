@@ -8,7 +8,7 @@ vehicle near neutral instead of letting the next leg's fill make it heavy."""
 from __future__ import annotations
 
 import pytest
-from pump_rig import FRAME_S, PROFILE, LoopController, Rig, fill, step_request
+from driver_rig import FRAME_S, PROFILE, LoopController, Rig, fill, step_request
 from vbs_drivers.allocator import BallastRequest, Mode
 from vbs_drivers.backends.base import LinkHealth
 from vbs_drivers.failsafes import PUMP_NO_FLOW

@@ -28,8 +28,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", action="append", help="run only cases whose name contains this")
     ap.add_argument("--out", default="runs/faults", help="where the cases and the table go")
     ap.add_argument("--rtf", type=float, default=5.0, help="the plant's real-time factor")
-    ap.add_argument("--domains", default="180-199",
-                    help="ROS domain ids to cycle through, one per case (default 180-199)")
+    ap.add_argument("--domains", default="203-232",
+                    help="ROS domain ids to cycle through, one per case (default 203-232: "
+                         "clear of the test suite's 100-202)")
     args = ap.parse_args(argv)
     try:
         cases = select(args.groups.split(","), args.only)
