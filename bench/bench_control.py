@@ -65,7 +65,7 @@ def _run(job):
     return (scn.name, name), run_scenario(scn, name)
 
 
-ENERGY_SPEEDS_MPS = (0.3, 0.2, 0.15)    # economy cruise speeds of the time-energy table
+ENERGY_SPEEDS_MPS = (0.3, 0.2, 0.1, 0.05)    # economy cruise speeds of the time-energy table
 
 
 def _energy_leg(job):

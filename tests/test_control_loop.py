@@ -231,6 +231,23 @@ def test_economy_goal_spends_less_than_a_fast_one_and_arrives_later():
     assert e.pump_energy_j <= 1.5 * e.energy_eq19_j
 
 
+def test_economy_coasts_with_closed_valves_between_the_start_and_the_brake():
+    """Economy: the cruise rides the dB filled at the start; every correction at depth would
+    be a pump run (and in the graph a fill past neutral a pump proof)."""
+    run = run_scenario(Scenario("e", 0.0, 30.0, hold_s=30.0,
+                                energy_mode=ge.ENERGY_MODE_ECONOMY),
+                       controller_overrides={"economy_speed_mps": 0.1}, duration_s=400.0)
+    res = run.results["goal"]
+    cruise = (run.depth_m > 3.0) & (run.depth_m < 25.0)
+    moving = (run.fill_valve[cruise] > 0) | (run.drain_valve[cruise] > 0) \
+        | (run.pump_power_w[cruise] > 0)
+    print(f"economy 0.1 m/s: arrival {res.arrival_time_s:.1f} s, {res.pump_energy_j:.1f} J, "
+          f"eq. 19 {res.energy_eq19_j:.1f} J, valves or pump on {moving.sum()} frames in cruise")
+    assert cruise.sum() > 1000 and not moving.any()
+    assert res.pump_energy_j <= 1.5 * res.energy_eq19_j
+    assert abs(np.max(run.depth_m) - 30.0) < 0.5
+
+
 # -- respawn -----------------------------------------------------------------------------
 def test_respawned_loop_resumes_the_goal_setpoint_from_its_state_file(profile, tmp_path):
     path = tmp_path / "controller_state.json"

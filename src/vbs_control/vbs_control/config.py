@@ -53,8 +53,9 @@ class ControllerConfig:
     rated_margin_m: float = param(0.5, "m", 0.0, 20.0,
                                   doc="deepest setpoint this far above the rated depth (room "
                                       "for the hold's excursion)")
-    economy_speed_mps: float = param(0.2, "m/s", 0.01, 2.0,
-                                     doc="speed cap of the economy energy mode")
+    economy_speed_mps: float = param(0.2, "m/s", 0.05, 2.0,
+                                     doc="cruise speed of the economy energy mode (slower is "
+                                         "within the speed estimate's noise: no coast)")
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     hold: HoldConfig = field(default_factory=HoldConfig)
 

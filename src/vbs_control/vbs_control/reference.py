@@ -18,6 +18,7 @@ it never asks for more than the hardware can do:
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -129,6 +130,17 @@ class ReferenceTrajectory:
         if distance <= 0.0:
             return self._brake_rate_at(depth_m, water_mass_kg, brake_dir)
         return 2.0 * k * v**3 / (3.0 * g * distance)
+
+    def braking_distance_m(self, depth_m: float, speed_mps: float, water_mass_kg: float,
+                           direction: int) -> float:
+        """Distance braking from ``speed_mps`` (towards ``direction``) covers on the braking
+        curve: d = 2 k v^3 / (3 u_b g) with the equivalent rate above [m] (inf: no rate)."""
+        m = self.model
+        v = max(speed_mps, 0.0)
+        u_b = self.effective_braking_rate_kgps(depth_m, v, water_mass_kg, direction)
+        if u_b <= 0.0:
+            return math.inf
+        return 2.0 * m.drag_k_kgpm * v**3 / (3.0 * u_b * m.gravity_mps2)
 
     def _brake_rate_at(self, depth_m: float, water_mass_kg: float, brake_dir: int) -> float:
         # filling is forbidden below the rated depth: an ascent brakes (fills) above it

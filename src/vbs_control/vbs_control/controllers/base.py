@@ -18,7 +18,10 @@ the same for every strategy:
   and the fill are never heavier than an emergency drain from the present depth can stop
   above the rated depth, and the deepest setpoint is the rated depth less ``rated_margin_m``;
 - energy mode (``set_energy_mode``): economy caps the reference's speed at
-  ``economy_speed_mps`` (less water moved, eq. 19's dB smaller);
+  ``economy_speed_mps`` (less water moved, eq. 19's dB smaller) and coasts: once the
+  vehicle cruises near that speed, far from the braking curve, the valves stay closed and
+  the reference follows the vehicle (every correction at depth is a pump run, and a fill
+  past neutral a pump proof); the brake near the target is the normal law's;
 - ``stopping_depth_m``: where braking at the reference's braking rate from the present
   state stops (a canceled goal holds there);
 - the hold (hold.py): once the reference has stopped at the setpoint and the vehicle is
@@ -47,6 +50,15 @@ PHASE_SAFE = "safe"
 HOLD_EXIT_SPEED_HYSTERESIS = 1.5
 # economy: the reference's |dB| cap over the cruise's own (room to accelerate and correct)
 ECONOMY_BUOYANCY_MARGIN = 1.3
+# economy coast: entered within ECONOMY_COAST_ENTER x the cruise speed and with the net
+# buoyancy within ECONOMY_COAST_TRIM x the cruise's (the start's overfill is trimmed near
+# the surface, where a drain is cheap), left outside ECONOMY_COAST_KEEP x the speed, or once
+# the braking distance x ECONOMY_COAST_BRAKE_FACTOR plus ECONOMY_COAST_MARGIN_M reaches it
+ECONOMY_COAST_ENTER = (0.7, 1.3)
+ECONOMY_COAST_TRIM = (0.8, 1.1)
+ECONOMY_COAST_KEEP = (0.4, 2.0)
+ECONOMY_COAST_BRAKE_FACTOR = 1.5
+ECONOMY_COAST_MARGIN_M = 1.0
 HELD_RATE_KGPS = 0.01     # [kg/s] a transit command this large must be applied ...
 HELD_AFTER_S = 0.3        # [s] ... within this long (the sequencer, one frame's lag)
 
@@ -118,6 +130,7 @@ class DepthController(ABC):
         self.hold.reset()
         self._reset_strategy()
         self._asked_kgps, self._held_s = 0.0, 0.0
+        self._coasting = False
 
     def set_safe_mode(self, enabled: bool) -> None:
         self._safe = bool(enabled)
@@ -158,6 +171,11 @@ class DepthController(ABC):
                               or abs(w) > HOLD_EXIT_SPEED_HYSTERESIS * w_max
                               or abs(target - self._hold_target_m) > self.cfg.hold_band_m):
             self._leave_hold(z, w, b)
+        if not self._holding and self._coast(z, w, b, m_w, target):
+            self.reference.reset(z, w, b)        # it follows the vehicle: no error builds up
+            self._reset_strategy()
+            self._pump_dir, self._asked_kgps = 0, 0.0
+            return ControlOutput(0.0, z, w, False, PHASE_TRANSIT, 0.0)
         held = self._ballast_held(dt)
         if not self._holding and (abs(self.reference.z - z) > self.cfg.resync_error_m
                                   or held):
@@ -181,6 +199,23 @@ class DepthController(ABC):
         u = self._output_stage(t_s, u, z, m_w)
         self._asked_kgps = u
         return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated, PHASE_TRANSIT, u_raw)
+
+    def _coast(self, z: float, w: float, b: float, m_w: float, target: float) -> bool:
+        """Economy: True while the vehicle cruises towards the target near economy_speed_mps
+        and the braking curve is still far (module docstring); hysteresis on the speed."""
+        if not self.economy:
+            self._coasting = False
+            return False
+        s = 1 if target > z else -1
+        speed = s * w
+        v = self.cfg.economy_speed_mps
+        lo, hi = ECONOMY_COAST_KEEP if self._coasting else ECONOMY_COAST_ENTER
+        trimmed = self._coasting or (ECONOMY_COAST_TRIM[0] <= s * b / max(
+            self.model.buoyancy_for_velocity_kg(v), 1e-9) <= ECONOMY_COAST_TRIM[1])
+        brake = self.reference.braking_distance_m(z, speed, m_w, s)
+        self._coasting = (trimmed and lo * v <= speed <= hi * v and abs(target - z)
+                          > ECONOMY_COAST_BRAKE_FACTOR * brake + ECONOMY_COAST_MARGIN_M)
+        return self._coasting
 
     def _ballast_held(self, dt: float) -> bool:
         """True while the driver has not applied the direction of the last transit command
