@@ -129,6 +129,16 @@ class PlantNode(Node):
 
     # --- time ---------------------------------------------------------------------------
     def run_sim_time(self):
+        """The simulated-time loop (its own thread). A Ctrl-C shuts the context down while
+        the loop may be publishing: what that raises ends the loop quietly; while the node
+        runs, an error is an error."""
+        try:
+            self._sim_time_loop()
+        except Exception:
+            if self.running and rclpy.ok():
+                raise
+
+    def _sim_time_loop(self):
         lockstep = self.cfg["lockstep"]
         if lockstep:
             self.wait_for_driver()
@@ -248,6 +258,9 @@ class PlantNode(Node):
     def destroy_node(self):
         if hasattr(self, "answered"):   # constructed far enough to have started anything
             self.stop()
+            thread = getattr(self, "thread", None)
+            if thread is not None and thread is not threading.current_thread():
+                thread.join(timeout=2.0)   # not mid-publish while the node goes
         super().destroy_node()
 
 
