@@ -353,10 +353,11 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
                  period_s: float = 0.1, plant_dt_s: float = 0.1,
                  safe_mode_at_s: float | None = None, floor_depth_m: float | None = None,
                  controller_overrides: dict | None = None,
-                 estimator_overrides: dict | None = None) -> ScenarioRun:
+                 estimator_overrides: dict | None = None, loop_config=None) -> ScenarioRun:
     """One leg: the plant at rest and neutral at start_depth_m, idle (the loop running,
     ballast held) for scn.idle_s, then a GoToDepth goal to target_depth_m (tolerance 0.5 m,
-    held until the end). Metrics from the goal's start."""
+    held until the end). Metrics from the goal's start. ``loop_config``: the loop's own
+    parameters (vbs_control.loop_config.LoopConfig, e.g. max_stop_distance_m)."""
     _, true = _profiles(scn, profile_name)
     if duration_s is None:
         duration_s = scn.idle_s + 1.6 * _bound_time_s(
@@ -370,4 +371,5 @@ def run_scenario(scn: Scenario, controller: str = "cascaded_pid", *,
     return simulate(actions, duration_s, scn, controller, profile_name=profile_name,
                     period_s=period_s, plant_dt_s=plant_dt_s, floor_depth_m=floor_depth_m,
                     controller_overrides=controller_overrides,
-                    estimator_overrides=estimator_overrides, leg_start_s=scn.idle_s)
+                    estimator_overrides=estimator_overrides, loop_config=loop_config,
+                    leg_start_s=scn.idle_s)

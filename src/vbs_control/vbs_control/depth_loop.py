@@ -44,7 +44,7 @@ from .leak import LeakWatch
 from .leg_energy import LegEnergy
 from .loop_config import LOOP_SPECS, LoopConfig
 from .loop_state import STATE_PERIOD_S, LoopState, read_state, write_state
-from .recovery import heaviness_cap
+from .recovery import heaviness_cap, planning_caps, stop_envelope
 
 MODE_IDLE, MODE_DEPTH, MODE_EMERGENCY = 0, 1, 2      # vbs_interfaces/srv/SetMode MODE_*
 MODE_NAMES = {MODE_IDLE: "idle", MODE_DEPTH: "depth", MODE_EMERGENCY: "emergency_surface"}
@@ -53,8 +53,6 @@ CMD_IDLE, CMD_RATE, CMD_EMERGENCY, CMD_MASS_STEP = 0, 1, 3, 4
 PHASE_IDLE, PHASE_BRAKE = "idle", "brake"
 ESTIMATOR_PREFIX = "estimator."
 BRAKE_END_SPEED_MPS = 0.05          # [m/s] a cancel's full-rate brake ends below this speed
-
-
 
 
 @dataclass(frozen=True)
@@ -82,8 +80,9 @@ class DepthLoop:
         self.model = self.controller.model
         self.estimator = DepthEstimator(model=self.model, **dict(estimator or {}))
         self.cap = heaviness_cap(profile, delay_s=self.cfg.recovery_delay_s) if heavy_cap else None
-        if self.cap is not None:
-            self.controller.set_heavy_cap(self.cap.cap_at)
+        self.envelope = stop_envelope(profile, self.cfg.max_stop_distance_m,
+                                      delay_s=self.cfg.recovery_delay_s)   # None: off
+        self.controller.set_caps(*planning_caps(self.cap, self.envelope))
         self.controller.set_mass_steps(self.cfg.hold_mass_steps)
         self._step_id = 0                   # BallastCommand.step_id of the last step sent
         self._step_mass_kg = 0.0

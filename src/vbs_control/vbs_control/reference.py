@@ -75,6 +75,8 @@ class ReferenceTrajectory:
         self.speed_cap_mps = 0.0
         self.buoyancy_cap_kg = 0.0          # |dB| cap of the economy mode (0 = none) [kg]
         self.heavy_cap: Callable[[float], float] | None = None
+        # the stopping-distance envelope's lightness by depth (light +; None = the tank only)
+        self.light_cap: Callable[[float], float] | None = None
         self.reset(0.0)
 
     def reset(self, depth_m: float, velocity_mps: float = 0.0,
@@ -183,10 +185,12 @@ class ReferenceTrajectory:
         k = m.drag_k_kgpm
         if self.buoyancy_cap_kg > 0.0:       # economy: only the cruise's dB, no more water
             b_lo, b_hi = max(b_lo, -self.buoyancy_cap_kg), min(b_hi, self.buoyancy_cap_kg)
-        b_hi_tank = b_hi
+        b_hi_tank, b_lo_tank = b_hi, b_lo
         for _ in range(n_sub):
             if self.heavy_cap is not None:   # no heavier than a drain can still undo here
                 b_hi = min(b_hi_tank, max(self.heavy_cap(self.z), 0.0))
+            if self.light_cap is not None:   # no lighter than a fill stops within the envelope
+                b_lo = max(b_lo_tank, -max(self.light_cap(self.z), 0.0))
             water = self.b - bias_kg + m.neutral_water_mass_kg
             drain, fill = self.rate_limits_kgps(self.z, water)
             direction = 1 if target_depth_m >= self.z else -1

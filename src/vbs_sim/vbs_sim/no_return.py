@@ -16,6 +16,11 @@ Vectorised over many start states (numpy), semi-implicit Euler at ``dt_s``.
 
 The vehicle starts at its terminal velocity for dB (a steady descent, the worst case for a
 given dB) unless a velocity is given; dB = m_w - m_w,neutral (no unknown bias).
+
+The same model stops an ascent (``direction=-1``: light by the excess, rising at its
+terminal velocity, the fill path open and the pump filling at its maximum voltage after the
+delay; the shallowest point, the surface stopping it at 0 m): the controller's
+stopping-distance envelope (vbs_control.recovery.StopEnvelope) uses both directions.
 """
 from __future__ import annotations
 
@@ -29,7 +34,7 @@ from vbs_sim.profile import VehicleProfile
 from vbs_sim.pump import pump_model
 from vbs_sim.seawater import SeaWater
 from vbs_sim.tank import BallastTank
-from vbs_sim.valves import DRAIN, HydraulicCircuit
+from vbs_sim.valves import DRAIN, FILL, HydraulicCircuit
 
 HEAD_TABLE_PA = np.linspace(-6.0e5, 1.0e6, 801)   # p_sea - p_tank over which drain flow is tabulated
 NO_STOP_DEPTH_M = 1000.0                          # a descent past this is called lost
@@ -50,6 +55,7 @@ class DrainModel:
     tank: BallastTank
     sea: SeaWater
     drain_flow_m3ps: np.ndarray     # out of the tank, on HEAD_TABLE_PA (pump at max voltage)
+    fill_flow_m3ps: np.ndarray | None = None   # into the tank, the same (fill path open)
 
     @classmethod
     def from_profile(cls, profile: VehicleProfile, calibration: Calibration | None = None,
@@ -61,13 +67,15 @@ class DrainModel:
         p_ref = profile.sea.atmospheric_pressure_pa + 5.0e5
         flow = np.array([-circuit.flows(volts, DRAIN, False, True, p_ref + h, p_ref, rho)[0]
                          for h in HEAD_TABLE_PA])
+        fill = np.array([circuit.flows(volts, FILL, True, False, p_ref + h, p_ref, rho)[0]
+                         for h in HEAD_TABLE_PA])
         return cls(dry_mass_kg=hull.dry_mass_kg, added_mass_kg=profile.added_mass_kg,
                    drag_k_kgpm=0.5 * hull.drag_coefficient * rho * hull.projected_area_m2,
                    displaced_volume_m3=hull.displaced_volume_m3,
                    gravity_mps2=profile.sea.gravity_mps2, density_kgpm3=rho,
                    neutral_water_mass_kg=profile.neutral_water_mass_kg,
                    tank=BallastTank.from_params(profile.tank), sea=SeaWater(profile.sea),
-                   drain_flow_m3ps=np.maximum(flow, 0.0))
+                   drain_flow_m3ps=np.maximum(flow, 0.0), fill_flow_m3ps=np.maximum(fill, 0.0))
 
     def terminal_velocity_mps(self, excess_kg):
         """Eq. 17 with dw/dt = 0, + down; 0 for a light or neutral vehicle."""
@@ -76,19 +84,25 @@ class DrainModel:
 
     def stop_depths_m(self, depth_m, excess_kg, velocity_mps=None,
                       delay_s: float = DEFAULT_DELAY_S, dt_s: float = 0.1,
-                      max_time_s: float = 1200.0):
+                      max_time_s: float = 1200.0, direction: int = 1):
         """Deepest point of the descent when the drain starts ``delay_s`` from now [m];
-        inf where the drain cannot stop it (lost). Broadcasts its array arguments."""
+        inf where the drain cannot stop it (lost). Broadcasts its array arguments.
+        ``direction=-1``: an ascent, ``excess_kg`` light (+) and a fill braking it; the
+        shallowest point (>= 0: the surface stops it)."""
+        up = direction < 0
         z, excess = np.broadcast_arrays(np.asarray(depth_m, dtype=float),
                                         np.asarray(excess_kg, dtype=float))
         z = z.astype(float).copy()
         w = (self.terminal_velocity_mps(excess) if velocity_mps is None
              else np.broadcast_to(np.asarray(velocity_mps, dtype=float), z.shape).copy())
+        if up and velocity_mps is None:
+            w = -w
         rho, g = self.density_kgpm3, self.gravity_mps2
-        v_w = np.clip((self.neutral_water_mass_kg + excess) / rho, 0.0,
+        v_w = np.clip((self.neutral_water_mass_kg + (-excess if up else excess)) / rho, 0.0,
                       self.tank.max_water_volume_m3)
         air = self.tank.sealed_air_content
         n = self.tank.polytropic_index
+        table = self.fill_flow_m3ps if up else self.drain_flow_m3ps
         z_max = z.copy()
         running = np.ones(z.shape, dtype=bool)
         lost = np.zeros(z.shape, dtype=bool)
@@ -100,15 +114,21 @@ class DrainModel:
             if draining:
                 v_air = np.maximum(self.tank.inner_volume_m3 - v_w, self.tank.min_air_volume_m3)
                 head = self.sea.pressure_array(z) - air / v_air ** n      # eq. 4
-                q = np.interp(head, HEAD_TABLE_PA, self.drain_flow_m3ps)
-                v_w = np.where(running, np.maximum(v_w - q * dt_s, 0.0), v_w)
+                q = np.interp(head, HEAD_TABLE_PA, table)
+                moved = (np.minimum(v_w + q * dt_s, self.tank.max_water_volume_m3) if up
+                         else np.maximum(v_w - q * dt_s, 0.0))
+                v_w = np.where(running, moved, v_w)
             d_b = self.dry_mass_kg + rho * v_w - rho * self.displaced_volume_m3     # eq. 14
             inertia = self.dry_mass_kg + rho * v_w + self.added_mass_kg
             a = (d_b * g - self.drag_k_kgpm * np.abs(w) * w) / inertia           # eq. 15-17
             w = np.where(running, w + a * dt_s, w)
             z = np.where(running, z + w * dt_s, z)                              # eq. 18
-            z_max = np.maximum(z_max, z)
             step += 1
+            if up:                               # rising: the shallowest point, the surface
+                z_max = np.minimum(z_max, np.maximum(z, 0.0))
+                running &= ~((draining & (w >= 0.0)) | (z <= 0.0))
+                continue
+            z_max = np.maximum(z_max, z)
             stopped = running & draining & (w <= 0.0)
             # heavy with the pump stalled: deeper only raises the head, so it never recovers
             sunk = running & ((z > NO_STOP_DEPTH_M) | (draining & (q <= 0.0) & (d_b > 0.0)))

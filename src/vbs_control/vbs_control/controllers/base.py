@@ -17,6 +17,8 @@ the same for every strategy:
 - no-return: with a heaviness cap (``set_heavy_cap``, vbs_control.recovery) the reference
   and the fill are never heavier than an emergency drain from the present depth can stop
   above the rated depth, and the deepest setpoint is the rated depth less ``rated_margin_m``;
+- stopping-distance envelope (``set_light_cap`` with a tighter heaviness cap,
+  vbs_control.recovery.StopEnvelope): nor lighter than a full-rate fill stops within it;
 - energy mode (``set_energy_mode``): economy caps the reference's speed at
   ``economy_speed_mps`` (less water moved, eq. 19's dB smaller) and coasts: once the
   vehicle cruises near that speed, far from the braking curve, the valves stay closed and
@@ -89,6 +91,7 @@ class DepthController(ABC):
         self.hold = HoldRegulator(model, config.hold)
         self._safe = False
         self.heavy_cap: Callable[[float], float] | None = None
+        self.light_cap: Callable[[float], float] | None = None
         self.economy = False
         self.applied_rate_kgps: float | None = None   # [kg/s] what the driver applies (loop)
         self.reset()
@@ -97,6 +100,17 @@ class DepthController(ABC):
         """cap(depth) -> the largest net buoyancy [kg] to plan there (None: tank only)."""
         self.heavy_cap = cap
         self.reference.heavy_cap = cap
+
+    def set_light_cap(self, cap: Callable[[float], float] | None) -> None:
+        """cap(depth) -> the largest lightness [kg] (light +) to plan there (None: tank)."""
+        self.light_cap = cap
+        self.reference.light_cap = cap
+
+    def set_caps(self, heavy: Callable[[float], float] | None,
+                 light: Callable[[float], float] | None) -> None:
+        """Both caps (vbs_control.recovery.planning_caps)."""
+        self.set_heavy_cap(heavy)
+        self.set_light_cap(light)
 
     def set_mass_steps(self, enabled: bool) -> None:
         """The hold moves the ballast by MODE_MASS_STEP pulses (hold.py, 3)."""
@@ -163,6 +177,9 @@ class DepthController(ABC):
             self._reset_strategy()
             self._holding = False
             return ControlOutput(-drain_max, z, w, True, PHASE_SAFE, -drain_max)
+        if (self.light_cap is not None and not self._holding
+                and -b >= self.light_cap(z)):
+            drain_max = 0.0                      # as light as the envelope allows here
         lo, hi = self.setpoint_limits_m()
         target = min(max(setpoint_m, lo), hi)
         w_max = self.cfg.hold.max_speed_factor * self.hold.stoppable_speed_mps(
@@ -259,6 +276,8 @@ class DepthController(ABC):
         b_lim = (m.water_min_kg + margin - n + bias, m.water_max_kg - margin - n + bias)
         if self.heavy_cap is not None:
             b_lim = (b_lim[0], min(b_lim[1], max(self.heavy_cap(z), 0.0)))
+        if self.light_cap is not None:
+            b_lim = (max(b_lim[0], -max(self.light_cap(z), 0.0)), b_lim[1])
         # the hold regulates to the setpoint itself (at rest, neutral): the reference's
         # nominal model cannot fill below the rated depth and would lead it astray there
         cmd = self.hold.update(dt, z, w, b, m_w, self._hold_target_m, drain_max, fill_max,
