@@ -127,6 +127,17 @@ def main(argv=None) -> int:
         cells = [f"{r['stop_m']:.2f} m (min {r['physical_min_stop_m']:.2f}, "
                  f"{r['cancel_speed_mps']:.2f} m/s)" for r in cancels if r["distance_m"] == d]
         print(f"| {f'{d:g} m' if d else 'off'} | " + " | ".join(cells) + " |")
+    print("\ntrade-off (arrival / bound, overshoot; cancel stop: min-max over the cancels)\n")
+    print("| max_stop_distance_m | " + " | ".join(a[0] for a in ARRIVALS)
+          + " | cancel stop [m] | speed at cancel [m/s] |")
+    print("|---" * (len(ARRIVALS) + 3) + "|")
+    for d in distances:
+        cells = [f"{r['arrival_over_bound']:.2f}x, {r['overshoot_m']:.2f} m"
+                 for r in arrivals if r["distance_m"] == d]
+        stops = [r["stop_m"] for r in cancels if r["distance_m"] == d]
+        speeds = [r["cancel_speed_mps"] for r in cancels if r["distance_m"] == d]
+        print(f"| {f'{d:g} m' if d else 'off'} | " + " | ".join(cells)
+              + f" | {min(stops):.2f}-{max(stops):.2f} | {min(speeds):.2f}-{max(speeds):.2f} |")
     print(f"\n{len(arrivals) + len(cancels)} runs in {time.monotonic() - t0:.0f} s; "
           f"{RESULTS / 'stop_envelope.csv'}")
     return 0

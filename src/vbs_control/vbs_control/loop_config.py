@@ -21,11 +21,11 @@ class LoopConfig:
                                     doc="emergency drain starts this late (the Uno watchdog) "
                                         "in the no-return cap")
     max_stop_distance_m: float = param(0.0, "m", 0.0, 1000.0,
-                                       doc="stopping-distance envelope: the planned |dB| is "
-                                           "capped so that a full-rate brake started "
-                                           "recovery_delay_s late (a cancel) stops within "
-                                           "this of the present depth, descending and "
-                                           "ascending; 0 = off")
+                                       doc="stopping-distance envelope: the planned net "
+                                           "buoyancy is capped so that a full-rate brake "
+                                           "started recovery_delay_s late (a cancel) stops "
+                                           "within this of the present depth, descending "
+                                           "and ascending; 0 = off")
     leak_warn_kg: float = param(0.15, "kg", 0.01, 5.0,
                                 doc="leak WARN when the buoyancy bias grows heavier by this")
     leak_window_s: float = param(120.0, "s", 10.0, 3600.0,

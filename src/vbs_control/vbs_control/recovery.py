@@ -46,6 +46,10 @@ CAP_STEP_M = 0.5            # [m] depth grid of the cap
 CAP_MAX_KG = 2.6            # [kg] largest excess of the cap's grid (the tank's heavy range)
 CAP_EXCESS_POINTS = 60      # geometric grid of excess from 2 g
 ENVELOPE_EXCESS_POINTS = 120  # the stop envelope's (steps of ~6 %: its cap is a speed limit)
+# the drain model's 0.1 s Euler steps stop ~1.5-2 % short of the plant's RK4 (a stop from
+# the cap at 6 m: 3.00 m in the model, 3.05 m on vbs_sim.Plant): the envelope plans for
+# this share of the distance (tests/test_stop_envelope checks the plant)
+ENVELOPE_DISTANCE_SHARE = 0.96
 
 
 @dataclass(frozen=True)
@@ -97,7 +101,8 @@ class StopEnvelope:
         depths = np.arange(0.0, max_depth_m + 1e-9, CAP_STEP_M)
         caps = []
         for direction in (1, -1):
-            raw = _raw_cap_kg(drain, depths, depths + direction * distance_m, delay_s,
+            limit = depths + direction * ENVELOPE_DISTANCE_SHARE * distance_m
+            raw = _raw_cap_kg(drain, depths, limit, delay_s,
                               direction, max_excess_kg, ENVELOPE_EXCESS_POINTS)
             caps.append(_admissible(model, depths, raw, direction))
         return cls(float(distance_m), depths, caps[0], caps[1])
