@@ -11,6 +11,10 @@ separate rclpy node through GoToDepth, judged by the plant's true depth (plant/s
 - a goal preempted 3 s after it started by one in the other direction: the second arrives
   within 1.25 x the bound (shot from the true moving state at the preemption:
   bounds.min_time_between_depths with a start velocity and buoyancy), overshoot < 0.5 m;
+- with the stopping-distance envelope at 3 m (a second, smaller graph: plant, driver,
+  depth_controller with ``max_stop_distance_m:=3.0``; parameters are read-only, set at
+  launch) a 30 m goal canceled when the vehicle passes 13 m stops within 3 m of the depth
+  at cancel (the issue's "cancel settling within 3 m") and holds there;
 - every goal's GoalEvents on controller/goals, the GoToDepth result stamps;
 - live versus bag: each goal's live result (arrival, overshoot, start stamp) agrees with the
   metrics vbs_bringup.analyze computes from the recorded bag (the live ones track the
@@ -40,6 +44,7 @@ NS = topics.DEFAULT_NAMESPACE
 RATIO_MAX = 1.25          # arrival / bound entry (issue 11)
 OVERSHOOT_MAX_M = 0.5
 STOP_TOLERANCE_M = 1.0    # beyond the physical minimum stop
+ENVELOPE_M = 3.0          # max_stop_distance_m of the envelope graph: the cancel's stop
 PROFILE = load_profile("standalone_vbs")
 
 
@@ -201,6 +206,37 @@ def graph_session(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def envelope_session(tmp_path_factory):
+    """The envelope graph: a 30 m goal canceled when the true depth passes 13 m."""
+    from conftest import NodeProcess
+
+    tmp = tmp_path_factory.mktemp("control_graph_envelope")
+    launcher = NodeProcess([sys.executable, "-m", "vbs_bringup.launcher", "--nodes",
+                            "plant,driver,depth_controller", "--sim-time", "--runs-dir",
+                            str(tmp), "--run-name", "envelope", "--no-summary", "-p",
+                            f"depth_controller.max_stop_distance_m:={ENVELOPE_M}"],
+                           tmp / "launch.log")
+    client = Client()
+    out: dict = {}
+    try:
+        assert client.action.wait_for_server(timeout_sec=60.0), launcher.output()[-3000:]
+        assert client.wait(lambda: client.truth, 60.0)
+        h = client.send(30.0, hold_s=600.0)
+        assert client.wait(lambda: client.truth[-1][1] >= 13.0, 180.0)
+        out["cancel_state"] = client.truth[-1]
+        cancel = h.cancel_goal_async()
+        assert client.wait(cancel.done, 30.0)
+        out["cancel_result"] = client.result(h)
+        client.wait_sim(60.0)
+        out["truth"] = list(client.truth)
+        out["events"] = list(client.events)
+    finally:
+        client.close()
+        launcher.stop(timeout_s=30.0)
+    return out
+
+
 def test_goal_after_an_idle_at_the_surface_arrives_near_the_bound(graph_session):
     res = graph_session["idle_goal"]
     assert res.success, res.message
@@ -239,6 +275,29 @@ def test_cancel_brakes_to_the_physical_minimum_and_holds(graph_session):
     assert deepest < 30.0 - 2.0, "it went on towards the canceled target"
     tail = rows[rows[:, 0] >= t_c + 60.0, 1]
     assert np.max(tail) - np.min(tail) < 1.0, "not holding where it stopped"
+
+
+def test_cancel_with_the_envelope_stops_within_it_and_holds(envelope_session):
+    """Judged from the depth when the controller took the cancel (its CANCELED stamp, as
+    above); the depth at the request is printed too."""
+    from vbs_interfaces.msg import GoalEvent as E
+
+    res = envelope_session["cancel_result"]
+    assert not res.success and "canceled" in res.message
+    canceled = [ev for ev in envelope_session["events"] if ev.event == E.EVENT_CANCELED]
+    assert len(canceled) == 1, canceled
+    t_c = _stamp_s(canceled[0].header.stamp)
+    truth = np.array(envelope_session["truth"])
+    _, z_c, w_c, _ = truth[int(np.argmin(np.abs(truth[:, 0] - t_c)))]
+    rows = truth[truth[:, 0] >= t_c]
+    deepest = float(np.max(rows[:, 1]))
+    print(f"envelope {ENVELOPE_M} m: cancel requested at "
+          f"{envelope_session['cancel_state'][1]:.2f} m, taken at {z_c:.2f} m ({w_c:.2f} m/s):"
+          f" deepest {deepest:.2f} m, final {rows[-1, 1]:.2f} m")
+    assert w_c > 0.2, "canceled at speed"
+    assert deepest <= z_c + ENVELOPE_M, f"cancel at {z_c:.2f} m: deepest {deepest:.2f} m"
+    tail = rows[rows[:, 0] >= t_c + 40.0, 1]
+    assert tail.size and np.max(tail) - np.min(tail) < 1.0, "not holding where it stopped"
 
 
 def test_preempting_goal_in_the_other_direction(graph_session):
