@@ -11,10 +11,12 @@ separate rclpy node through GoToDepth, judged by the plant's true depth (plant/s
 - a goal preempted 3 s after it started by one in the other direction: the second arrives
   within 1.25 x the bound (shot from the true moving state at the preemption:
   bounds.min_time_between_depths with a start velocity and buoyancy), overshoot < 0.5 m;
-- with the stopping-distance envelope at 3 m (a second, smaller graph: plant, driver,
-  depth_controller with ``max_stop_distance_m:=3.0``; parameters are read-only, set at
-  launch) a 30 m goal canceled when the vehicle passes 13 m stops within 3 m of the depth
-  at cancel (the issue's "cancel settling within 3 m") and holds there;
+- with the stopping-distance envelope at 3.5 m (a second, smaller graph: plant, driver,
+  depth_controller with ``max_stop_distance_m:=3.5``; parameters are read-only, set at
+  launch) the 10 m goal after a 20 s idle still arrives within 1.25 x the bound (without
+  the envelope) with overshoot < 0.5 m, and a 30 m goal canceled when the vehicle passes
+  16 m stops within 3 m of the depth at cancel (the issue's "cancel settling within 3 m")
+  and holds there;
 - every goal's GoalEvents on controller/goals, the GoToDepth result stamps;
 - live versus bag: each goal's live result (arrival, overshoot, start stamp) agrees with the
   metrics vbs_bringup.analyze computes from the recorded bag (the live ones track the
@@ -44,7 +46,10 @@ NS = topics.DEFAULT_NAMESPACE
 RATIO_MAX = 1.25          # arrival / bound entry (issue 11)
 OVERSHOOT_MAX_M = 0.5
 STOP_TOLERANCE_M = 1.0    # beyond the physical minimum stop
-ENVELOPE_M = 3.0          # max_stop_distance_m of the envelope graph: the cancel's stop
+# max_stop_distance_m of the envelope graph: 3.5 m plans for a brake 2 s late, the cancel
+# stops ~2.7 m on; 3 m (stop ~2.3 m) costs the 10 m goal 1.27x the bound in the graph
+ENVELOPE_M = 3.5
+CANCEL_STOP_MAX_M = 3.0   # the issue's "cancel settling within 3 m of the depth at cancel"
 PROFILE = load_profile("standalone_vbs")
 
 
@@ -208,7 +213,8 @@ def graph_session(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def envelope_session(tmp_path_factory):
-    """The envelope graph: a 30 m goal canceled when the true depth passes 13 m."""
+    """The envelope graph: idle 20 s, a 10 m goal, then a 30 m goal canceled when the true
+    depth passes 16 m (6 m into the travel: at the envelope's cruise speed)."""
     from conftest import NodeProcess
 
     tmp = tmp_path_factory.mktemp("control_graph_envelope")
@@ -222,8 +228,11 @@ def envelope_session(tmp_path_factory):
     try:
         assert client.action.wait_for_server(timeout_sec=60.0), launcher.output()[-3000:]
         assert client.wait(lambda: client.truth, 60.0)
+        client.wait_sim(20.0)                                   # idle at the surface
+        h = client.send(10.0)
+        out["idle_goal"] = client.result(h)
         h = client.send(30.0, hold_s=600.0)
-        assert client.wait(lambda: client.truth[-1][1] >= 13.0, 180.0)
+        assert client.wait(lambda: client.truth[-1][1] >= 16.0, 180.0)
         out["cancel_state"] = client.truth[-1]
         cancel = h.cancel_goal_async()
         assert client.wait(cancel.done, 30.0)
@@ -295,9 +304,25 @@ def test_cancel_with_the_envelope_stops_within_it_and_holds(envelope_session):
           f"{envelope_session['cancel_state'][1]:.2f} m, taken at {z_c:.2f} m ({w_c:.2f} m/s):"
           f" deepest {deepest:.2f} m, final {rows[-1, 1]:.2f} m")
     assert w_c > 0.2, "canceled at speed"
-    assert deepest <= z_c + ENVELOPE_M, f"cancel at {z_c:.2f} m: deepest {deepest:.2f} m"
+    assert deepest <= z_c + min(ENVELOPE_M, CANCEL_STOP_MAX_M), \
+        f"cancel at {z_c:.2f} m: deepest {deepest:.2f} m"
     tail = rows[rows[:, 0] >= t_c + 40.0, 1]
     assert tail.size and np.max(tail) - np.min(tail) < 1.0, "not holding where it stopped"
+
+
+def test_goal_after_an_idle_with_the_envelope(envelope_session):
+    """The issue's goal after an idle with the envelope, against the bound WITHOUT it (what
+    the pump allows; in process 1.13x at 3.5 m, bench_stop_envelope; the graph ~2 s more,
+    as without the envelope)."""
+    res = envelope_session["idle_goal"]
+    assert res.success, res.message
+    rows = _goal_rows(envelope_session, res)
+    arrival, overshoot = _true_arrival_and_overshoot(rows, 10.0)
+    bound = _bound_entry_s(0.0, 10.0)
+    print(f"envelope {ENVELOPE_M} m, idle 20 s -> 10 m: true arrival {arrival:.1f} s (bound "
+          f"{bound:.1f} s, ratio {arrival / bound:.2f}), overshoot {overshoot:.2f} m")
+    assert arrival <= RATIO_MAX * bound, f"arrival {arrival:.1f} s vs bound {bound:.1f} s"
+    assert overshoot < OVERSHOOT_MAX_M
 
 
 def test_preempting_goal_in_the_other_direction(graph_session):
