@@ -9,7 +9,7 @@ BAG ?=
 FAULTS ?= kill,fault,split,hil
 ONLY ?=
 
-.PHONY: venv demo test faults lint report firmware analyze bench bench-control colcon lock clean
+.PHONY: venv demo test faults lint report firmware analyze bench bench-control bench-stop colcon lock clean
 
 venv:
 	@scripts/setup_venv.sh
@@ -45,6 +45,10 @@ bench: venv
 
 bench-control: venv
 	$(PY) bench/bench_control.py
+
+# the stopping-distance envelope's trade-off (max_stop_distance_m: arrival vs a cancel's stop)
+bench-stop: venv
+	$(PY) bench/bench_stop_envelope.py
 
 # src/ built with colcon into build/colcon/ (--merge-install): install/lib/<pkg>/<executable>
 colcon: venv
