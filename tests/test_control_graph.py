@@ -315,7 +315,8 @@ def test_goal_after_an_idle_with_the_envelope(envelope_session):
     """The issue's goal after an idle with the envelope, against the bound WITHOUT it (what
     the pump allows). In process 1.13x at 3.5 m (bench_stop_envelope); the graph adds ~2 s,
     as without the envelope: 1.19-1.20x in 7 of 8 runs here, 1.28x once with the 2 cores
-    loaded 4.8 (the no-envelope goal above also went from 1.09x to 1.29x once then). 1.25x is
+    loaded 4.8 (in the run before, at that load, the no-envelope goal above took 1.29x
+    instead of its 1.08-1.09x). 1.25x is
     asserted without the envelope above and with it in process (test_stop_envelope); here
     ENVELOPE_RATIO_MAX, so that the check fails on a broken plan, not on a busy machine."""
     res = envelope_session["idle_goal"]
