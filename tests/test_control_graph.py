@@ -11,6 +11,12 @@ separate rclpy node through GoToDepth, judged by the plant's true depth (plant/s
 - a goal preempted 3 s after it started by one in the other direction: the second arrives
   within 1.25 x the bound (shot from the true moving state at the preemption:
   bounds.min_time_between_depths with a start velocity and buoyancy), overshoot < 0.5 m;
+- with the stopping-distance envelope at 3.5 m (a second, smaller graph: plant, driver,
+  depth_controller with ``max_stop_distance_m:=3.5``; parameters are read-only, set at
+  launch) the 10 m goal after a 20 s idle still arrives (typically 1.19 x the bound
+  without the envelope; asserted 1.5 x) with overshoot < 0.5 m, and a 30 m goal canceled
+  when the vehicle passes 16 m stops within 3 m of the depth at cancel (the issue's
+  "cancel settling within 3 m") and holds there;
 - every goal's GoalEvents on controller/goals, the GoToDepth result stamps;
 - live versus bag: each goal's live result (arrival, overshoot, start stamp) agrees with the
   metrics vbs_bringup.analyze computes from the recorded bag (the live ones track the
@@ -40,6 +46,11 @@ NS = topics.DEFAULT_NAMESPACE
 RATIO_MAX = 1.25          # arrival / bound entry (issue 11)
 OVERSHOOT_MAX_M = 0.5
 STOP_TOLERANCE_M = 1.0    # beyond the physical minimum stop
+# max_stop_distance_m of the envelope graph: 3.5 m plans for a brake 2 s late, the cancel
+# stops ~2.7 m on; 3 m (stop ~2.3 m) costs the 10 m goal 1.27x the bound in the graph
+ENVELOPE_M = 3.5
+CANCEL_STOP_MAX_M = 3.0   # the issue's "cancel settling within 3 m of the depth at cancel"
+ENVELOPE_RATIO_MAX = 1.5  # the envelope graph's 10 m goal after an idle (see its test)
 PROFILE = load_profile("standalone_vbs")
 
 
@@ -201,6 +212,41 @@ def graph_session(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def envelope_session(tmp_path_factory):
+    """The envelope graph: idle 20 s, a 10 m goal, then a 30 m goal canceled when the true
+    depth passes 16 m (6 m into the travel: at the envelope's cruise speed)."""
+    from conftest import NodeProcess
+
+    tmp = tmp_path_factory.mktemp("control_graph_envelope")
+    launcher = NodeProcess([sys.executable, "-m", "vbs_bringup.launcher", "--nodes",
+                            "plant,driver,depth_controller", "--sim-time", "--runs-dir",
+                            str(tmp), "--run-name", "envelope", "--no-summary", "-p",
+                            f"depth_controller.max_stop_distance_m:={ENVELOPE_M}"],
+                           tmp / "launch.log")
+    client = Client()
+    out: dict = {}
+    try:
+        assert client.action.wait_for_server(timeout_sec=60.0), launcher.output()[-3000:]
+        assert client.wait(lambda: client.truth, 60.0)
+        client.wait_sim(20.0)                                   # idle at the surface
+        h = client.send(10.0)
+        out["idle_goal"] = client.result(h)
+        h = client.send(30.0, hold_s=600.0)
+        assert client.wait(lambda: client.truth[-1][1] >= 16.0, 180.0)
+        out["cancel_state"] = client.truth[-1]
+        cancel = h.cancel_goal_async()
+        assert client.wait(cancel.done, 30.0)
+        out["cancel_result"] = client.result(h)
+        client.wait_sim(60.0)
+        out["truth"] = list(client.truth)
+        out["events"] = list(client.events)
+    finally:
+        client.close()
+        launcher.stop(timeout_s=30.0)
+    return out
+
+
 def test_goal_after_an_idle_at_the_surface_arrives_near_the_bound(graph_session):
     res = graph_session["idle_goal"]
     assert res.success, res.message
@@ -239,6 +285,50 @@ def test_cancel_brakes_to_the_physical_minimum_and_holds(graph_session):
     assert deepest < 30.0 - 2.0, "it went on towards the canceled target"
     tail = rows[rows[:, 0] >= t_c + 60.0, 1]
     assert np.max(tail) - np.min(tail) < 1.0, "not holding where it stopped"
+
+
+def test_cancel_with_the_envelope_stops_within_it_and_holds(envelope_session):
+    """Judged from the depth when the controller took the cancel (its CANCELED stamp, as
+    above); the depth at the request is printed too."""
+    from vbs_interfaces.msg import GoalEvent as E
+
+    res = envelope_session["cancel_result"]
+    assert not res.success and "canceled" in res.message
+    canceled = [ev for ev in envelope_session["events"] if ev.event == E.EVENT_CANCELED]
+    assert len(canceled) == 1, canceled
+    t_c = _stamp_s(canceled[0].header.stamp)
+    truth = np.array(envelope_session["truth"])
+    _, z_c, w_c, _ = truth[int(np.argmin(np.abs(truth[:, 0] - t_c)))]
+    rows = truth[truth[:, 0] >= t_c]
+    deepest = float(np.max(rows[:, 1]))
+    print(f"envelope {ENVELOPE_M} m: cancel requested at "
+          f"{envelope_session['cancel_state'][1]:.2f} m, taken at {z_c:.2f} m ({w_c:.2f} m/s):"
+          f" deepest {deepest:.2f} m, final {rows[-1, 1]:.2f} m")
+    assert w_c > 0.2, "canceled at speed"
+    assert deepest <= z_c + min(ENVELOPE_M, CANCEL_STOP_MAX_M), \
+        f"cancel at {z_c:.2f} m: deepest {deepest:.2f} m"
+    tail = rows[rows[:, 0] >= t_c + 40.0, 1]
+    assert tail.size and np.max(tail) - np.min(tail) < 1.0, "not holding where it stopped"
+
+
+def test_goal_after_an_idle_with_the_envelope(envelope_session):
+    """The issue's goal after an idle with the envelope, against the bound WITHOUT it (what
+    the pump allows). In process 1.13x at 3.5 m (bench_stop_envelope); the graph adds ~2 s,
+    as without the envelope: 1.19-1.20x in 7 of 8 runs here, 1.28x once with the 2 cores
+    loaded 4.8 (in the run before, at that load, the no-envelope goal above took 1.29x
+    instead of its 1.08-1.09x). 1.25x is
+    asserted without the envelope above and with it in process (test_stop_envelope); here
+    ENVELOPE_RATIO_MAX, so that the check fails on a broken plan, not on a busy machine."""
+    res = envelope_session["idle_goal"]
+    assert res.success, res.message
+    rows = _goal_rows(envelope_session, res)
+    arrival, overshoot = _true_arrival_and_overshoot(rows, 10.0)
+    bound = _bound_entry_s(0.0, 10.0)
+    print(f"envelope {ENVELOPE_M} m, idle 20 s -> 10 m: true arrival {arrival:.1f} s (bound "
+          f"{bound:.1f} s, ratio {arrival / bound:.2f}), overshoot {overshoot:.2f} m")
+    assert arrival <= ENVELOPE_RATIO_MAX * bound, f"arrival {arrival:.1f} s vs bound " \
+                                                  f"{bound:.1f} s"
+    assert overshoot < OVERSHOOT_MAX_M
 
 
 def test_preempting_goal_in_the_other_direction(graph_session):
