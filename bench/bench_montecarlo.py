@@ -235,7 +235,8 @@ def run_mission(args) -> list[dict]:
             row["overshoot_m"] = float(max(0.0, np.max(s * (z[upto] - target))))
         if entry["kind"] == "normal" and tt[-1] >= 30.0 and target > 0.0:
             m = leg_metrics(t[sel], z, target, fill_valve=run.fill_valve[sel],
-                            drain_valve=run.drain_valve[sel], tolerance_m=BAND_M)
+                            drain_valve=run.drain_valve[sel], tolerance_m=BAND_M,
+                            t_end_s=t1 if k + 1 < len(script.log) else None)
             if m.hold_duration_s >= 30.0:
                 row["hold_rms_m"] = m.hold_rms_m
                 row["hold_edges_per_min"] = m.hold_valve_switchings_per_min

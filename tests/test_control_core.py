@@ -42,6 +42,24 @@ def test_leg_metrics_known_answers_on_synthetic_step():
     assert m.hold_rms_m < 0.5
 
 
+def test_leg_metrics_hold_ends_when_the_next_goal_starts():
+    """A leg cut at the next goal's start (t = 60 s, as the bag analysis and the Monte Carlo
+    cut them): the sample stamped 60 s already shows the next goal's first valve opening,
+    the samples after it are the next leg's. Neither counts in this leg's hold."""
+    t = np.arange(0.0, 62.0, 0.5)
+    z = np.full_like(t, 10.1)
+    fill = ((t > 20.0) & (t < 21.0) | (t >= 60.0)).astype(float)   # 2 hold edges, then 60 s
+    drain = ((t >= 60.5) & (t < 61.0)).astype(float)              # the next leg's
+    m = leg_metrics(t, z, 10.0, fill_valve=fill, drain_valve=drain, t_end_s=60.0)
+    assert m.hold_duration_s == pytest.approx(60.0)
+    assert m.hold_valve_switchings_per_min == pytest.approx(2.0)
+    assert m.valve_switchings == 3                       # the leg's own: 2 + the one at 60 s
+    assert m.duration_s == pytest.approx(60.0)
+    # without the leg's end every edge up to the last sample counts
+    m_all = leg_metrics(t, z, 10.0, fill_valve=fill, drain_valve=drain)
+    assert m_all.hold_valve_switchings_per_min == pytest.approx(5 / (61.5 / 60.0))
+
+
 def test_leg_metrics_time_weighted_and_robust_to_nan_and_unsorted_samples():
     t = np.array([0.0, 1.0, 2.0, 10.0, 5.0, np.nan, 3.0])
     z = np.array([10.2, 10.2, 10.2, 10.2, 10.2, 10.2, np.nan])

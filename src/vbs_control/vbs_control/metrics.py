@@ -12,7 +12,10 @@ Definitions (depth z positive down [m], error e = z - z_target):
 - settling time: time from the leg start after which |e| stays <= tolerance_m to the end of
   the leg (NaN if the last sample is outside the band).
 - hold window: from the settling time to the end of the leg; hold RMS is the time-weighted
-  RMS of e over it, switchings per minute are counted in it.
+  RMS of e over it, switchings per minute are counted in it. The leg ends when the next
+  goal starts (``t_end_s``): a sample stamped then already carries the next goal's first
+  command, so samples after it are dropped and an edge at it or later is the next leg's
+  (without ``t_end_s`` the leg ends at its last sample, edges there included).
 - pump energy: integral of the pump electrical power [J].
 - valve switchings: number of state changes of the fill and drain valves (each edge counts).
 """
@@ -77,10 +80,12 @@ def _count_edges(t: np.ndarray, state: np.ndarray) -> tuple[int, np.ndarray]:
 
 
 def leg_metrics(t_s, depth_m, setpoint_m, *, pump_power_w=None, fill_valve=None,
-                drain_valve=None, tank_pressure_pa=None, tolerance_m: float = 0.5) -> LegMetrics:
+                drain_valve=None, tank_pressure_pa=None, tolerance_m: float = 0.5,
+                t_end_s: float | None = None) -> LegMetrics:
     """Metrics of one leg from sampled signals (all arrays of the same length as t_s).
 
     setpoint_m may be a scalar or an array; the leg target is its last finite value.
+    t_end_s: when the next goal started [s] (module doc), None: the leg's last sample.
     """
     if not tolerance_m > 0.0:
         raise ValueError(f"leg_metrics: tolerance_m must be > 0 m, got {tolerance_m}")
@@ -89,6 +94,16 @@ def leg_metrics(t_s, depth_m, setpoint_m, *, pump_power_w=None, fill_valve=None,
     z_all = _as_1d("depth_m", depth_m, n)
     sp = np.asarray(setpoint_m, dtype=float).reshape(-1)
     sp = np.full(n, sp[0]) if sp.size == 1 else _as_1d("setpoint_m", sp, n)
+    signals = {"pump_power_w": pump_power_w, "fill_valve": fill_valve,
+               "drain_valve": drain_valve, "tank_pressure_pa": tank_pressure_pa}
+    signals = {k: None if v is None else _as_1d(k, v, n) for k, v in signals.items()}
+    if t_end_s is not None:
+        keep = ~(t_all > t_end_s)            # NaN stamps stay (dropped below as before)
+        t_all, z_all, sp = t_all[keep], z_all[keep], sp[keep]
+        signals = {k: None if v is None else v[keep] for k, v in signals.items()}
+        n = t_all.size
+    pump_power_w, fill_valve, drain_valve, tank_pressure_pa = signals.values()
+    edge_end = np.inf if t_end_s is None else float(t_end_s)
     finite_sp = sp[np.isfinite(sp)]
     if finite_sp.size == 0:
         raise ValueError("leg_metrics: 'setpoint_m' has no finite value")
@@ -144,7 +159,7 @@ def leg_metrics(t_s, depth_m, setpoint_m, *, pump_power_w=None, fill_valve=None,
             okt = np.isfinite(t_all)
             count, times = _count_edges(t_all[okt], s[okt])
             switchings += count
-            hold_edges += int(np.sum(times > hold_start))
+            hold_edges += int(np.sum((times > hold_start) & (times < edge_end)))
         if hold_duration > 0.0:
             per_min = hold_edges / (hold_duration / _SECONDS_PER_MINUTE)
 

@@ -188,8 +188,9 @@ def leg_table(run: Run, *, tolerance_m: float | None = None) -> pd.DataFrame:
         if tolerance_m is not None:
             kwargs["tolerance_m"] = tolerance_m
         # a leg is one constant setpoint by construction (segment_legs); its last sample
-        # can already carry the next leg's setpoint, so pass the leg's own value
-        m = leg_metrics(tl, z[sel], leg.setpoint_m, **kwargs)
+        # can already carry the next leg's setpoint, so pass the leg's own value, and its
+        # end (the next goal's start: the first command of that goal is not this hold's)
+        m = leg_metrics(tl, z[sel], leg.setpoint_m, t_end_s=leg.t_end_s, **kwargs)
         rows.append({"run": run.name, "leg": leg.index, "setpoint_m": leg.setpoint_m,
                      "t_end_s": leg.t_end_s, "depth_source": source, **m.as_dict()})
     return pd.DataFrame(rows)
