@@ -11,10 +11,13 @@ but the data path is the real one:
 - pins -> plant (`actuator_command`): pump voltage = duty measured on D5 x the firmware's
   pump supply (vbs_uno.board.PUMP_SUPPLY_MV); direction from D7 (HIGH fill, LOW drain) while the
   pump runs; valves from D8 (fill) and D9 (drain); the failsafe flag from the D13 LED. The
-  plant steps in 10 ms pieces and a firmware pulse can be shorter (a 12 ms valve pulse, both
-  edges between two steps): each output's active time is taken from the harness's exact
-  high-time counters (`PinTimer`), and what the plant has not yet had is given to it right
-  after (the step split at `next_event_s`), so the plant gets each pulse's whole length.
+  plant advances a frame at a time, after the frame's wall time has passed, in 10 ms pieces,
+  and a firmware pulse can be shorter (a 12 ms valve pulse, both edges between two steps):
+  each output's active time is taken from the harness's exact high-time counters
+  (`PinTimer`), read fresh at the frame's first piece, and the plant has the output on for
+  exactly the time it has not yet had (the step split at `next_event_s`): each pulse whole,
+  and never more (a pin merely seen high used to stay on for the whole frame: a 40 ms pulse
+  under way at the frame's start got the frame's 100 ms, +4 +- 3 g per mass step).
 - plant -> pins (`sample`): A0 = the transducer's noise-free output (the harness adds the
   profile's transducer noise at every conversion, so the 16x reading dithers as on
   hardware; eq. 8-10 happen in the firmware's ADC and the driver), clipped to the ADC's
@@ -97,15 +100,14 @@ def actuator_command_from_pins(pins: PinState, pump_supply_v: float) -> Actuator
 
 
 class PinTimer:
-    """One output pin's active time, given to the plant in full.
+    """One output pin's active time, given to the plant in full and never more.
 
-    `total_s` is the pin's exact high time since the first look (the harness's counter; for
-    the pump pin its PWM high time / duty). While the pin is high the plant has the output on; when it is
-    low and the plant has had less than `total_s` (a pulse both of whose edges fell between
-    two plant steps, or the part of an edge inside a step), the output stays on for the
-    difference (`owed_s`): the plant gets every pulse's whole length, at most a step late.
-    Time the plant had too much (an edge that fell early in a step) is taken off the next
-    time the pin is high."""
+    `total_s` is the pin's exact high time since the first look (the harness's counter,
+    which includes a high phase under way; for the pump pin its PWM high time / duty). The
+    plant has the output on while it has had less than `total_s` (`owed_s` > 0: a pulse
+    both of whose edges fell between two looks, or the part of a long opening the counter
+    has shown so far), for that difference and no longer: the plant gets every pulse's
+    whole length, at most a frame late (the frame it advances after the fact)."""
 
     def __init__(self):
         self.high = False
@@ -133,14 +135,14 @@ class PinTimer:
         if self._on_since is not None:
             self.applied_s += t_s - self._on_since
             self._on_since = None
-        on = self.high or self.owed_s > 1e-6
+        on = self.owed_s > 1e-6
         if on:
             self._on_since = t_s
         return on
 
     def next_event_s(self, t_s: float) -> float:
-        """[s] when the owed time of a low pin is paid (the step ends there)."""
-        if not self.high and self.owed_s > 1e-6:
+        """[s] when the owed time is paid (the step ends there)."""
+        if self.owed_s > 1e-6:
             return t_s + self.owed_s
         return math.inf
 
@@ -226,6 +228,7 @@ class HilUno(UnoStage):
         self.booted = False
         self.fill, self.drain, self.pump = PinTimer(), PinTimer(), PinTimer()
         self._pump_direction, self._pump_voltage_v = 0, 0.0   # of the pump's last run
+        self._frame_started = False          # the frame's first actuator_command came
         board.set_adc0_noise(config.adc_noise_std_v * SIMAVR_ADC_SCALE)
 
     def boot(self) -> None:
@@ -248,7 +251,11 @@ class HilUno(UnoStage):
         return state if state is not None else self.board.pin_state()
 
     def actuator_command(self, t_s: float) -> ActuatorCommand:
-        self.pins = pins = self._pins()
+        # the frame's first piece: the counters as they stand now, at the end of the wall
+        # time the frame advances over (PinTimer); later pieces: the latest state line
+        fresh = not self._frame_started
+        self._frame_started = True
+        self.pins = pins = self.board.pin_state() if fresh else self._pins()
         live = actuator_command_from_pins(pins, self.cfg.pump_supply_v)
         if live.pump_direction:
             self._pump_direction, self._pump_voltage_v = live.pump_direction, live.pump_voltage_v
@@ -286,6 +293,7 @@ class HilUno(UnoStage):
             self.board.set_flow_rate_hz(rate)
             self.flow_rate_hz = rate
         self.pins = self.board.pin_state()
+        self._frame_started = False
         if self.booted:
             self.timing.add(self._wall(), self.pins.t_ms / MS_PER_S)
 
