@@ -94,6 +94,30 @@ def test_outside_the_band_at_rest_pushes_back_by_one_resolution_step(model):
     assert hold.planned_buoyancy_kg(-0.3, 0.0, 0.0, res) == pytest.approx(res)
 
 
+def test_entered_during_a_transit_fill_the_first_step_waits_for_its_count(model):
+    """The transit's output stage may still have a valve open when the hold takes over (in
+    HIL at 59.5 m a 0.3 s fill: its 38 g were half counted, the hold's first step added
+    28 g on top). With mass steps, the first step waits SETTLE_PERIODS + 1 periods after the
+    valves closed; one entered 0.25 s after they closed waits the last 0.05 s."""
+    n = model.neutral_water_mass_kg
+    lim = (-1.0, 1.0)
+
+    def steps(hold, periods):
+        out = []
+        for _ in range(periods):
+            cmd = hold.update(PERIOD_S, 30.3, 0.0, -0.03, n - 0.03, 30.0, 0.05, 0.05, lim)
+            out.append(cmd.step_kg)
+        return out
+
+    for closed_s, quiet in ((0.0, 2), (0.25, 0), (1.0, 0)):
+        hold = HoldRegulator(model, HoldConfig(band_m=0.1))
+        hold.step_mode = True
+        hold.wait_for_count(closed_s, PERIOD_S)
+        got = steps(hold, 4)
+        assert got[:quiet] == [0.0] * quiet, (closed_s, got)
+        assert got[quiet] != 0.0, (closed_s, got)     # then the planned step
+
+
 def test_hold_at_30m_keeps_depth_with_closed_valves_most_of_the_time():
     """From rest and neutral at the setpoint (30 m, sea water, 10-bit sensor, flow pulses of
     2.3 g): the depth stays within 0.3 m (3 x band_m: one flow pulse of mass error drifts

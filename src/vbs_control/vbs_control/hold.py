@@ -114,6 +114,16 @@ class HoldRegulator:
         self._idle_s = math.inf              # time since the last manoeuvre ended [s]
         self.manoeuvres = 0                  # manoeuvres started (diagnostics)
 
+    def wait_for_count(self, closed_s: float, period_s: float) -> None:
+        """Entered during (``closed_s`` = 0) or right after a transit's flow: nothing is
+        planned until its water is counted, SETTLE_PERIODS + 1 periods after the valves
+        closed (+1: they close in the hold's first period); ``closed_s``: closed that long
+        already [s]. A step planned before would repeat what is still being counted."""
+        wait_s = (SETTLE_PERIODS + 1) * period_s - closed_s
+        if wait_s > 0.0:
+            dwell = self.cfg.step_dwell_s if self.step_mode else self.cfg.dwell_s
+            self._idle_s = min(self._idle_s, dwell - wait_s)
+
     @property
     def pulsing(self) -> int:
         return self._dir

@@ -170,6 +170,9 @@ class DepthController(ABC):
         if not self._holding and self._arrived(target, ref, z, w, b, m_w):
             self._holding, self._hold_target_m = True, target
             self.hold.reset()
+            # the transit's last fill or drain may still flow, or not be counted yet
+            self.hold.wait_for_count(0.0 if self._pump_dir else t_s - self._t_switch,
+                                     self.cfg.period_s)
         if self._holding:
             self._hold_target_m = target
             return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
