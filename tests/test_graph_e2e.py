@@ -126,6 +126,25 @@ def test_clock_advanced_monotonically(recorded_run):
     assert clock[-1] > 30.0, "the mission takes more than 30 s of simulated time"
 
 
+def test_the_bag_holds_the_run_from_its_first_frame(recorded_run):
+    """The plant's lockstep waits for the recorder's subscriptions (lockstep_wait_recorder):
+    a recorder that discovers the plant a few wall seconds late used to miss the first ~30 s
+    of simulated time of /clock and the plant's topics, and stamp what came before its first
+    /clock at 0."""
+    _, _, run_dir = recorded_run
+    _, series = _read_run(run_dir / "bag")
+    first_clock = series[topics.CLOCK][0][1].clock
+    assert first_clock.sec + first_clock.nanosec * 1e-9 <= 0.2
+    for topic in (topics.PLANT_STATE, topics.UNO_TELEMETRY, topics.DEPTH):
+        stamp = series[f"{NS}/{topic}"][0][1].header.stamp
+        assert stamp.sec + stamp.nanosec * 1e-9 <= 0.2, topic
+        # logged at the receive time on the recorder's sim clock (as rosbag2 does), so never
+        # before the frame's own time (a frame logged at 0 before the first /clock was)
+        lag_s = np.array([t * 1e-9 - (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
+                          for t, m in series[f"{NS}/{topic}"]])
+        assert lag_s.min() >= -0.5, (topic, lag_s.min())
+
+
 def test_two_launchers_side_by_side_share_one_domain(start_process, tmp_path):
     """The vehicle computer runs controller + mission + recorder, the board computer runs the
     driver + plant; they meet over DDS in one domain (the shortest mission: a dive, a hold

@@ -118,7 +118,10 @@ def build_parameters(args, run_dir: Path) -> dict:
     sim = args.time_mode == "sim"
     mode = {
         "/**": {"ros__parameters": {"use_sim_time": sim}},
-        "/**/plant": {"ros__parameters": {"publish_clock": sim, "lockstep": sim}},
+        # lockstep waits for the recorder too, when there is one: the bag starts at t = 0
+        "/**/plant": {"ros__parameters": {"publish_clock": sim, "lockstep": sim,
+                                          "lockstep_wait_recorder": sim and "recorder" in [
+                                              n.strip() for n in args.nodes.split(",")]}},
         "/**/recorder": {"ros__parameters": {"output": str(run_dir / "bag")}},
         "/**/mission": {"ros__parameters": {"mission": str(args.mission),
                                             "result_file": str(run_dir / "mission.json")}},

@@ -41,3 +41,6 @@ DIAGNOSTICS = "/diagnostics"             # diagnostic_msgs/DiagnosticArray
 CLOCK = "/clock"                         # rosgraph_msgs/Clock, when the plant drives sim time
 
 DEFAULT_NAMESPACE = "/vbs"
+
+# node names other nodes look for in the graph
+RECORDER_NODE = "recorder"               # the plant's lockstep waits for its subscriptions

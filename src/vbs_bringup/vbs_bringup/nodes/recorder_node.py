@@ -30,6 +30,7 @@ from vbs_bringup.bag.schema import SchemaError
 from vbs_bringup.bag.selection import TopicFilter, resolve_topic
 from vbs_bringup.bag.writer import BagWriteError, BagWriter, WriterOptions
 from vbs_bringup.nodes import recorder_params
+from vbs_sim import topics
 
 
 def qos_from_rclpy(q: QoSProfile) -> QosProfile:
@@ -53,7 +54,7 @@ def qos_to_rclpy(q: QosProfile) -> QoSProfile:
 
 
 class RecorderNode(Node):
-    NODE_NAME = "recorder"
+    NODE_NAME = topics.RECORDER_NODE
 
     def __init__(self) -> None:
         super().__init__(self.NODE_NAME)

@@ -161,11 +161,34 @@ class PlantNode(Node):
             self.clock_pub.publish(Clock(clock=s_to_stamp(self.t_s)))
             if (self.count_subscribers(topics.UNO_TELEMETRY) > 0
                     and self.count_publishers(topics.PUMP_COMMAND) > 0
-                    and self.count_publishers(topics.VALVE_COMMAND) > 0):
+                    and self.count_publishers(topics.VALVE_COMMAND) > 0
+                    and not self.unrecorded_topics()):
                 time.sleep(0.5)   # let the matched endpoints finish discovery both ways
                 return
             time.sleep(0.05)
-        self.get_logger().warning("lockstep: no driver matched; stepping on timeouts")
+        missing = self.unrecorded_topics()
+        if missing:
+            self.get_logger().warning(f"lockstep: the recorder has not subscribed to "
+                                      f"{', '.join(missing)}; their start is not recorded")
+        else:
+            self.get_logger().warning("lockstep: no driver matched; stepping on timeouts")
+
+    def unrecorded_topics(self) -> list[str]:
+        """With lockstep_wait_recorder: the topics of the first frames (/clock, the plant's,
+        the driver's) the recorder does not subscribe to yet (its discovery of a new
+        participant can take seconds of wall time: tens of simulated seconds)."""
+        if not self.cfg["lockstep_wait_recorder"]:
+            return []
+        wanted = (topics.CLOCK, topics.UNO_TELEMETRY, topics.PLANT_STATE, topics.PLANT_TANK,
+                  topics.PLANT_PRESSURE, topics.DEPTH, topics.PUMP_COMMAND,
+                  topics.VALVE_COMMAND)
+        missing = []
+        for topic in wanted:
+            name = self.resolve_topic_name(topic)
+            if not any(i.node_name == topics.RECORDER_NODE
+                       for i in self.get_subscriptions_info_by_topic(name)):
+                missing.append(name)
+        return missing
 
     def wait_for_answer(self, t_s: float):
         deadline = time.monotonic() + self.cfg["lockstep_timeout_s"]

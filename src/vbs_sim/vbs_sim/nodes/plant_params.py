@@ -29,6 +29,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               doc="max wait for the answer before stepping on"),
     ParamSpec("startup_timeout_s", 60.0, "s, wall", 0.0, 600.0,
               doc="lockstep: wait this long for the driver to appear"),
+    ParamSpec("lockstep_wait_recorder", False,
+              doc="lockstep: before the first frame also wait (within startup_timeout_s) "
+                  "until the recorder subscribes to /clock and the plant's and driver's "
+                  "topics, so that the bag holds the run from t = 0"),
     ParamSpec("real_time_factor", 0.0, "-", 0.0, 1000.0,
               doc="sim time without lockstep: sim/wall speed; 0 = as fast as possible"),
     ParamSpec("diagnostics_period_s", 1.0, "s", 0.1, 60.0, doc="/diagnostics period"),
