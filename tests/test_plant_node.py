@@ -47,8 +47,8 @@ def test_sim_time_clock_and_telemetry_agree(ros, start_python):
 def test_lockstep_plant_waits_for_the_answer_to_each_frame(start_python):
     """Each telemetry frame stamped t is answered by pump+valve commands stamped t; the
     plant steps on as soon as the answer arrives, and not before it or the lockstep
-    timeout. A stand-in driver answers every frame for 4 s, then none for 4 s."""
-    ns, timeout_s, window_s = "/t2", 2.0, 4.0
+    timeout. A stand-in driver answers every frame for 2.5 s, then none for 2.5 s."""
+    ns, timeout_s, window_s = "/t2", 1.0, 2.5
     plant = start_python("-m", PLANT, "--ros-args", "-r", f"__ns:={ns}",
                          "-p", "publish_clock:=true", "-p", "lockstep:=true",
                          "-p", f"lockstep_timeout_s:={timeout_s}", name="plant")
