@@ -255,11 +255,14 @@ def test_a_killed_controller_is_respawned_and_the_mission_sends_its_leg_again(st
                                                                              tmp_path):
     """The depth_controller dies mid-leg (SIGKILL): its action server and the goal's result
     die with it; the respawned controller holds the goal's setpoint and the mission sends the
-    leg's goal again, so the run still ends with every leg done."""
+    leg's goal again, so the run still ends with every leg done. Killed as leg 2 starts, the
+    controller has taken the goal (the mission sees no result) or not yet (the request is
+    lost: no answer): either way the mission sends it again."""
     out, legs = _kill_in_leg_2_of_short_test(start_process, tmp_path, "c", "depth_controller")
     assert "depth_controller died (killed by SIGKILL)" in out
     assert "respawned depth_controller" in out
-    assert "leg 2: the goal died with the controller" in out
+    assert ("leg 2: the goal died with the controller" in out
+            or "leg 2: no answer to the goal within" in out), out[-3000:]
     assert [leg["leg"] for leg in legs] == [1, 2, 3] and all(leg["success"] for leg in legs)
     assert legs[1]["resent"] >= 1 and legs[0]["resent"] == 0 and legs[2]["resent"] == 0
 
