@@ -11,9 +11,9 @@ separate rclpy node through GoToDepth, judged by the plant's true depth (plant/s
 - a goal preempted 3 s after it started by one in the other direction: the second arrives
   within 1.25 x the bound (shot from the true moving state at the preemption:
   bounds.min_time_between_depths with a start velocity and buoyancy), overshoot < 0.5 m;
-- with the stopping-distance envelope at 3.5 m (a second, smaller graph: plant, driver,
-  depth_controller with ``max_stop_distance_m:=3.5``; parameters are read-only, set at
-  launch) the 10 m goal after a 20 s idle still arrives (typically 1.19 x the bound
+- with the stopping-distance envelope at 3 m (a second, smaller graph: plant, driver,
+  depth_controller with ``max_stop_distance_m:=3.0``; parameters are read-only, set at
+  launch) the 10 m goal after a 20 s idle still arrives (typically 1.27 x the bound
   without the envelope; asserted 1.5 x) with overshoot < 0.5 m, and a 30 m goal canceled
   when the vehicle passes 16 m stops within 3 m of the depth at cancel (the issue's
   "cancel settling within 3 m") and holds there;
@@ -46,9 +46,10 @@ NS = topics.DEFAULT_NAMESPACE
 RATIO_MAX = 1.25          # arrival / bound entry (issue 11)
 OVERSHOOT_MAX_M = 0.5
 STOP_TOLERANCE_M = 1.0    # beyond the physical minimum stop
-# max_stop_distance_m of the envelope graph: 3.5 m plans for a brake 2 s late, the cancel
-# stops ~2.7 m on; 3 m (stop ~2.3 m) costs the 10 m goal 1.27x the bound in the graph
-ENVELOPE_M = 3.5
+# max_stop_distance_m of the envelope graph: 3 m plans for a brake 2 s late, so the issue's
+# 3 m holds with the envelope's own guarantee (the cancel stops ~2.3 m on); 3.5 m stops
+# ~2.7 m on (1.19x instead of 1.27x for the 10 m goal), inside 3 m only by the delay's slack
+ENVELOPE_M = 3.0
 CANCEL_STOP_MAX_M = 3.0   # the issue's "cancel settling within 3 m of the depth at cancel"
 ENVELOPE_RATIO_MAX = 1.5  # the envelope graph's 10 m goal after an idle (see its test)
 PROFILE = load_profile("standalone_vbs")
@@ -170,6 +171,24 @@ def _goal_rows(session, res) -> np.ndarray:
     return np.array([r for r in session["truth"] if t0 <= r[0] <= t0 + res.elapsed_s])
 
 
+def _idle_goal_then_cancel(client, launcher, out: dict, cancel_at_m: float,
+                           rest_s: float) -> None:
+    """Idle 20 s at the surface, a 10 m goal (out["idle_goal"]), then a 30 m goal canceled
+    when the true depth passes cancel_at_m (out["cancel_state"], out["cancel_result"]), and
+    rest_s of simulated time to come to rest."""
+    assert client.action.wait_for_server(timeout_sec=60.0), launcher.output()[-3000:]
+    assert client.wait(lambda: client.truth, 60.0)
+    client.wait_sim(20.0)                                       # idle at the surface
+    out["idle_goal"] = client.result(client.send(10.0))
+    h = client.send(30.0, hold_s=600.0)
+    assert client.wait(lambda: client.truth[-1][1] >= cancel_at_m, 180.0)
+    out["cancel_state"] = client.truth[-1]
+    cancel = h.cancel_goal_async()
+    assert client.wait(cancel.done, 30.0)
+    out["cancel_result"] = client.result(h)
+    client.wait_sim(rest_s)
+
+
 @pytest.fixture(scope="module")
 def graph_session(tmp_path_factory):
     from conftest import NodeProcess
@@ -182,20 +201,8 @@ def graph_session(tmp_path_factory):
     client = Client()
     out: dict = {"launcher": launcher}
     try:
-        assert client.action.wait_for_server(timeout_sec=60.0), launcher.output()[-3000:]
-        assert client.wait(lambda: client.truth, 60.0)
-        client.wait_sim(20.0)                                   # idle at the surface
-        # 1. a goal after an idle at the surface
-        h = client.send(10.0)
-        out["idle_goal"] = client.result(h)
-        # 2. cancel mid-travel
-        h = client.send(30.0, hold_s=600.0)
-        assert client.wait(lambda: client.truth[-1][1] >= 15.0, 120.0)
-        out["cancel_state"] = client.truth[-1]
-        cancel = h.cancel_goal_async()
-        assert client.wait(cancel.done, 30.0)
-        out["cancel_result"] = client.result(h)
-        client.wait_sim(100.0)
+        # 1. a goal after an idle at the surface, 2. cancel mid-travel
+        _idle_goal_then_cancel(client, launcher, out, cancel_at_m=15.0, rest_s=100.0)
         # 3. preemption 3 s into a goal, in the other direction
         rest = client.truth[-1][1]
         first = client.send(rest + 10.0, hold_s=600.0)
@@ -227,18 +234,7 @@ def envelope_session(tmp_path_factory):
     client = Client()
     out: dict = {}
     try:
-        assert client.action.wait_for_server(timeout_sec=60.0), launcher.output()[-3000:]
-        assert client.wait(lambda: client.truth, 60.0)
-        client.wait_sim(20.0)                                   # idle at the surface
-        h = client.send(10.0)
-        out["idle_goal"] = client.result(h)
-        h = client.send(30.0, hold_s=600.0)
-        assert client.wait(lambda: client.truth[-1][1] >= 16.0, 180.0)
-        out["cancel_state"] = client.truth[-1]
-        cancel = h.cancel_goal_async()
-        assert client.wait(cancel.done, 30.0)
-        out["cancel_result"] = client.result(h)
-        client.wait_sim(60.0)
+        _idle_goal_then_cancel(client, launcher, out, cancel_at_m=16.0, rest_s=60.0)
         out["truth"] = list(client.truth)
         out["events"] = list(client.events)
     finally:
