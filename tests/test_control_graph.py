@@ -255,22 +255,27 @@ def test_goal_after_an_idle_at_the_surface_arrives_near_the_bound(graph_session)
     assert overshoot < OVERSHOOT_MAX_M
 
 
-def test_cancel_brakes_to_the_physical_minimum_and_holds(graph_session):
+def _cancel_taken(session: dict) -> tuple[float, np.ndarray, np.ndarray]:
+    """The canceled goal's result checked; (the time the controller took the cancel, the
+    true state then (t, depth, velocity, water), the true rows from then on). The stop is
+    judged from the true state when the controller took the cancel (its CANCELED event's
+    stamp): the time the request spends in DDS before that is the client's and the
+    machine's (lockstep sim time runs on meanwhile), not the brake's."""
     from vbs_interfaces.msg import GoalEvent as E
 
-    t_sent = graph_session["cancel_state"][0]
-    res = graph_session["cancel_result"]
+    res = session["cancel_result"]
     assert not res.success and "canceled" in res.message
-    # The stop is judged from the true state when the controller took the cancel (its
-    # CANCELED event's stamp): the time the request spends in DDS before that is the
-    # client's and the machine's (lockstep sim time runs on meanwhile), not the brake's.
-    canceled = [ev for ev in graph_session["events"] if ev.event == E.EVENT_CANCELED]
+    canceled = [ev for ev in session["events"] if ev.event == E.EVENT_CANCELED]
     assert len(canceled) == 1, canceled
     t_c = _stamp_s(canceled[0].header.stamp)
-    truth = np.array(graph_session["truth"])
-    _, z_c, w_c, water_c = truth[int(np.argmin(np.abs(truth[:, 0] - t_c)))]
+    truth = np.array(session["truth"])
+    return t_c, truth[int(np.argmin(np.abs(truth[:, 0] - t_c)))], truth[truth[:, 0] >= t_c]
+
+
+def test_cancel_brakes_to_the_physical_minimum_and_holds(graph_session):
+    t_sent = graph_session["cancel_state"][0]
+    t_c, (_, z_c, w_c, water_c), rows = _cancel_taken(graph_session)
     print(f"cancel requested at {t_sent:.1f} s, taken at {t_c:.1f} s (sim)")
-    rows = truth[truth[:, 0] >= t_c]
     rows = rows[rows[:, 0] <= t_c + 100.0]
     stop = _min_stop_m(z_c, w_c, water_c)
     deepest = float(np.max(rows[:, 1]))
@@ -286,16 +291,7 @@ def test_cancel_brakes_to_the_physical_minimum_and_holds(graph_session):
 def test_cancel_with_the_envelope_stops_within_it_and_holds(envelope_session):
     """Judged from the depth when the controller took the cancel (its CANCELED stamp, as
     above); the depth at the request is printed too."""
-    from vbs_interfaces.msg import GoalEvent as E
-
-    res = envelope_session["cancel_result"]
-    assert not res.success and "canceled" in res.message
-    canceled = [ev for ev in envelope_session["events"] if ev.event == E.EVENT_CANCELED]
-    assert len(canceled) == 1, canceled
-    t_c = _stamp_s(canceled[0].header.stamp)
-    truth = np.array(envelope_session["truth"])
-    _, z_c, w_c, _ = truth[int(np.argmin(np.abs(truth[:, 0] - t_c)))]
-    rows = truth[truth[:, 0] >= t_c]
+    t_c, (_, z_c, w_c, _), rows = _cancel_taken(envelope_session)
     deepest = float(np.max(rows[:, 1]))
     print(f"envelope {ENVELOPE_M} m: cancel requested at "
           f"{envelope_session['cancel_state'][1]:.2f} m, taken at {z_c:.2f} m ({w_c:.2f} m/s):"
@@ -309,12 +305,11 @@ def test_cancel_with_the_envelope_stops_within_it_and_holds(envelope_session):
 
 def test_goal_after_an_idle_with_the_envelope(envelope_session):
     """The issue's goal after an idle with the envelope, against the bound WITHOUT it (what
-    the pump allows). In process 1.13x at 3.5 m (bench_stop_envelope); the graph adds ~2 s,
-    as without the envelope: 1.19-1.20x in 7 of 8 runs here, 1.28x once with the 2 cores
-    loaded 4.8 (in the run before, at that load, the no-envelope goal above took 1.29x
-    instead of its 1.08-1.09x). 1.25x is
-    asserted without the envelope above and with it in process (test_stop_envelope); here
-    ENVELOPE_RATIO_MAX, so that the check fails on a broken plan, not on a busy machine."""
+    the pump allows). In process 1.20x at 3 m (bench_stop_envelope); the graph adds ~2 s,
+    as without the envelope: 1.27x at 3 m here (3.5 m: 1.19-1.20x in 7 of 8 runs, 1.28x once
+    with the 2 cores loaded 4.8). 1.25x is asserted without the envelope above and with it
+    in process (test_stop_envelope); here ENVELOPE_RATIO_MAX, so that the check fails on a
+    broken plan, not on a busy machine."""
     res = envelope_session["idle_goal"]
     assert res.success, res.message
     rows = _goal_rows(envelope_session, res)
