@@ -14,6 +14,7 @@
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>vbs_interfaces</exec_depend>
   <exec_depend>vbs_sim</exec_depend>
+  <exec_depend>vbs_uno</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

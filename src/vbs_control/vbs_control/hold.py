@@ -34,6 +34,17 @@ moving away from the setpoint; with a resolution r (a = g r / (m + m_a)) the per
    stay closed at least ``step_dwell_s`` (the step moved, the depth tells what it did), and
    nothing is planned until the dB estimate's standard deviation is below
    ``step_max_sd_kg`` (a hold entered right after a respawn waits for the filter).
+4. Landing (step mode, the hold's first step): the transit hands over as soon as its brake
+   has ended and the net buoyancy held would stop the vehicle within ``band_m`` of the
+   setpoint (``stop_error_m``: eq. 17-18 integrated with dB constant), still light (a
+   descent) or heavy (an ascent) by up to ``step_landing_buoyancy_kg``. The step that ends
+   the braking is timed so that its ramp ends as the vehicle stops: dB goes from dB_est to
+   the target linearly over the pulse (``step_duration_s``), so the speed it still takes off
+   is about |a| T_p / 2; it is sent when |w| <= |a| (T_p / 2 + LANDING_LATENCY_S) (eq. 17).
+   Sent at rest instead, the vehicle would already move back at |a| x the pulse and the
+   latency (~15-20 mm/s at 30 m: the limit cycle starts 0.1 m wide). Its target is neutral
+   when the stop is within ``min_room_fraction`` x ``band_m``/2 of the setpoint, else the
+   return leg's |dB| towards it (the limit cycle then starts as wide as the stop error).
 """
 from __future__ import annotations
 
@@ -41,12 +52,18 @@ import math
 from dataclasses import dataclass
 
 from vbs_sim.parameters import check_fields, param
+from vbs_uno.protocol import PULSE_MS_MAX
 
 from .model import VehicleModel
 
 # periods after a valve closes before the flow count is final: one period of flow while the
 # valve closes (vbs_drivers.sequencer) and one for the count to reach the telemetry
 SETTLE_PERIODS = 2
+# [s] a mass step's command to its pulse's start: the driver's period and the Uno's frame
+LANDING_LATENCY_S = 0.15
+STOP_HORIZON_S = 60.0          # [s] a buoyancy that has not stopped the vehicle by then does not
+STOP_STEP_S = 0.05             # [s] integration step of stop_error_m
+PULSE_MAX_S = PULSE_MS_MAX / 1000.0   # [s] longest timed pulse of the Uno
 
 
 @dataclass(frozen=True)
@@ -84,6 +101,10 @@ class HoldConfig:
     step_max_sd_kg: float = param(0.004, "kg", 1e-4, 1.0,
                                   doc="MASS_STEP: plan only once the dB estimate's standard "
                                       "deviation is below this")
+    step_landing_buoyancy_kg: float = param(0.25, "kg", 0.0, 2.0,
+                                            doc="MASS_STEP: the hold takes over a braked "
+                                                "approach up to this |dB| and times the step "
+                                                "that ends it (0: off)")
 
     def __post_init__(self):
         check_fields(self, "hold.")
@@ -113,6 +134,7 @@ class HoldRegulator:
         self._settle = 0                     # periods left before the count is final
         self._idle_s = math.inf              # time since the last manoeuvre ended [s]
         self.manoeuvres = 0                  # manoeuvres started (diagnostics)
+        self.landing = False                 # entered braked: the first step is timed (4)
 
     def wait_for_count(self, closed_s: float, period_s: float) -> None:
         """Entered during (``closed_s`` = 0) or right after a transit's flow: nothing is
@@ -149,6 +171,43 @@ class HoldRegulator:
         faster or farther, the transit controller takes over (controller.py)."""
         c = self.cfg
         return c.max_speed_factor**2 * resolution_kg / c.min_room_fraction
+
+    def stop_error_m(self, error_m: float, velocity_mps: float,
+                     net_buoyancy_kg: float) -> float | None:
+        """Depth error where the vehicle comes to rest with its net buoyancy held [m]
+        (eq. 17-18 integrated), or None when that buoyancy does not stop it (it does not
+        oppose the motion, or not within STOP_HORIZON_S: drag alone never stops it)."""
+        m = self.model
+        e, w, b = error_m, velocity_mps, net_buoyancy_kg
+        if w == 0.0:
+            return e
+        s = 1.0 if w > 0.0 else -1.0
+        if s * b >= 0.0:
+            return None
+        h, t = STOP_STEP_S, 0.0
+        while s * w > 0.0:
+            if t >= STOP_HORIZON_S:
+                return None
+            a = m.acceleration_mps2(w, b)                                    # eq. 17
+            w_next = w + a * h
+            if s * w_next <= 0.0:                     # stops within this step: w -> 0
+                return e + 0.5 * w * (w / -a)
+            e += 0.5 * (w + w_next) * h                                      # eq. 18
+            w, t = w_next, t + h
+        return e
+
+    def step_duration_s(self, mass_kg: float, depth_m: float, water_mass_kg: float) -> float:
+        """About how long the driver's timed pulse for a mass step runs [s]
+        (vbs_drivers.pulses): the valve alone where the pressures push that way and it
+        delivers within the longest pulse, else the pump from its 9 V flow up."""
+        m = self.model
+        d = 1 if mass_kg > 0.0 else -1
+        dm = abs(mass_kg)
+        q = m.passive_rate_kgps(d, depth_m, water_mass_kg)
+        if q * PULSE_MAX_S < dm:
+            q = max(q, m.min_rate_kgps(d, depth_m, water_mass_kg),
+                    min(m.max_rate_kgps(d, depth_m, water_mass_kg), dm / PULSE_MAX_S))
+        return dm / q if q > 0.0 else math.inf
 
     def planned_buoyancy_kg(self, error_m: float, velocity_mps: float, net_buoyancy_kg: float,
                             resolution_kg: float, max_buoyancy_kg: float | None = None
@@ -191,7 +250,9 @@ class HoldRegulator:
         limits = {1: fill_max_kgps, -1: drain_max_kgps}
         self._idle_s += dt_s
         if self.step_mode:
-            if net_buoyancy_sd_kg > c.step_max_sd_kg:   # not converged yet (e.g. a respawn)
+            # not converged yet (e.g. a respawn); a landing's step (4) is sized by the
+            # braking's tens of grams, not by the estimate's few
+            if net_buoyancy_sd_kg > c.step_max_sd_kg and not self.landing:
                 return HoldCommand(0.0, water_mass_kg, 0.0)
             return self._step_update(depth_m, velocity_mps, net_buoyancy_kg, water_mass_kg,
                                      target_depth_m, dt_s, limits, b_limits_kg)
@@ -243,6 +304,12 @@ class HoldRegulator:
         if self._idle_s < self.cfg.step_dwell_s:
             return HoldCommand(0.0, water_mass_kg, 0.0)
         res = self.cfg.step_resolution_kg
+        if self.landing:
+            landing = self._landing_step(depth_m - target_depth_m, velocity_mps,
+                                         net_buoyancy_kg, water_mass_kg, depth_m, res,
+                                         limits, b_limits_kg)
+            if landing is not None:
+                return landing
         b_new = self.planned_buoyancy_kg(
             depth_m - target_depth_m, velocity_mps, net_buoyancy_kg, res,
             self.max_buoyancy_kg(self.resolution_kg(depth_m, water_mass_kg, dt_s)))
@@ -252,6 +319,35 @@ class HoldRegulator:
         d = 1 if dm > 0.0 else -1
         if limits[d] <= 0.0 or abs(dm) < res:
             return HoldCommand(0.0, water_mass_kg, 0.0)
+        self._idle_s = 0.0
+        self.manoeuvres += 1
+        return HoldCommand(0.0, water_mass_kg + dm, dm, step_kg=dm)
+
+    def _landing_step(self, error_m, velocity_mps, net_buoyancy_kg, water_mass_kg, depth_m,
+                      res, limits, b_limits_kg) -> HoldCommand | None:
+        """The hold's first step after a braked approach (module docstring, 4): wait while
+        the vehicle is still stopping, then the one step that ends the braking; None when
+        the vehicle is not (any longer) braking to a stop (the planner takes over)."""
+        m, c = self.model, self.cfg
+        e, w, b = error_m, velocity_mps, net_buoyancy_kg
+        e_stop = self.stop_error_m(e, w, b)
+        if e_stop is None:
+            self.landing = False
+            return None
+        if abs(e_stop) <= 0.5 * c.min_room_fraction * c.band_m:
+            b_new = 0.0
+        else:
+            b_new = (-1.0 if e_stop > 0.0 else 1.0) * c.return_fraction * res
+        dm = min(max(b_new, b_limits_kg[0]), b_limits_kg[1]) - b
+        d = 1 if dm > 0.0 else -1
+        if limits[d] <= 0.0 or abs(dm) < res:
+            self.landing = False
+            return None
+        t_pulse = self.step_duration_s(dm, depth_m, water_mass_kg)
+        a = m.acceleration_mps2(w, b)                                        # eq. 17
+        if abs(w) > abs(a) * (0.5 * t_pulse + LANDING_LATENCY_S):
+            return HoldCommand(0.0, water_mass_kg, 0.0)   # still stopping: wait
+        self.landing = False
         self._idle_s = 0.0
         self.manoeuvres += 1
         return HoldCommand(0.0, water_mass_kg + dm, dm, step_kg=dm)

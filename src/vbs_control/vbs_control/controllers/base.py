@@ -184,8 +184,9 @@ class DepthController(ABC):
         target = min(max(setpoint_m, lo), hi)
         w_max = self.cfg.hold.max_speed_factor * self.hold.stoppable_speed_mps(
             z, m_w, self.cfg.period_s)
-        if self._holding and (abs(z - target) > self.cfg.hold.exit_error_m
-                              or abs(w) > HOLD_EXIT_SPEED_HYSTERESIS * w_max
+        # a landing hold (hold.py, 4) is still faster than w_max until its step is sent
+        too_fast = abs(w) > HOLD_EXIT_SPEED_HYSTERESIS * w_max and not self.hold.landing
+        if self._holding and (abs(z - target) > self.cfg.hold.exit_error_m or too_fast
                               or abs(target - self._hold_target_m) > self.cfg.hold_band_m):
             self._leave_hold(z, w, b)
         if not self._holding and self._coast(z, w, b, m_w, target):
@@ -202,12 +203,15 @@ class DepthController(ABC):
             self.reference.reset(z, w, b)
             self._reset_strategy()
         ref = self.reference.step(dt, target, bias)
-        if not self._holding and self._arrived(target, ref, z, w, b, m_w):
-            self._holding, self._hold_target_m = True, target
-            self.hold.reset()
-            # the transit's last fill or drain may still flow, or not be counted yet
-            self.hold.wait_for_count(0.0 if self._pump_dir else t_s - self._t_switch,
-                                     self.cfg.period_s)
+        if not self._holding:
+            landing = self._landing(target, z, w, b)
+            if landing or self._arrived(target, ref, z, w, b, m_w):
+                self._holding, self._hold_target_m = True, target
+                self.hold.reset()
+                self.hold.landing = landing
+                # the transit's last fill or drain may still flow, or not be counted yet
+                self.hold.wait_for_count(0.0 if self._pump_dir else t_s - self._t_switch,
+                                         self.cfg.period_s)
         if self._holding:
             self._hold_target_m = target
             return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
@@ -265,6 +269,18 @@ class DepthController(ABC):
                 and abs(b) <= max(self.hold.max_buoyancy_kg(
                     self.hold.resolution_kg(z, m_w, self.cfg.period_s)),
                     self.cfg.hold.step_entry_buoyancy_kg if self.hold.step_mode else 0.0))
+
+    def _landing(self, target: float, z: float, w: float, b: float) -> bool:
+        """Mass steps: hand over a braked approach (hold.py, 4): within hold_band_m, the
+        pump no longer braking (the output stage off or pushing with the motion), and the
+        net buoyancy, at most hold.step_landing_buoyancy_kg, stops the vehicle within
+        hold.band_m of the setpoint if held."""
+        c = self.cfg.hold
+        if (not self.hold.step_mode or abs(target - z) >= self.cfg.hold_band_m
+                or abs(b) > c.step_landing_buoyancy_kg or self._pump_dir * w < 0.0):
+            return False
+        e_stop = self.hold.stop_error_m(z - target, w, b)
+        return e_stop is not None and abs(e_stop) <= c.band_m
 
     def _leave_hold(self, z: float, w: float, b: float) -> None:
         self._holding = False
