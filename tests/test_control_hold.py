@@ -152,3 +152,28 @@ def test_estimator_puts_a_flow_count_offset_into_the_bias(model, profile):
         est.update_water_mass(s.water_mass_kg + 0.05, 2.5e-3)
     assert abs(est.state.net_buoyancy_kg) < 0.003
     assert est.state.buoyancy_bias_kg == pytest.approx(-0.05, abs=0.003)
+
+
+@pytest.mark.parametrize("target_m", [30.0, 59.5])
+def test_braked_approach_lands_with_one_step_and_stops_at_rest(target_m):
+    """The hold's entry after a fast dive (hold.py, 4): from the first entry into the 0.5 m
+    band until 2 s after the first fill pulse, the valves change state 3 times (the brake's
+    drain closing, then the one timed fill that ends the braking; before: the output
+    stage's on/off fills and a step sent at rest, 5-7 edges), and for 3 s after that pulse
+    the vehicle moves slower than 8 mm/s (before: the step came once the vehicle was already
+    rising, 15-30 mm/s at 30 m). 8 mm/s: the landing step is uncertain by a few grams (~5 %
+    of its 40-110 g), which move the vehicle a few mm/s within 3 s (eq. 17)."""
+    start = 0.0 if target_m < 40.0 else 30.0
+    run = run_scenario(Scenario("land", start, target_m, hold_s=0.0), "cascaded_pid",
+                       duration_s=(70.0 if target_m < 40.0 else 85.0) + 15.0)
+    t = run.t_s
+    i0 = int(np.argmax(np.abs(run.depth_m - target_m) <= 0.5))
+    fill, drain = run.fill_valve[i0:] > 0.5, run.drain_valve[i0:] > 0.5
+    ends = np.flatnonzero(fill[:-1] & ~fill[1:])
+    assert ends.size >= 1
+    i_end = i0 + int(ends[0]) + 1
+    n = int(np.searchsorted(t, t[i_end] + 2.0)) - i0
+    edges = int(np.sum(fill[1:n] != fill[:n - 1]) + np.sum(drain[1:n] != drain[:n - 1]))
+    assert edges == 3
+    after = slice(i_end, int(np.searchsorted(t, t[i_end] + 3.0)))
+    assert np.max(np.abs(run.true_velocity_mps[after])) < 0.008
