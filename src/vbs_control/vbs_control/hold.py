@@ -101,7 +101,7 @@ class HoldConfig:
     step_max_sd_kg: float = param(0.004, "kg", 1e-4, 1.0,
                                   doc="MASS_STEP: plan only once the dB estimate's standard "
                                       "deviation is below this")
-    step_landing_buoyancy_kg: float = param(0.25, "kg", 0.0, 2.0,
+    step_landing_buoyancy_kg: float = param(0.12, "kg", 0.0, 2.0,
                                             doc="MASS_STEP: the hold takes over a braked "
                                                 "approach up to this |dB| and times the step "
                                                 "that ends it (0: off)")

@@ -204,7 +204,7 @@ class DepthController(ABC):
             self._reset_strategy()
         ref = self.reference.step(dt, target, bias)
         if not self._holding:
-            landing = self._landing(target, z, w, b)
+            landing = self._landing(target, ref, z, w, b)
             if landing or self._arrived(target, ref, z, w, b, m_w):
                 self._holding, self._hold_target_m = True, target
                 self.hold.reset()
@@ -270,14 +270,16 @@ class DepthController(ABC):
                     self.hold.resolution_kg(z, m_w, self.cfg.period_s)),
                     self.cfg.hold.step_entry_buoyancy_kg if self.hold.step_mode else 0.0))
 
-    def _landing(self, target: float, z: float, w: float, b: float) -> bool:
+    def _landing(self, target: float, ref: ReferencePoint, z: float, w: float,
+                 b: float) -> bool:
         """Mass steps: hand over a braked approach (hold.py, 4): within hold_band_m, the
-        pump no longer braking (the output stage off or pushing with the motion), and the
-        net buoyancy, at most hold.step_landing_buoyancy_kg, stops the vehicle within
-        hold.band_m of the setpoint if held."""
+        braking over (neither the reference's dB nor the pump moving against the motion
+        any more), and the net buoyancy, at most hold.step_landing_buoyancy_kg, stops the
+        vehicle within hold.band_m of the setpoint if held."""
         c = self.cfg.hold
         if (not self.hold.step_mode or abs(target - z) >= self.cfg.hold_band_m
-                or abs(b) > c.step_landing_buoyancy_kg or self._pump_dir * w < 0.0):
+                or abs(b) > c.step_landing_buoyancy_kg or self._pump_dir * w < 0.0
+                or ref.rate_kg_s * w < 0.0):
             return False
         e_stop = self.hold.stop_error_m(z - target, w, b)
         return e_stop is not None and abs(e_stop) <= c.band_m
