@@ -139,7 +139,7 @@ class LoopController:
         if not out.pressure_valid:
             return None
         a = out.actuators
-        self.loop.on_tank(out.tank.water_mass_kg, out.tank.water_mass_variance_kg2)
+        self.loop.on_tank(out.tank.water_mass_kg, out.tank.water_mass_variance_kg2, rig.t_s)
         self.loop.on_actuators(a.pump_energy_j, (a.command.pump_voltage_v,
                                                  a.command.pump_direction,
                                                  a.command.fill_valve_open,

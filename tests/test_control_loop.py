@@ -90,6 +90,33 @@ def test_goal_after_an_idle_at_the_surface_arrives_as_from_t0(idle_s):
     assert after.overshoot_m < 0.5
 
 
+# -- estimator in transit ----------------------------------------------------------------
+@pytest.mark.parametrize("start_m,target_m,seed", [(0.0, 30.0, 3), (60.0, 20.0, 1)])
+def test_net_buoyancy_estimate_is_within_grams_once_the_valves_close(start_m, target_m, seed):
+    """The nominal plant has no buoyancy bias: whenever the valves have been closed for a
+    period (a brake's end, the hold), the dB estimate is within 3.5 g of the plant's (from
+    30 s on: the filter's start). Two things made the bias absorb the flow and the hold start
+    4-8 g off: the tank count, stamped one period after the estimate's time while water
+    flowed, was compared with the water before that period (-9 g of bias while filling, +10 g
+    while draining), and the inertia left out the tank's water (eq. 15: +-2 kg, +-5 %)."""
+    r = run_scenario(Scenario("transit", start_m, target_m, hold_s=20.0, seed=seed),
+                     "cascaded_pid")
+    closed = (r.fill_valve < 0.5) & (r.drain_valve < 0.5)
+    # row i: the estimate at t_s[i], the plant after the period (t_s[i + 1]): align them
+    err_kg = r.est_net_buoyancy_kg[1:] - r.net_buoyancy_kg[:-1]
+    sel = closed[1:] & closed[:-1] & (r.t_s[1:] > 30.0)
+    assert sel.sum() > 100
+    assert np.max(np.abs(err_kg[sel])) < 3.5e-3
+
+
+def test_inertia_counts_the_tank_water(model):
+    """Eq. 15: m + m_a with the water in the tank (the estimator's eq. 17)."""
+    w0 = model.neutral_water_mass_kg
+    assert model.inertia_at_kg(w0) == pytest.approx(model.inertia_kg)
+    assert model.inertia_at_kg(w0 + 2.0) - model.inertia_at_kg(w0) == pytest.approx(
+        2.0 * model.inertia_scale)
+
+
 # -- goals: preemption, cancel, events ---------------------------------------------------
 def _truth(run, t0):
     i = int(np.searchsorted(run.t_s, t0))

@@ -116,6 +116,8 @@ class ScenarioRun:
     estimated_bias_kg: np.ndarray = None
     phase: list = None
     pump_energy_j: np.ndarray = None   # cumulative (the plant's truth) [J]
+    est_net_buoyancy_kg: np.ndarray = None   # the controller's estimate [kg]
+    est_water_mass_kg: np.ndarray = None     # the controller's estimate [kg]
 
 
 class ScenarioDisturbance(Disturbance):
@@ -223,7 +225,7 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
     sub = max(1, int(round(period_s / plant_dt_s)))
     h = period_s / sub
     cols = {k: np.empty(n) for k in ("t", "z", "ref", "ez", "ew", "w", "u", "mw", "b", "p",
-                                     "fv", "dv", "pt", "bias", "e")}
+                                     "fv", "dv", "pt", "bias", "e", "eb", "emw")}
     phases: list[str] = []
     pending = sorted(actions, key=lambda a: a.t_s)
     events: list = []
@@ -262,7 +264,7 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
                              failsafe_active=False, rejected_commands=0)
         seq += 1
         pressure, tank = conv.convert(frame)
-        loop.on_tank(tank.water_mass_kg, tank.water_mass_variance_kg2)
+        loop.on_tank(tank.water_mass_kg, tank.water_mass_variance_kg2, st.t_s)
         command = loop.on_depth(st.t_s, pressure.depth_m, pressure.depth_variance_m2)
         events.extend(loop.pop_events())
         if command.mode == CMD_EMERGENCY:
@@ -320,7 +322,7 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
                s2.net_buoyancy_kg, power, float(fill_seen or cmd.fill_valve_open),
                float(drain_seen or cmd.drain_valve_open), s2.tank_air_pressure_pa,
                e.buoyancy_bias_kg,
-               energy)
+               energy, e.net_buoyancy_kg, e.water_mass_kg)
         for key, value in zip(cols, row, strict=True):
             cols[key][i] = value
         phases.append(loop.phase)
@@ -336,7 +338,7 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
     return ScenarioRun(scn, controller, cols["t"], cols["z"], setpoint, cols["ref"], cols["ez"],
                        cols["ew"], cols["w"], cols["u"], cols["mw"], cols["b"], cols["p"],
                        cols["fv"], cols["dv"], cols["pt"], metrics, _results(loop), events,
-                       cols["bias"], phases, cols["e"])
+                       cols["bias"], phases, cols["e"], cols["eb"], cols["emw"])
 
 
 def _results(loop: DepthLoop) -> dict:

@@ -52,6 +52,7 @@ MODE_NAMES = {MODE_IDLE: "idle", MODE_DEPTH: "depth", MODE_EMERGENCY: "emergency
 CMD_IDLE, CMD_RATE, CMD_EMERGENCY, CMD_MASS_STEP = 0, 1, 3, 4
 PHASE_IDLE, PHASE_BRAKE = "idle", "brake"
 ESTIMATOR_PREFIX = "estimator."
+MAX_COUNT_LEAD_S = 1.0              # [s] the most a tank count leads the estimate by
 BRAKE_END_SPEED_MPS = 0.05          # [m/s] a cancel's full-rate brake ends below this speed
 
 
@@ -128,10 +129,7 @@ class DepthLoop:
     def on_depth(self, t_s: float, depth_m: float, variance_m2: float) -> LoopCommand:
         """One control step per depth sample (+ down, its variance): the command to send."""
         if self.last_t_s is not None and t_s > self.last_t_s:
-            # the flow over the last period: what the driver reported applying (the
-            # sequencer opens the valve before the pump starts, a deadband may keep it
-            # off), else what was asked
-            rate = self.last_rate_kg_s if self.applied is None else self._applied_rate()
+            rate = self._flow_rate_kgps()          # the flow over the last period
             self.estimator.predict(t_s - self.last_t_s, rate)
             self.controller.applied_rate_kgps = None if self.applied is None else rate
         self.last_t_s = t_s
@@ -176,8 +174,13 @@ class DepthLoop:
             self._save_state()
         return command
 
-    def on_tank(self, water_mass_kg: float, variance_kg2: float) -> None:
-        self.estimator.update_water_mass(water_mass_kg, max(variance_kg2, 1e-8))
+    def on_tank(self, water_mass_kg: float, variance_kg2: float,
+                stamp_s: float | None = None) -> None:
+        """The flow count's water [kg] and variance [kg^2] at ``stamp_s`` (None: now): a count
+        stamped after the last depth sample is compared with the flow until then."""
+        lead_s = 0.0 if stamp_s is None or self.last_t_s is None else stamp_s - self.last_t_s
+        ahead_kg = min(max(lead_s, 0.0), MAX_COUNT_LEAD_S) * self._flow_rate_kgps()
+        self.estimator.update_water_mass(water_mass_kg, max(variance_kg2, 1e-8), ahead_kg)
 
     def on_actuators(self, pump_energy_j: float, applied: tuple | None = None,
                      step: tuple[int, float] | None = None) -> None:
@@ -196,9 +199,11 @@ class DepthLoop:
                 self._steps_seen = step_id
                 self.estimator.add_water_step(mass_kg)
 
-    def _applied_rate(self) -> float:
-        est = self.estimator.state
-        voltage, direction, fill_open, drain_open = self.applied
+    def _flow_rate_kgps(self) -> float:
+        """The flow now: what the driver applies (valve before pump, deadband), else asked."""
+        if self.applied is None:
+            return self.last_rate_kg_s
+        est, (voltage, direction, fill_open, drain_open) = self.estimator.state, self.applied
         return self.model.applied_rate_kgps(voltage, direction, fill_open, drain_open,
                                             max(est.depth_m, 0.0), est.water_mass_kg)
 
@@ -234,16 +239,9 @@ class DepthLoop:
     # --- goals ----------------------------------------------------------------------------
     def check_goal(self, spec: ge.GoalSpec) -> str:
         """'' if a goal can be accepted, else why not."""
-        if math.isnan(spec.target_depth_m) or not 0.0 <= spec.target_depth_m <= \
-                self.rated_depth_m:
-            return (f"goal {spec.target_depth_m} m rejected: outside [0, "
-                    f"{self.rated_depth_m}] m")
-        if self.mode == MODE_EMERGENCY:
+        if self.mode == MODE_EMERGENCY and not ge.rejection(spec, self.rated_depth_m):
             return "goal rejected: emergency surface is latched"
-        if spec.energy_mode not in (ge.ENERGY_MODE_DEFAULT, ge.ENERGY_MODE_FAST,
-                                    ge.ENERGY_MODE_ECONOMY):
-            return f"goal rejected: unknown energy_mode {spec.energy_mode}"
-        return ""
+        return ge.rejection(spec, self.rated_depth_m)
 
     def start_goal(self, goal_id: str, spec: ge.GoalSpec) -> str:
         """Accept and start a goal (preempting the active one): '' or why it is refused."""

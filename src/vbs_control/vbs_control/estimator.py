@@ -41,6 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 from vbs_sim.parameters import ParameterError, check_fields, param
 
+from vbs_sim.heave import eq17_acceleration_mps2
+
 from .model import VehicleModel
 
 _Z, _W, _MW, _DELTA = range(4)
@@ -164,11 +166,11 @@ class DepthEstimator:
             return
         m = self.model
         x = self.x
-        inertia = m.inertia_kg
+        inertia = m.inertia_at_kg(x[_MW])           # the tank's water is part of m (eq. 15)
         k = m.drag_k_kgpm
         w = x[_W]
         b = self._net_buoyancy(x)
-        accel = m.acceleration_mps2(w, b)                                   # eq. 17
+        accel = eq17_acceleration_mps2(w, b, m.gravity_mps2, k, inertia)   # eq. 17
         on_surface = x[_Z] <= self.cfg.surface_depth_m and accel <= 0.0 and w <= 0.0
         dadw = -2.0 * k * abs(w) / inertia
         dadb = m.gravity_mps2 / inertia
@@ -259,8 +261,14 @@ class DepthEstimator:
         # the sensor clamps at its zero: a reading above the surface is the surface
         self._update_scalar(_Z, max(depth_m, c.surface_depth_m), variance_m2, "depth")
 
-    def update_water_mass(self, mass_kg: float, variance_kg2: float) -> None:
+    def update_water_mass(self, mass_kg: float, variance_kg2: float,
+                          ahead_kg: float = 0.0) -> None:
         """Tank water mass from the flow-sensor count with its variance [kg^2].
+        ``ahead_kg``: the water the ballast flow adds between the estimate's time and the
+        count's (a count stamped one period after the last depth sample, while water
+        flows: that period's flow), so the count is compared with the water at its own
+        time (else a fill's count, one period ahead, makes the model's acceleration too
+        large and the bias absorbs it: -8 g while filling, +10 g while draining).
 
         The count's error is a random walk (each pulse adds a little) on top of the initial
         tank content's uncertainty: an OFFSET of every later reading, which in eq. 14 is
@@ -289,7 +297,7 @@ class DepthEstimator:
         self._water_var_last, self._water_last = variance_kg2, mass_kg
         # flow the prediction did not know of (water passes while a valve opens and closes
         # with no pump rate commanded): process noise of m_w sized by the innovation itself
-        innovation = mass_kg - self.x[_MW]
+        innovation = mass_kg - ahead_kg - self.x[_MW]
         pulse = self.model.flow_pulse_mass_kg
         if self._steps_pending and abs(innovation) <= pulse:
             # a gram-level step (add_water_step) the count cannot resolve: the count only
@@ -300,7 +308,8 @@ class DepthEstimator:
             self._steps_pending = False
             if innovation * innovation > quant:
                 self.P[_MW, _MW] += innovation * innovation
-            self._update_scalar(_MW, mass_kg, max(quant, _MIN_WATER_VAR_KG2), "water mass")
+            self._update_scalar(_MW, mass_kg - ahead_kg, max(quant, _MIN_WATER_VAR_KG2),
+                                "water mass")
         if self.pinned:
             self._apply_pin()               # the bias stays frozen; dB follows the water
 

@@ -28,6 +28,16 @@ ENERGY_MODE_ECONOMY = 2
 ENERGY_MODE_NAMES = {ENERGY_MODE_FAST: "fast", ENERGY_MODE_ECONOMY: "economy"}
 
 
+def rejection(spec: GoalSpec, rated_depth_m: float) -> str:
+    """'' if a goal's own fields can be accepted (target within [0, rated], a known energy
+    mode), else why not."""
+    if math.isnan(spec.target_depth_m) or not 0.0 <= spec.target_depth_m <= rated_depth_m:
+        return f"goal {spec.target_depth_m} m rejected: outside [0, {rated_depth_m}] m"
+    if spec.energy_mode not in (ENERGY_MODE_DEFAULT, ENERGY_MODE_FAST, ENERGY_MODE_ECONOMY):
+        return f"goal rejected: unknown energy_mode {spec.energy_mode}"
+    return ""
+
+
 @dataclass(frozen=True)
 class GoalSpec:
     """What a GoToDepth goal asks (0 = the controller's default, as in the action)."""

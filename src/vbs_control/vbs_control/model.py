@@ -114,6 +114,12 @@ class VehicleModel:
         """m + m_a at neutral ballast (eq. 15 left side), times the model's inertia error."""
         return self.inertia_scale * self.heave.inertia_kg
 
+    def inertia_at_kg(self, water_mass_kg: float) -> float:
+        """m + m_a with ``water_mass_kg`` in the tank (eq. 15: the water is part of m; +-2 kg
+        of ballast is +-5 % of the inertia), times the model's inertia error."""
+        return self.inertia_scale * (self.heave.inertia_kg + water_mass_kg
+                                     - self.neutral_water_mass_kg)
+
     @property
     def drag_k_kgpm(self) -> float:
         """k = 1/2 C_D rho A_p, so F_D = k |w| w (eq. 13)."""

@@ -104,7 +104,8 @@ class DepthControllerNode(Node):
             self._publish_diagnostics(msg.header)
 
     def on_tank(self, msg: TankState):
-        self.loop.on_tank(msg.water_mass_kg, msg.water_mass_variance_kg2)
+        self.loop.on_tank(msg.water_mass_kg, msg.water_mass_variance_kg2,
+                          stamp_to_s(msg.header.stamp))
 
     def on_actuators(self, msg: ActuatorState):
         self.loop.on_actuators(msg.pump_energy_j, (msg.pump_voltage_v, msg.pump_direction,
