@@ -39,9 +39,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from vbs_sim.parameters import ParameterError, check_fields, param
-
 from vbs_sim.heave import eq17_acceleration_mps2
+from vbs_sim.parameters import ParameterError, check_fields, param
 
 from .model import VehicleModel
 

@@ -16,10 +16,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from vbs_control.metrics import leg_metrics
+from vbs_uno.protocol import VALVE_SETTLE_MS
 
 from vbs_sim import topics
 
 from .reader import Bag, open_bag
+
+MS_PER_S = 1000.0
 
 MODE_DEPTH = 1  # vbs_interfaces/srv/SetMode MODE_DEPTH, as reported in ControllerStatus.mode
 
@@ -140,6 +143,43 @@ def _hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out.astype(float)
 
 
+def _pulses_on(t: np.ndarray, starts: np.ndarray, lengths_s: np.ndarray) -> np.ndarray:
+    """1 where t falls in a pulse [start, start + length) (each pulse seen at its start)."""
+    out = np.zeros(t.size)
+    for start, length in zip(starts, lengths_s, strict=True):
+        out[(t >= start - 1e-6) & (t < start + max(length, 1e-6))] = 1.0
+    return out
+
+
+def valve_signals(run: Run, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(fill, drain) valve open (1) or closed (0) at times t, as the Uno drives them: the
+    valve commands' plain states, plus every timed pulse for its length (a ValveCommand
+    with pulse_ms, the Uno's O: that valve; a PumpCommand with pulse_ms, its U: the pump's
+    direction's valve, VALVE_SETTLE_MS before and after the pump). A pulse's command and
+    the idle command after it can carry one stamp: held as plain states, the pulse would
+    vanish (and its two edges with it)."""
+    v = run.series["valves"]
+    tv = v["t_s"].to_numpy(float)
+    v_pulse = v["pulse_ms"].to_numpy(float) if "pulse_ms" in v else np.zeros(tv.size)
+    pumped = run.has("pump") and "pulse_ms" in run.series["pump"]
+    if pumped:
+        pu = run.series["pump"]
+        tp, d = pu["t_s"].to_numpy(float), pu["direction"].to_numpy(float)
+        p_pulse = pu["pulse_ms"].to_numpy(float)
+    out = []
+    for column, sign in (("fill_valve_open", 1.0), ("drain_valve_open", -1.0)):
+        flag = v[column].to_numpy(float)
+        state = _hold(tv, np.where(v_pulse > 0, 0.0, flag), t)
+        timed = (v_pulse > 0) & (flag > 0.5)
+        on = _pulses_on(t, tv[timed], v_pulse[timed] / MS_PER_S)
+        if pumped:
+            timed = (p_pulse > 0) & (d == sign)
+            on = np.fmax(on, _pulses_on(t, tp[timed], (p_pulse[timed] + 2 * VALVE_SETTLE_MS)
+                                        / MS_PER_S))
+        out.append(np.fmax(state, on))
+    return out[0], out[1]
+
+
 def depth_signal(run: Run) -> tuple[np.ndarray, np.ndarray, str]:
     """(t_s, depth_m, source): ground truth if recorded, else the driver's depth."""
     for key, column in (("state", "depth_m"), ("depth", "depth_m"),
@@ -166,20 +206,7 @@ def leg_table(run: Run, *, tolerance_m: float | None = None) -> pd.DataFrame:
             kwargs["pump_power_w"] = _hold(st["t_s"].to_numpy(float),
                                            st["pump_power_w"].to_numpy(float), tl)
         if run.has("valves"):
-            v = run.series["valves"]
-            tv = v["t_s"].to_numpy(float)
-            kwargs["fill_valve"] = _hold(tv, v["fill_valve_open"].to_numpy(float), tl)
-            kwargs["drain_valve"] = _hold(tv, v["drain_valve_open"].to_numpy(float), tl)
-            if run.has("pump") and "pulse_ms" in run.series["pump"]:
-                # a pump pulse (PumpCommand.pulse_ms, ValveCommand idle) opens its
-                # direction's valve too (the Uno's U command): count its edges
-                pu = run.series["pump"]
-                tp = pu["t_s"].to_numpy(float)
-                pulse = pu["pulse_ms"].to_numpy(float) > 0
-                d = pu["direction"].to_numpy(float)
-                for key, sign in (("fill_valve", 1.0), ("drain_valve", -1.0)):
-                    extra = _hold(tp, (pulse & (d == sign)).astype(float), tl)
-                    kwargs[key] = np.fmax(kwargs[key], np.nan_to_num(extra))
+            kwargs["fill_valve"], kwargs["drain_valve"] = valve_signals(run, tl)
         tank_key = "plant_tank" if run.has("plant_tank") else "tank" if run.has("tank") else None
         if tank_key:
             tk = run.series[tank_key]
