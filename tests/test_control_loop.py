@@ -19,6 +19,7 @@ from vbs_sim.no_return import DrainModel
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import load_profile
 
+from vbs_control import brake_step
 from vbs_control import goal_events as ge
 
 
@@ -246,6 +247,45 @@ def test_economy_coasts_with_closed_valves_between_the_start_and_the_brake():
     assert cruise.sum() > 1000 and not moving.any()
     assert res.pump_energy_j <= 1.5 * res.energy_eq19_j
     assert abs(np.max(run.depth_m) - 30.0) < 0.5
+
+
+
+def test_brake_step_lightness_stops_the_vehicle_at_its_distance(model):
+    """vbs_control.brake_step against eq. 17 integrated (model.acceleration_mps2): a step
+    leaving the vehicle eps light stops it from w_0 within D = (m+m_a)/2k ln(1 + k w_0^2/g eps)
+    (1 %: the Euler step of 10 ms); at every speed the same D for the same fraction of drag."""
+    d = brake_step.stop_distance_m(model, 0.5)
+    for w0 in (0.045, 0.1):
+        eps = brake_step.lightness_to_stop_kg(model, w0, d)
+        assert eps == pytest.approx(0.5 * model.buoyancy_for_velocity_kg(w0), rel=1e-9)
+        z, w, dt = 0.0, w0, 0.01
+        while w > 0.0:
+            w += model.acceleration_mps2(w, -eps) * dt
+            z += w * dt
+        assert z == pytest.approx(d, rel=0.01)
+
+
+def test_slow_economy_brakes_at_depth_with_one_mass_step():
+    """Economy at 0.05 m/s cruises on ~8 g: its brake at depth is ONE timed drain (the
+    driver's MODE_MASS_STEP) of the cruise's dB and half its drag (base.ECONOMY_STEP_LIGHTNESS),
+    not rate pulses of the 9 V flow and their trims (which drained 16.5 g for 8.2 g at 60 m);
+    it stops at the target without passing it and the hold moves the half back (the open
+    fill valve)."""
+    run = run_scenario(Scenario("e", 50.0, 59.5, hold_s=0.0,
+                                energy_mode=ge.ENERGY_MODE_ECONOMY),
+                       controller_overrides={"economy_speed_mps": 0.05}, duration_s=400.0)
+    res = run.results["goal"]
+    t_arr = res.arrival_time_s
+    brake = (run.depth_m > 55.0) & (run.t_s < t_arr + 30.0)
+    drains = np.diff(np.r_[0.0, run.drain_valve[brake]]) > 0      # drain valve openings
+    water = run.water_mass_kg[brake]
+    cruise_db = run.net_buoyancy_kg[np.argmax(run.depth_m > 55.0)]
+    print(f"brake: {drains.sum()} drain(s), {1e3 * (water.max() - water.min()):.1f} g for a "
+          f"cruise of {1e3 * cruise_db:.1f} g; arrival {t_arr:.1f} s, deepest "
+          f"{run.depth_m[brake].max():.2f} m")
+    assert drains.sum() == 1
+    assert water.max() - water.min() < 1.6 * cruise_db       # 1.5 + the flow's rounding
+    assert run.depth_m[brake].max() < 59.5 + 0.1   # the hold's band (hold.band_m)
 
 
 # -- respawn -----------------------------------------------------------------------------

@@ -156,7 +156,8 @@ class DepthLoop:
                 self.braking = False
             if out.phase == PHASE_SAFE:
                 command = LoopCommand(CMD_EMERGENCY)
-            elif out.phase == PHASE_HOLD and self.controller.mass_steps:
+            elif self.controller.mass_steps and (out.phase == PHASE_HOLD
+                                                 or self.controller.brake_stepped):
                 if out.mass_step_kg:
                     self._step_id += 1
                     self._step_mass_kg = float(out.mass_step_kg)

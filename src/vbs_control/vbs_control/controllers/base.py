@@ -23,7 +23,9 @@ the same for every strategy:
   ``economy_speed_mps`` (less water moved, eq. 19's dB smaller) and coasts: once the
   vehicle cruises near that speed, far from the braking curve, the valves stay closed and
   the reference follows the vehicle (every correction at depth is a pump run, and a fill
-  past neutral a pump proof); the brake near the target is the normal law's;
+  past neutral a pump proof); the brake near the target is the normal law's, or, for a
+  cruise on no more dB than the hold's own steps (with mass steps), ONE mass step sized
+  from eq. 17 (vbs_control.brake_step) and valves closed until the hold;
 - ``stopping_depth_m``: where braking at the reference's braking rate from the present
   state stops (a canceled goal holds there);
 - the hold (hold.py): once the reference has stopped at the setpoint and the vehicle is
@@ -40,6 +42,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
+from ..brake_step import lightness_to_stop_kg, stop_distance_m
 from ..config import ControllerConfig
 from ..hold import HoldRegulator
 from ..model import VehicleModel
@@ -61,6 +64,12 @@ ECONOMY_COAST_TRIM = (0.8, 1.1)
 ECONOMY_COAST_KEEP = (0.4, 2.0)
 ECONOMY_COAST_BRAKE_FACTOR = 1.5
 ECONOMY_COAST_MARGIN_M = 1.0
+# economy brake as ONE mass step (with mass steps, and a step the hold's own could be): sent
+# where it leaves the vehicle this x its drag light and stops it at the target (brake_step).
+# 0.5: it stops in (m + m_a) / 2k ln 3 = 0.52 m, about a goal's 0.5 m band, so the band is
+# entered at the cruise speed (arrival unchanged), and with a drag model 20 % low (the dB
+# estimate 20 % low) it still stops (0.13 m past 30 m; 0.25 would not, 0.21 m and creeping)
+ECONOMY_STEP_LIGHTNESS = 0.5
 HELD_RATE_KGPS = 0.01     # [kg/s] a transit command this large must be applied ...
 HELD_AFTER_S = 0.3        # [s] ... within this long (the sequencer, one frame's lag)
 
@@ -145,6 +154,13 @@ class DepthController(ABC):
         self._reset_strategy()
         self._asked_kgps, self._held_s = 0.0, 0.0
         self._coasting = False
+        self._stepped = False                  # the economy brake step was sent ...
+        self._step_kg, self._step_target_m = 0.0, math.nan   # ... of this mass, to this target
+
+    @property
+    def brake_stepped(self) -> bool:
+        """The economy brake was one mass step: the ballast is held until the hold."""
+        return self._stepped
 
     def set_safe_mode(self, enabled: bool) -> None:
         self._safe = bool(enabled)
@@ -192,7 +208,8 @@ class DepthController(ABC):
             self.reference.reset(z, w, b)        # it follows the vehicle: no error builds up
             self._reset_strategy()
             self._pump_dir, self._asked_kgps = 0, 0.0
-            return ControlOutput(0.0, z, w, False, PHASE_TRANSIT, 0.0)
+            step, self._step_kg = self._step_kg, 0.0
+            return ControlOutput(0.0, z, w, False, PHASE_TRANSIT, 0.0, step)
         held = self._ballast_held(dt)
         if not self._holding and (abs(self.reference.z - z) > self.cfg.resync_error_m
                                   or held):
@@ -222,20 +239,52 @@ class DepthController(ABC):
 
     def _coast(self, z: float, w: float, b: float, m_w: float, target: float) -> bool:
         """Economy: True while the vehicle cruises towards the target near economy_speed_mps
-        and the braking curve is still far (module docstring); hysteresis on the speed."""
+        and the braking curve is still far (module docstring); hysteresis on the speed. After
+        a brake of one mass step (``_brake_step``) the valves stay closed until the vehicle is
+        slow enough for the hold, has passed the target or the target moved."""
         if not self.economy:
-            self._coasting = False
+            self._coasting = self._stepped = False
             return False
         s = 1 if target > z else -1
         speed = s * w
+        if self._stepped:
+            self._stepped = target == self._step_target_m and (
+                speed > self.hold.stoppable_speed_mps(z, m_w, self.cfg.period_s))
+            return self._stepped
         v = self.cfg.economy_speed_mps
         lo, hi = ECONOMY_COAST_KEEP if self._coasting else ECONOMY_COAST_ENTER
         trimmed = self._coasting or (ECONOMY_COAST_TRIM[0] <= s * b / max(
             self.model.buoyancy_for_velocity_kg(v), 1e-9) <= ECONOMY_COAST_TRIM[1])
+        cruising = trimmed and lo * v <= speed <= hi * v
+        if cruising and self._brake_step(z, speed, b, m_w, target):
+            self._coasting = not self._stepped
+            return True
         brake = self.reference.braking_distance_m(z, speed, m_w, s)
-        self._coasting = (trimmed and lo * v <= speed <= hi * v and abs(target - z)
+        self._coasting = (cruising and abs(target - z)
                           > ECONOMY_COAST_BRAKE_FACTOR * brake + ECONOMY_COAST_MARGIN_M)
         return self._coasting
+
+    def _brake_step(self, z: float, speed: float, b: float, m_w: float, target: float
+                    ) -> bool:
+        """The economy brake as ONE mass step (vbs_control.brake_step): with mass steps on and
+        the step no larger than the hold's own largest (the cruise's dB + the lightness that
+        stops it, ECONOMY_STEP_LIGHTNESS x the drag). True: the coast goes on to it; the
+        step (``_step_kg``, sent once) is planned where it stops the vehicle at the target."""
+        m, period = self.model, self.cfg.period_s
+        s = 1 if target > z else -1
+        drag_kg = m.buoyancy_for_velocity_kg(speed)
+        largest = self.hold.max_buoyancy_kg(self.hold.resolution_kg(target, m_w, period))
+        if not self.hold.step_mode or s * b + ECONOMY_STEP_LIGHTNESS * drag_kg > largest:
+            return False
+        size = s * b + ECONOMY_STEP_LIGHTNESS * drag_kg
+        rate = max(m.min_rate_kgps(-s, z, m_w), m.passive_rate_kgps(-s, z, m_w), 1e-6)
+        lead_m = speed * (period + 0.5 * size / rate)     # the command's period, half the pulse
+        distance = abs(target - z) - lead_m
+        if distance > stop_distance_m(m, ECONOMY_STEP_LIGHTNESS):
+            return True
+        eps = min(lightness_to_stop_kg(m, speed, distance), largest - s * b)
+        self._step_kg, self._stepped, self._step_target_m = -s * (s * b + eps), True, target
+        return True
 
     def _ballast_held(self, dt: float) -> bool:
         """True while the driver has not applied the direction of the last transit command
