@@ -82,6 +82,34 @@ def test_fill_pulses_add_water_and_variance_grows_per_pulse():
     assert est.water_mass_variance_kg2 == pytest.approx(675 * (0.05 * PULSE_KG) ** 2)
 
 
+def test_unsigned_pulses_right_after_a_signed_flow_are_its_tail():
+    """A protocol 2 Uno gives pulses with both paths closed no sign: within FLOW_TAIL_MS of
+    the last signed ones they are that flow's (a fill valve pulse whose pulses come in the
+    next frame), later they are uncertainty only."""
+    flow = _integrator()
+    sea = 101325.0 + RHO * G * 30.0
+    flow.update(_signed(0.0, 1000, 0), sea)
+    flow.update(_signed(0.1, 1003, 3, fill=True), sea)          # 3 pulses while open
+    est = flow.update(_signed(0.2, 1005, 3), sea)               # 2 more just after it shut
+    assert est.water_mass_kg == pytest.approx(2.0 + 5 * PULSE_KG, rel=1e-12)
+    assert flow.tail_pulses == 2
+    var = est.water_mass_variance_kg2
+    est = flow.update(_signed(1.2, 1007, 3), sea)               # 1 s on: not the fill's
+    assert est.water_mass_kg == pytest.approx(2.0 + 5 * PULSE_KG, rel=1e-12)
+    assert est.water_mass_variance_kg2 == pytest.approx(var + (2 * PULSE_KG) ** 2)
+    flow.update(_signed(1.3, 1010, 0, drain=True), sea)         # a drain: 3 out
+    est = flow.update(_signed(1.4, 1011, 0), sea)               # its tail
+    assert est.water_mass_kg == pytest.approx(2.0 + 1 * PULSE_KG, rel=1e-12)
+
+
+def _signed(t_s, pulses, net, fill=False, drain=False) -> RawTelemetry:
+    return RawTelemetry(stamp_s=t_s, seq=int(t_s * 10), uno_time_ms=int(round(t_s * 1000)),
+                        pressure_adc=600.0, pressure_adc_samples=16, flow_pulses=pulses,
+                        pump_pwm=0, pump_direction=0, fill_valve_open=fill,
+                        drain_valve_open=drain, failsafe_active=False, rejected_commands=0,
+                        net_flow_pulses=net)
+
+
 def test_pulse_counter_wraps_at_uint32():
     flow = _integrator()
     flow.update(frame(pulses=2 ** 32 - 100), 2.0e5)

@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>vbs_interfaces</exec_depend>
+  <exec_depend>vbs_uno</exec_depend>
   <exec_depend>vbs_sim</exec_depend>
   <exec_depend>vbs_drivers</exec_depend>
   <exec_depend>vbs_control</exec_depend>

@@ -50,6 +50,9 @@ CONVERSION_EQ9 = "eq9"                 # V = V_ref / 1023 c (the paper's eq. 9)
 CONVERSIONS = (CONVERSION_BIN_CENTRE, CONVERSION_EQ9)
 INITIAL_AT_UNO_BOOT = "uno_boot"       # initial water = the tank when the Uno's counts began
 INITIAL_AT_DRIVER_START = "driver_start"   # initial water = the tank at the first frame
+# [ms] pulses the Uno counts with both paths closed this soon after its last signed ones
+# belong to that flow (FlowIntegrator: the rotor's run-on; HIL's pulses come a frame late)
+FLOW_TAIL_MS = 250
 
 
 @dataclass(frozen=True)
@@ -212,8 +215,11 @@ class FlowIntegrator:
     Protocol 2 Unos sign every pulse themselves (``net_flow_pulses``: + while the fill path
     is open or the pump fills, - while the drain path is open or the pump drains, since
     boot): once a frame has shown a non-zero signed count, each frame's change of it is the
-    water moved, and pulses with both paths closed (the Uno gives them no sign) add
-    uncertainty only. Before that (a protocol 1 Uno, a replayed old bag) the unsigned pulses
+    water moved. Pulses with both paths closed (the Uno gives them no sign) within
+    FLOW_TAIL_MS of the last signed ones are that flow's tail (a rotor runs on for a moment
+    after its valve shuts; in HIL the plant's pulses reach the Uno a frame late, and a 60 ms
+    step's all came after its valve closed: the count lost 60 g over the demo's holds) and
+    count with its sign; later ones add uncertainty only. Before that (a protocol 1 Uno, a replayed old bag) the unsigned pulses
     take the direction of the frame's actuator state as before.
 
     Recovery (``initial_at = "uno_boot"``, the default): ``initial_water_mass_kg`` is the tank
@@ -241,6 +247,8 @@ class FlowIntegrator:
         self._last_net: int | None = None
         self._last_uno_ms: int | None = None
         self._last_direction = 0
+        self._last_signed: tuple[int, int] | None = None   # (sign, uno ms) of the last
+        self.tail_pulses = 0           # unsigned pulses counted as a flow's tail
         self.signed = False            # the Uno signs its pulses (protocol 2)
         self.counter_resets = 0        # firmware rebooted (counter went backwards)
         self.unattributed_pulses = 0   # pulses with no pump and no open valve to explain them
@@ -257,7 +265,7 @@ class FlowIntegrator:
         (the next frame's pulses are the ones since its last frame)."""
         self._last_pulses, self._last_net = previous._last_pulses, previous._last_net
         self._last_uno_ms, self.signed = previous._last_uno_ms, previous.signed
-        self._last_direction = previous._last_direction
+        self._last_direction, self._last_signed = previous._last_direction, previous._last_signed
         self.air_content = previous.air_content
 
     @property
@@ -317,9 +325,17 @@ class FlowIntegrator:
             self.water_mass_kg += dnet * m.pulse_mass_kg
             self.variance_kg2 += abs(dnet) * sigma2
             unsigned = max(0, delta - abs(dnet))   # counted with both paths closed
-            self.variance_kg2 += (unsigned * m.pulse_mass_kg) ** 2
             if dnet:
                 direction = 1 if dnet > 0 else -1
+                self._last_signed = (direction, frame.uno_time_ms)
+            tail = self._last_signed is not None and \
+                frame.uno_time_ms - self._last_signed[1] <= FLOW_TAIL_MS
+            if unsigned and tail:                  # the last flow's tail (class doc)
+                self.water_mass_kg += self._last_signed[0] * unsigned * m.pulse_mass_kg
+                self.variance_kg2 += unsigned * sigma2
+                self.tail_pulses += unsigned
+            else:
+                self.variance_kg2 += (unsigned * m.pulse_mass_kg) ** 2
         else:
             if direction == 0 and delta:
                 direction = self._last_direction   # pump just stopped: pulses of the last run
