@@ -264,8 +264,10 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
                              failsafe_active=False, rejected_commands=0)
         seq += 1
         pressure, tank = conv.convert(frame)
-        loop.on_tank(tank.water_mass_kg, tank.water_mass_variance_kg2, st.t_s)
+        # the graph's order: the driver publishes a frame's depth, then its tank count; the
+        # controller answers the depth at once (the count is the next period's news)
         command = loop.on_depth(st.t_s, pressure.depth_m, pressure.depth_variance_m2)
+        loop.on_tank(tank.water_mass_kg, tank.water_mass_variance_kg2, st.t_s)
         events.extend(loop.pop_events())
         if command.mode == CMD_EMERGENCY:
             request = BallastRequest(Mode.EMERGENCY_SURFACE)

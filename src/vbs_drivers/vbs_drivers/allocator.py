@@ -28,7 +28,10 @@ hands the started pulse to the caller once (``start_pulse``: one sized elsewhere
 driver's pump proof, under the same conditions); ``status.last_step_id`` /
 ``last_step_mass_kg`` say what was done (model estimate), ``status.pulse_active`` whether it
 still runs (on the ``t_s`` clock). A non-idle command while a pulse runs cancels it (so does
-the Uno); an idle one lets it finish.
+the Uno); an idle one lets it finish. A fill step that the drain path's proof holds back
+(``pump_unproven``: past the neutral water with no recent proof) waits, not done, while the
+driver runs the proof, and is then carried out whole (clipped to what the ceiling left, it
+was lost: the hold asked again, larger, and overshot).
 """
 from __future__ import annotations
 
@@ -357,6 +360,9 @@ class BallastAllocator:
         if not self._ready_for_pulse(t_s):
             return SEQUENCING                       # waits for the valves / the last pulse
         mass, limited_by = self._clip_step(req.mass_step_kg, reading, active)
+        if limited_by == PUMP_UNPROVEN:
+            st.step_limited_by = limited_by        # pending: the driver proves the drain
+            return limited_by                      # path first (module doc)
         plan = self.sizer.size(mass, reading) if mass else None
         if plan is not None and plan.pulse is not None and plan.pulse.voltage_v > 0.0:
             blocked = first_blocking({PUMP_PRESSURE_LIMIT: active.get(PUMP_PRESSURE_LIMIT,
