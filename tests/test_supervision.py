@@ -220,11 +220,27 @@ def test_a_refused_activation_is_an_error_on_diagnostics(tmp_path, ros):
         graph.shutdown()
 
 
-def _kill_in_leg_2_of_short_test(start_process, tmp_path, run: str, node: str):
-    """short_test under the launcher; ``node`` SIGKILLed once leg 2 starts; waits for the
+# short_test's three legs (a dive, a deeper dive, the surface), shallower and with shorter
+# holds: a leg to kill in (leg 2) between a leg before and a leg after (~55 s of simulated
+# time, not short_test's ~90 s)
+KILL_MISSION = """name: kill_test
+description: dive to 3 m, hold 3 s, dive to 6 m, hold 3 s, surface
+tolerance_m: 0.5
+leg_timeout_s: 300.0
+legs:
+  - {depth_m: 3.0, hold_s: 3.0}
+  - {depth_m: 6.0, hold_s: 3.0}
+  - {depth_m: 0.0, hold_s: 0.0}
+"""
+
+
+def _kill_in_leg_2(start_process, tmp_path, run: str, node: str):
+    """KILL_MISSION under the launcher; ``node`` SIGKILLed once leg 2 starts; waits for the
     run to end with exit 0. Returns (launcher output, mission.json legs)."""
+    mission = tmp_path / "kill_test.yaml"
+    mission.write_text(KILL_MISSION)
     launcher = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--mission",
-                              "short_test", "--sim-time", "--runs-dir", str(tmp_path),
+                              str(mission), "--sim-time", "--runs-dir", str(tmp_path),
                               "--run-name", run, "--no-summary"], name=f"launch-{run}")
     assert launcher.wait_for_output("leg 2/3", 120), launcher.output()[-3000:]
     for pid in pids_with(str(tmp_path / run / "params.yaml"), node):
@@ -239,9 +255,9 @@ def _kill_in_leg_2_of_short_test(start_process, tmp_path, run: str, node: str):
 def test_a_killed_mission_resumes_its_leg_and_the_run_ends_cleanly(start_process, tmp_path):
     """The mission dies mid-run (SIGKILL): vehicle control goes on, the mission is respawned
     and resumes at the leg it ran from its state file, and the run ends as usual."""
-    out, legs = _kill_in_leg_2_of_short_test(start_process, tmp_path, "m", "mission")
+    out, legs = _kill_in_leg_2(start_process, tmp_path, "m", "mission")
     assert "mission died (killed by SIGKILL)" in out and "respawned mission" in out
-    assert "resuming mission 'short_test' at leg 2/3" in out
+    assert "resuming mission 'kill_test' at leg 2/3" in out
     for node in ("driver", "depth_controller", "plant", "recorder"):
         assert f"{node} died" not in out, f"{node} must not be touched by the mission's death"
     assert [leg["leg"] for leg in legs] == [1, 2, 3] and all(leg["success"] for leg in legs)
@@ -258,7 +274,7 @@ def test_a_killed_controller_is_respawned_and_the_mission_sends_its_leg_again(st
     leg's goal again, so the run still ends with every leg done. Killed as leg 2 starts, the
     controller has taken the goal (the mission sees no result) or not yet (the request is
     lost: no answer): either way the mission sends it again."""
-    out, legs = _kill_in_leg_2_of_short_test(start_process, tmp_path, "c", "depth_controller")
+    out, legs = _kill_in_leg_2(start_process, tmp_path, "c", "depth_controller")
     assert "depth_controller died (killed by SIGKILL)" in out
     assert "respawned depth_controller" in out
     assert ("leg 2: the goal died with the controller" in out
