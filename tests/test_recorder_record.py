@@ -81,7 +81,9 @@ def test_no_message_lost_at_100hz_and_bag_is_complete(start_python, tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_signal_mid_stream_leaves_a_readable_bag(start_python, tmp_path, sig):
     out = tmp_path / "bag"
-    rec = _recorder(start_python, out)
+    # the stream goes on after the signal, so the drain never goes quiet and ends at its
+    # timeout: 1 s of it, not the default 5 s (the same path: drain, close, a complete bag)
+    rec = _recorder(start_python, out, "drain_timeout_s:=1.0")
     pub = start_python("tests/peers/bag_publisher.py", "--count", "100000", "--rate-hz", "200",
                        name="bag_publisher")
     assert rec.wait_for_output("recording /vbs/tank", 30), rec.output()
