@@ -170,7 +170,9 @@ def test_a_killed_recorder_resumes_into_the_next_split_file(start_python, tmp_pa
     whole bag as one sequence, up to the last chunk the killed recorder completed."""
     out = tmp_path / "bag"
     rec = _recorder(start_python, out, "flush_period_s:=0.2")
-    pub = start_python("tests/peers/bag_publisher.py", "--count", "1000", "--rate-hz", "100",
+    # 7 s of stream: 3 s for the killed recorder, ~4 s left for the resumed one (it records
+    # ~1 s after the kill here)
+    pub = start_python("tests/peers/bag_publisher.py", "--count", "700", "--rate-hz", "100",
                        name="bag_publisher")
     assert rec.wait_for_output("recording /vbs/tank", 30), rec.output()
     time.sleep(3.0)
@@ -190,7 +192,7 @@ def test_a_killed_recorder_resumes_into_the_next_split_file(start_python, tmp_pa
     # at 100 Hz for 3 s: the killed recorder's completed chunks (0.2 s flush) hold >= 2 s
     assert len(first) >= 200 and first == list(range(first[0], first[0] + len(first)))
     assert second and second[0] > first[-1] and second == sorted(second)
-    assert second[-1] == 999, "the resumed recorder took the rest of the stream"
+    assert second[-1] == 699, "the resumed recorder took the rest of the stream"
     with open_bag(out) as bag:                          # complete: no recover needed
         assert bag.topics["/vbs/depth_setpoint"].message_count == len(first) + len(second)
     with AnyReader([out]) as reader:
