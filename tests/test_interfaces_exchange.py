@@ -30,11 +30,30 @@ def _filled(msg_type):
     return msg
 
 
-@pytest.fixture
-def peer(start_python):
-    p = start_python("tests/peers/interface_peer.py", name="interface_peer")
-    assert p.wait_for_output("interface peer ready", 30), p.output()
-    return p
+@pytest.fixture(scope="module")
+def ros():
+    """One RosHarness for the module (each test makes its own publishers, subscriptions and
+    clients on it), shut down after the last test."""
+    from conftest import RosHarness
+
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+@pytest.fixture(scope="module")
+def peer(tmp_path_factory):
+    """One interface peer process for the module: it echoes, answers and runs goals with no
+    state kept between them; stopped after the last test."""
+    from conftest import PYTHON, NodeProcess
+
+    log = tmp_path_factory.mktemp("interface_peer") / "interface_peer.log"
+    p = NodeProcess([PYTHON, "tests/peers/interface_peer.py"], log)
+    try:
+        assert p.wait_for_output("interface peer ready", 30), p.output()
+        yield p
+    finally:
+        p.stop()
 
 
 @pytest.mark.parametrize("msg_type", MESSAGE_TYPES, ids=lambda t: t.__name__)
