@@ -231,7 +231,10 @@ def run_case(case: Case, out_dir: Path, domain_id: int, rtf: float = 5.0,
                 break
             time.sleep(0.05)
     finally:
-        for proc in (vehicle, water):
+        # the water first: the vehicle's recorder, stopped last by its launcher, then drains
+        # a graph gone quiet (drain_quiet_s) instead of a plant that still publishes (its
+        # drain_timeout_s, 5 s)
+        for proc in (water, vehicle):
             if proc is not None:
                 _stop(proc)
         for f in logs.values():
