@@ -234,14 +234,16 @@ legs:
 """
 
 
-def _kill_in_leg_2(start_process, tmp_path, run: str, node: str):
-    """KILL_MISSION under the launcher; ``node`` SIGKILLed once leg 2 starts; waits for the
-    run to end with exit 0. Returns (launcher output, mission.json legs)."""
+def _kill_in_leg_2(start_process, tmp_path, run: str, node: str, *extra: str):
+    """KILL_MISSION under the launcher (``extra`` launcher arguments); ``node`` SIGKILLed
+    once leg 2 starts; waits for the run to end with exit 0. Returns (launcher output,
+    mission.json legs)."""
     mission = tmp_path / "kill_test.yaml"
     mission.write_text(KILL_MISSION)
     launcher = start_process([sys.executable, "-m", "vbs_bringup.launcher", "--mission",
                               str(mission), "--sim-time", "--runs-dir", str(tmp_path),
-                              "--run-name", run, "--no-summary"], name=f"launch-{run}")
+                              "--run-name", run, "--no-summary", *extra],
+                             name=f"launch-{run}")
     assert launcher.wait_for_output("leg 2/3", 120), launcher.output()[-3000:]
     for pid in pids_with(str(tmp_path / run / "params.yaml"), node):
         os.kill(pid, signal.SIGKILL)
@@ -273,8 +275,12 @@ def test_a_killed_controller_is_respawned_and_the_mission_sends_its_leg_again(st
     die with it; the respawned controller holds the goal's setpoint and the mission sends the
     leg's goal again, so the run still ends with every leg done. Killed as leg 2 starts, the
     controller has taken the goal (the mission sees no result) or not yet (the request is
-    lost: no answer): either way the mission sends it again."""
-    out, legs = _kill_in_leg_2(start_process, tmp_path, "c", "depth_controller")
+    lost: no answer): either way the mission sends it again. A goal sent again to the
+    respawned controller may be lost the same way (DDS has not matched its new server yet):
+    3 s for an answer, not the default 10 s (an answer from a matched server takes
+    milliseconds)."""
+    out, legs = _kill_in_leg_2(start_process, tmp_path, "c", "depth_controller",
+                               "-p", "mission.goal_response_timeout_s:=3.0")
     assert "depth_controller died (killed by SIGKILL)" in out
     assert "respawned depth_controller" in out
     assert ("leg 2: the goal died with the controller" in out

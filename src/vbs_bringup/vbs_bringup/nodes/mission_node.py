@@ -16,7 +16,7 @@ event may go out before the mission's subscription has matched the new publisher
 controller killed right after accepting never saved the goal, so none comes), the mission
 waits for the server and sends the
 leg's goal again (at most ``MAX_LEG_RESENDS`` times a leg); a goal request that gets no
-answer within ``GOAL_RESPONSE_TIMEOUT_S`` (sent to a server not matched yet) is sent again.
+answer within ``goal_response_timeout_s`` (sent to a server not matched yet) is sent again.
 """
 from __future__ import annotations
 
@@ -42,7 +42,6 @@ CRASH_EXIT = 70          # EX_SOFTWARE: not a result of the mission, a death to 
 LOST_RESULT_WAIT_S = 3.0  # [s, wall] an aborted goal's result awaited
 FEEDBACK_LOST_S = 5.0     # [s, node clock: sim or wall] without feedback: the goal is lost
 MAX_LEG_RESENDS = 5       # a leg's goal sent again at most this often (controller restarts)
-GOAL_RESPONSE_TIMEOUT_S = 10.0  # [s, wall] for the server to accept or reject a goal
 
 
 class MissionNode(Node):
@@ -54,6 +53,7 @@ class MissionNode(Node):
         self.mission = load_mission(p["mission"])     # MissionError: one line, exit 2
         self.result_file = p["result_file"]
         self.server_timeout_s = p["server_timeout_s"]
+        self.goal_response_timeout_s = p["goal_response_timeout_s"]
         self.client = ActionClient(self, GoToDepth, topics.GO_TO_DEPTH)
         self.state_file = Path(p["state_file"]) if p["state_file"] else None
         self.results: list[dict] = []
@@ -135,13 +135,14 @@ class MissionNode(Node):
         started = self.get_clock().now()
         for attempt in range(MAX_LEG_RESENDS + 1):
             send = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
-            self.executor.spin_until_future_complete(send, timeout_sec=GOAL_RESPONSE_TIMEOUT_S)
+            self.executor.spin_until_future_complete(send,
+                                                     timeout_sec=self.goal_response_timeout_s)
             if not send.done():
                 # a request to a server DDS has not matched yet is lost (a respawned
                 # controller's, while the killed one's entities linger in the graph)
                 self.get_logger().warning(
                     f"leg {self._leg_index + 1}: no answer to the goal within "
-                    f"{GOAL_RESPONSE_TIMEOUT_S:g} s; sending it again")
+                    f"{self.goal_response_timeout_s:g} s; sending it again")
                 continue
             handle = send.result()
             if handle is None or not handle.accepted:
