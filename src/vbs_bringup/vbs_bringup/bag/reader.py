@@ -27,10 +27,8 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
+from .mcap_file import check_mcap_file
 from .qos import QosProfile, profiles_from_yaml
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-_FOOTER_LENGTH = 1 + 8 + 8 + 8 + 4  # opcode, record length, summary start, offset start, crc
 
 
 class BagError(Exception):
@@ -92,26 +90,6 @@ def resolve_bag_path(path: str | Path) -> Path:
                        "subfolder")
     raise BagError(path, f"{len(bags)} bags in this folder ({', '.join(b.name for b in bags)}): "
                    "name one")
-
-
-def check_mcap_file(path: Path) -> str | None:
-    """Why an MCAP file cannot be read as a complete file, or None if it is intact."""
-    size = path.stat().st_size
-    if size < 2 * len(MCAP_MAGIC) + _FOOTER_LENGTH:
-        return f"truncated: only {size} bytes, smaller than an empty MCAP file"
-    with open(path, "rb") as f:
-        head = f.read(len(MCAP_MAGIC))
-        if head != MCAP_MAGIC:
-            return "not an MCAP file (no MCAP magic at the start)"
-        f.seek(size - len(MCAP_MAGIC) - _FOOTER_LENGTH)
-        tail = f.read()
-    if tail[-len(MCAP_MAGIC):] != MCAP_MAGIC or tail[0] != 0x02:
-        return (f"truncated or damaged: no MCAP footer at the end of its {size} bytes "
-                "(was the writer killed before closing the bag?)")
-    summary_start = int.from_bytes(tail[9:17], "little")
-    if summary_start > size:
-        return f"damaged: footer points to a summary at byte {summary_start} past the end"
-    return None
 
 
 def _bag_files(bag: Path) -> tuple[list[Path], dict | None]:

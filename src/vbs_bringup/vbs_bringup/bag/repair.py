@@ -26,8 +26,8 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
+from .mcap_file import check_mcap_file
 from .qos import QosProfile, profiles_from_yaml
-from .reader import check_mcap_file
 from .schema import MessageDefinition
 
 REPAIR_CHUNK_BYTES = 64 * 1024
