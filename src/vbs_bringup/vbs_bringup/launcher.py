@@ -12,7 +12,8 @@ on /diagnostics as `vbs: supervisor`; lifecycle nodes are configured and activat
 every (re)spawn). Every node whose table has a `state_file` parameter gets
 `runs/<run>/state/<node>.json`, its own file to resume from after a respawn. It shuts
 everything down cleanly on Ctrl-C or when the mission finishes, then summarises the recorded
-run (bag + summary.json + plot under runs/<run name>/).
+run (bag + summary.json + plot under runs/<run name>/; vbs_bringup.summary, in a process of
+its own).
 
     python -m vbs_bringup.launcher --mission default_dive --sim-time
     python -m vbs_bringup.launcher --nodes plant,driver --real-time      # a subset
@@ -23,6 +24,7 @@ import argparse
 import datetime as _dt
 import os
 import shutil
+import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -40,7 +42,6 @@ from vbs_bringup.dds_transport import TRANSPORTS, transport_env
 from vbs_bringup.graph_parameters import NodeTable, check_graph_parameters, node_values
 from vbs_bringup.mission import load_mission
 from vbs_bringup.nodes import foxglove_params, mission_params, recorder_params
-from vbs_bringup.summary import summarize_run
 from vbs_bringup.supervised import SupervisedGraph
 from vbs_sim import topics
 
@@ -284,8 +285,9 @@ def main(argv=None) -> int:
     wall_s = time.monotonic() - wall_start
     print(f"[launch] graph stopped after {wall_s:.1f} s wall: {launcher.stop_reason}", flush=True)
     if "recorder" in names and not args.no_summary and (run_dir / "bag").exists():
-        summary_ok = summarize_run(run_dir, wall_time_s=wall_s)
-        if code == 0 and not summary_ok:
+        summary = subprocess.run([sys.executable, "-m", "vbs_bringup.summary", str(run_dir),
+                                  "--wall-time-s", repr(wall_s)])
+        if code == 0 and summary.returncode != 0:
             code = 1
     return code
 

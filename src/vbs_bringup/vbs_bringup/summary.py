@@ -1,11 +1,14 @@
 """The post-run summary the launcher prints and leaves in the run folder: per-leg metrics
 from the recorded bag (vbs_control.metrics via vbs_bringup.bag.analysis, the same code as
 `make analyze`) next to what the controller reported live, a depth/ballast plot, and
-summary.json."""
+summary.json. The launcher runs it in a process of its own (``python -m vbs_bringup.summary
+RUN_DIR --wall-time-s S``), so pandas and matplotlib stay out of the launcher's."""
 from __future__ import annotations
 
+import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 from vbs_bringup.analyze import print_metrics
@@ -60,3 +63,16 @@ def summarize_run(run_dir: Path, wall_time_s: float | None = None) -> bool:
     print(f"[summary] wrote {run_dir / 'summary.json'} and {run_dir / 'summary.png'}")
     live_legs = live.get("legs", [])
     return bool(live_legs) and all(leg.get("success") for leg in live_legs)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Exit status 0 when the summary was written and every mission leg succeeded, else 1."""
+    p = argparse.ArgumentParser(prog="python -m vbs_bringup.summary", description=__doc__)
+    p.add_argument("run_dir", type=Path, help="the run folder (runs/<run name>)")
+    p.add_argument("--wall-time-s", type=float, help="the run's wall time, for its rate")
+    args = p.parse_args(argv)
+    return 0 if summarize_run(args.run_dir, wall_time_s=args.wall_time_s) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
