@@ -267,8 +267,9 @@ def test_a_mass_step_moves_the_plants_water_through_the_uno_twin(ros, start_pyth
     truth = ros.collect(TankState, "plant/tank")
     states = ros.collect(ActuatorState, "actuators/state")
     ballast = ros.node.create_publisher(BallastCommand, "ballast/command", 10)
-    assert ros.wait_for(lambda: ballast.get_subscription_count() > 0 and len(states) > 5,
-                        30), plant.output() + driver.output()
+    # plant/tank too: with the 2 cores loaded (8.5) it once matched after the steps began
+    assert ros.wait_for(lambda: ballast.get_subscription_count() > 0 and len(states) > 5
+                        and len(truth) > 5, 30), plant.output() + driver.output()
 
     def hold_step(mass_kg: float, step_id: int, seconds: float) -> None:
         for _ in range(int(seconds / 0.1)):
