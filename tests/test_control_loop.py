@@ -315,6 +315,26 @@ def test_slow_economy_brakes_at_depth_with_one_mass_step():
     assert run.depth_m[brake].max() < 59.5 + 0.1   # the hold's band (hold.band_m)
 
 
+def test_slow_economy_starts_with_one_mass_step_to_the_cruise_db(model):
+    """Economy at 0.05 m/s rides ~10 g: its start is ONE timed fill (MODE_MASS_STEP) to the
+    cruise's dB, k v^2 / g (eq. 17 at rest), then closed valves, not rate trims of the 9 V
+    flow (which ran the pump five times near the surface, +21 / -8 / +13.5 / -8.5 / +13.5 g,
+    and cruised on 13.5 g at 57 mm/s, whose brake at 59 m then drained 19 g)."""
+    run = run_scenario(Scenario("e", 0.0, 30.0, hold_s=0.0,
+                                energy_mode=ge.ENERGY_MODE_ECONOMY),
+                       controller_overrides={"economy_speed_mps": 0.05}, duration_s=90.0)
+    active = (run.fill_valve > 0) | (run.drain_valve > 0) | (run.pump_power_w > 0)
+    runs = np.diff(np.r_[0, active.astype(int)]) > 0
+    cruise_db = model.buoyancy_for_velocity_kg(0.05)
+    w_end = (run.depth_m[-1] - run.depth_m[-101]) / (run.t_s[-1] - run.t_s[-101])
+    print(f"start: {runs.sum()} pump/valve run(s), dB {1e3 * run.net_buoyancy_kg[-1]:.1f} g "
+          f"(eq. 17: {1e3 * cruise_db:.1f} g), {1e3 * w_end:.1f} mm/s at 80-90 s")
+    assert runs.sum() == 1 and not (run.drain_valve > 0).any()
+    # 10 % (1 g): the step is sized from the estimate's dB at rest (measured 10.22 g true)
+    assert run.net_buoyancy_kg[-1] == pytest.approx(cruise_db, rel=0.1)
+    assert w_end == pytest.approx(0.05, rel=0.05)
+
+
 # -- respawn -----------------------------------------------------------------------------
 def test_respawned_loop_resumes_the_goal_setpoint_from_its_state_file(profile, tmp_path):
     path = tmp_path / "controller_state.json"

@@ -155,7 +155,7 @@ class DepthLoop:
             if out.phase == PHASE_SAFE:
                 command = LoopCommand(CMD_EMERGENCY)
             elif self.controller.mass_steps and (out.phase == PHASE_HOLD
-                                                 or self.controller.brake_stepped):
+                                                 or self.controller.economy_stepped):
                 if out.mass_step_kg:
                     self._step_id += 1
                     self._step_mass_kg = float(out.mass_step_kg)

@@ -19,13 +19,13 @@ the same for every strategy:
   above the rated depth, and the deepest setpoint is the rated depth less ``rated_margin_m``;
 - stopping-distance envelope (``set_light_cap`` with a tighter heaviness cap,
   vbs_control.recovery.StopEnvelope): nor lighter than a full-rate fill stops within it;
-- energy mode (``set_energy_mode``): economy caps the reference's speed at
-  ``economy_speed_mps`` (less water moved, eq. 19's dB smaller) and coasts: once the
-  vehicle cruises near that speed, far from the braking curve, the valves stay closed and
-  the reference follows the vehicle (every correction at depth is a pump run, and a fill
-  past neutral a pump proof); the brake near the target is the normal law's, or, for a
-  cruise on no more dB than the hold's own steps (with mass steps), ONE mass step sized
-  from eq. 17 (vbs_control.brake_step) and valves closed until the hold;
+- energy mode (``set_energy_mode``, controllers/economy.py): economy caps the reference's
+  speed at ``economy_speed_mps`` (less water moved, eq. 19's dB smaller) and coasts: once
+  the vehicle cruises near that speed, far from the braking curve, the valves stay closed
+  and the reference follows the vehicle (every correction at depth is a pump run, and a fill
+  past neutral a pump proof); the start and the brake are the normal law's, or, for a
+  cruise on no more dB than the hold's own steps (with mass steps), ONE mass step each
+  sized from eq. 17 (the cruise's dB; vbs_control.brake_step) with the valves closed after;
 - ``stopping_depth_m``: where braking at the reference's braking rate from the present
   state stops (a canceled goal holds there);
 - the hold (hold.py): once the reference has stopped at the setpoint and the vehicle is
@@ -42,34 +42,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ..brake_step import lightness_to_stop_kg, stop_distance_m
 from ..config import ControllerConfig
 from ..hold import HoldRegulator
 from ..model import VehicleModel
 from ..reference import ReferencePoint, ReferenceTrajectory, loop_bandwidth_radps
+from .economy import EconomyMixin
 
 PHASE_TRANSIT = "transit"
 PHASE_HOLD = "hold"
 PHASE_SAFE = "safe"
 # the hold is left above this x the speed it accepts on entry (hysteresis: no flip-flop)
 HOLD_EXIT_SPEED_HYSTERESIS = 1.5
-# economy: the reference's |dB| cap over the cruise's own (room to accelerate and correct)
-ECONOMY_BUOYANCY_MARGIN = 1.3
-# economy coast: entered within ECONOMY_COAST_ENTER x the cruise speed and with the net
-# buoyancy within ECONOMY_COAST_TRIM x the cruise's (the start's overfill is trimmed near
-# the surface, where a drain is cheap), left outside ECONOMY_COAST_KEEP x the speed, or once
-# the braking distance x ECONOMY_COAST_BRAKE_FACTOR plus ECONOMY_COAST_MARGIN_M reaches it
-ECONOMY_COAST_ENTER = (0.7, 1.3)
-ECONOMY_COAST_TRIM = (0.8, 1.1)
-ECONOMY_COAST_KEEP = (0.4, 2.0)
-ECONOMY_COAST_BRAKE_FACTOR = 1.5
-ECONOMY_COAST_MARGIN_M = 1.0
-# economy brake as ONE mass step (with mass steps, and a step the hold's own could be): sent
-# where it leaves the vehicle this x its drag light and stops it at the target (brake_step).
-# 0.5: it stops in (m + m_a) / 2k ln 3 = 0.52 m, about a goal's 0.5 m band, so the band is
-# entered at the cruise speed (arrival unchanged), and with a drag model 20 % low (the dB
-# estimate 20 % low) it still stops (0.13 m past 30 m; 0.25 would not, 0.21 m and creeping)
-ECONOMY_STEP_LIGHTNESS = 0.5
 HELD_RATE_KGPS = 0.01     # [kg/s] a transit command this large must be applied ...
 HELD_AFTER_S = 0.3        # [s] ... within this long (the sequencer, one frame's lag)
 
@@ -85,7 +68,7 @@ class ControlOutput:
     mass_step_kg: float = 0.0       # hold with mass steps: a new step to send now [kg]
 
 
-class DepthController(ABC):
+class DepthController(EconomyMixin, ABC):
     """Base of every strategy; see the module docstring."""
 
     name = "base"
@@ -129,18 +112,6 @@ class DepthController(ABC):
     def mass_steps(self) -> bool:
         return self.hold.step_mode
 
-    def set_energy_mode(self, economy: bool) -> None:
-        """Economy: the reference cruises at economy_speed_mps and never rides more net
-        buoyancy than that cruise needs (k v^2 / g, eq. 17 at rest, x ECONOMY_BUOYANCY_MARGIN):
-        it accelerates and brakes more gently, and the water moved, which the energy
-        follows (eq. 19), is the least for that speed."""
-        self.economy = bool(economy)
-        v = self.cfg.economy_speed_mps
-        self.reference.speed_cap_mps = v if economy else 0.0
-        self.reference.buoyancy_cap_kg = (ECONOMY_BUOYANCY_MARGIN
-                                          * self.model.buoyancy_for_velocity_kg(v)
-                                          if economy else 0.0)
-
     # -- public API -----------------------------------------------------------------------
     def reset(self, depth_m: float = 0.0, velocity_mps: float = 0.0,
               net_buoyancy_kg: float = 0.0) -> None:
@@ -153,14 +124,7 @@ class DepthController(ABC):
         self.hold.reset()
         self._reset_strategy()
         self._asked_kgps, self._held_s = 0.0, 0.0
-        self._coasting = False
-        self._stepped = False                  # the economy brake step was sent ...
-        self._step_kg, self._step_target_m = 0.0, math.nan   # ... of this mass, to this target
-
-    @property
-    def brake_stepped(self) -> bool:
-        """The economy brake was one mass step: the ballast is held until the hold."""
-        return self._stepped
+        self._reset_economy()
 
     def set_safe_mode(self, enabled: bool) -> None:
         self._safe = bool(enabled)
@@ -205,7 +169,7 @@ class DepthController(ABC):
         if self._holding and (abs(z - target) > self.cfg.hold.exit_error_m or too_fast
                               or abs(target - self._hold_target_m) > self.cfg.hold_band_m):
             self._leave_hold(z, w, b)
-        if not self._holding and self._coast(z, w, b, m_w, target):
+        if not self._holding and self._coast(z, w, b, m_w, target, self._db_known(estimate)):
             self.reference.reset(z, w, b)        # it follows the vehicle: no error builds up
             self._reset_strategy()
             self._pump_dir, self._asked_kgps = 0, 0.0
@@ -240,55 +204,6 @@ class DepthController(ABC):
         u = self._output_stage(t_s, u, z, m_w)
         self._asked_kgps = u
         return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated, PHASE_TRANSIT, u_raw)
-
-    def _coast(self, z: float, w: float, b: float, m_w: float, target: float) -> bool:
-        """Economy: True while the vehicle cruises towards the target near economy_speed_mps
-        and the braking curve is still far (module docstring); hysteresis on the speed. After
-        a brake of one mass step (``_brake_step``) the valves stay closed until the vehicle is
-        slow enough for the hold, has passed the target or the target moved."""
-        if not self.economy:
-            self._coasting = self._stepped = False
-            return False
-        s = 1 if target > z else -1
-        speed = s * w
-        if self._stepped:
-            self._stepped = target == self._step_target_m and (
-                speed > self.hold.stoppable_speed_mps(z, m_w, self.cfg.period_s))
-            return self._stepped
-        v = self.cfg.economy_speed_mps
-        lo, hi = ECONOMY_COAST_KEEP if self._coasting else ECONOMY_COAST_ENTER
-        trimmed = self._coasting or (ECONOMY_COAST_TRIM[0] <= s * b / max(
-            self.model.buoyancy_for_velocity_kg(v), 1e-9) <= ECONOMY_COAST_TRIM[1])
-        cruising = trimmed and lo * v <= speed <= hi * v
-        if cruising and self._brake_step(z, speed, b, m_w, target):
-            self._coasting = not self._stepped
-            return True
-        brake = self.reference.braking_distance_m(z, speed, m_w, s)
-        self._coasting = (cruising and abs(target - z)
-                          > ECONOMY_COAST_BRAKE_FACTOR * brake + ECONOMY_COAST_MARGIN_M)
-        return self._coasting
-
-    def _brake_step(self, z: float, speed: float, b: float, m_w: float, target: float
-                    ) -> bool:
-        """The economy brake as ONE mass step (vbs_control.brake_step): with mass steps on and
-        the step no larger than the hold's own largest (the cruise's dB + the lightness that
-        stops it, ECONOMY_STEP_LIGHTNESS x the drag). True: the coast goes on to it; the
-        step (``_step_kg``, sent once) is planned where it stops the vehicle at the target."""
-        m, period = self.model, self.cfg.period_s
-        s = 1 if target > z else -1
-        drag_kg = m.buoyancy_for_velocity_kg(speed)
-        largest = self.hold.max_buoyancy_kg(self.hold.resolution_kg(target, m_w, period))
-        if not self.hold.step_mode or s * b + ECONOMY_STEP_LIGHTNESS * drag_kg > largest:
-            return False
-        size = s * b + ECONOMY_STEP_LIGHTNESS * drag_kg
-        rate = max(m.min_rate_kgps(-s, z, m_w), m.passive_rate_kgps(-s, z, m_w), 1e-6)
-        lead_m = speed * (period + 0.5 * size / rate)     # the command's period, half the pulse
-        distance = abs(target - z) - lead_m
-        if distance > stop_distance_m(m, ECONOMY_STEP_LIGHTNESS):
-            return True
-        eps = min(lightness_to_stop_kg(m, speed, distance), largest - s * b)
-        self._step_kg, self._stepped, self._step_target_m = -s * (s * b + eps), True, target
-        return True
 
     def _ballast_held(self, dt: float) -> bool:
         """True while the driver has not applied the direction of the last transit command
