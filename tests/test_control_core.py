@@ -11,6 +11,7 @@ from vbs_control.bounds import min_time_between_depths, min_time_to_reach_depth
 from vbs_control.estimator import DepthEstimator
 from vbs_control.metrics import leg_metrics
 from vbs_control.model import VehicleModel
+from vbs_control.reference import ReferenceTrajectory
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import load_profile
 
@@ -168,3 +169,15 @@ def test_safe_mode_drains_and_rises_to_the_surface():
     i5 = np.searchsorted(run.t_s, 6.0)
     assert run.water_mass_kg[-1] < run.water_mass_kg[i5] - 1.0
     assert run.depth_m[-1] < 0.5
+
+
+@pytest.mark.parametrize("speed_mps", [0.0, 2.3902653468424287e-162, 2.532262781698862e-162,
+                                       1e-12, 0.05])
+@pytest.mark.parametrize("direction", [1, -1])
+def test_braking_rate_is_a_finite_rate_at_any_speed(speed_mps, direction):
+    """The reference's effective braking rate at a vanishing speed (an economy ascent to
+    the surface reached 1e-161 m/s: the brake's dB steps rounded below 0 and their square
+    root turned complex, a TypeError that killed the controller)."""
+    ref = ReferenceTrajectory(VehicleModel.from_profile(load_profile("standalone_vbs")))
+    u = ref.effective_braking_rate_kgps(1e-3, speed_mps, 2.5, direction)
+    assert isinstance(u, float) and math.isfinite(u) and u >= 0.0

@@ -120,7 +120,8 @@ class ReferenceTrajectory:
         distance = 0.0
         db = b_v / n
         for i in range(n):
-            b_mid = b_v - (i + 0.5) * db
+            b_mid = b_v * (1.0 - (i + 0.5) / n)   # >= 0 (b_v - (i + 0.5) db rounds below 0
+                                                  # at a denormal speed: a complex sqrt)
             u = self._brake_rate_at(z, mw, brake_dir)
             if u <= 0.0:
                 return 0.0
