@@ -10,7 +10,14 @@ import pytest
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from vbs_bringup.analyze import analyze
 from vbs_bringup.analyze import main as analyze_main
-from vbs_bringup.bag.analysis import Run, leg_table, load_run, segment_legs, valve_signals
+from vbs_bringup.bag.analysis import (
+    Run,
+    leg_table,
+    load_run,
+    segment_legs,
+    valve_openings,
+    valve_signals,
+)
 from vbs_bringup.bag.schema import message_definition
 from vbs_bringup.bag.writer import BagWriter
 from vbs_bringup.closed_loop import Scenario, run_scenario
@@ -140,17 +147,20 @@ def test_analyze_cli_refuses_a_missing_bag(tmp_path, capsys):
 def test_timed_pulses_count_as_valve_openings_even_when_their_idle_shares_the_stamp():
     """The driver writes a timed valve pulse (the Uno's O) as its command and, in the same
     frame, the idle after it: held as plain states the pulse vanished from the edge count.
-    A pump pulse (U) opens its direction's valve for the pulse and the settle phases."""
+    A pump pulse (U) opens its direction's valve for the pulse and the settle phases; two
+    pulses in consecutive frames (a proof's refill, then the step it held back) are two
+    openings, though sampled at the frame rate they look like one."""
     t = np.round(np.arange(0.0, 10.0, 0.1), 1)
-    valves = pd.DataFrame({"t_s": [0.0, 2.0, 2.0, 6.0, 7.0],
-                           "fill_valve_open": [False, True, False, True, False],
-                           "drain_valve_open": [False] * 5,
-                           "pulse_ms": [0, 270, 0, 0, 0]})
+    valves = pd.DataFrame({"t_s": [0.0, 2.0, 2.0, 2.3, 2.3, 6.0, 7.0],
+                           "fill_valve_open": [False, True, False, True, False, True, False],
+                           "drain_valve_open": [False] * 7,
+                           "pulse_ms": [0, 270, 0, 80, 0, 0, 0]})
     pump = pd.DataFrame({"t_s": [0.0, 4.0, 4.1], "direction": [0, -1, 0],
                          "voltage_v": [0.0, 9.0, 0.0], "pulse_ms": [0, 171, 0]})
     run = Run("pulses", Path("."), "/vbs", 0.0, series={"valves": valves, "pump": pump})
-    fill, drain = valve_signals(run, t)
-    assert np.flatnonzero(np.diff(fill)).size == 4         # the 270 ms pulse, 6-7 s open
-    assert fill[t == 2.0] == 1 and fill[t == 2.2] == 1 and fill[t == 2.3] == 0
-    assert np.flatnonzero(np.diff(drain)).size == 2         # the pump's drain pulse
-    assert drain[t == 4.2] == 1 and drain[t == 4.3] == 0   # 171 ms + 2 x 50 ms settle
+    fill, drain = valve_openings(run)
+    np.testing.assert_allclose(fill, [[2.0, 2.27], [2.3, 2.38], [6.0, 7.0]])
+    np.testing.assert_allclose(drain, [[4.0, 4.271]])        # 171 ms + 2 x 50 ms settle
+    f, d = valve_signals(run, t)
+    assert f[t == 2.0] == 1 and f[t == 2.3] == 1 and f[t == 2.4] == 0
+    assert d[t == 4.2] == 1 and d[t == 4.3] == 0

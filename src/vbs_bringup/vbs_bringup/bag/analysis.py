@@ -10,12 +10,12 @@ same code the control benchmark uses.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from vbs_control.metrics import leg_metrics
+from vbs_control.metrics import LegMetrics, leg_metrics
 from vbs_uno.protocol import VALVE_SETTLE_MS
 
 from vbs_sim import topics
@@ -143,41 +143,82 @@ def _hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out.astype(float)
 
 
-def _pulses_on(t: np.ndarray, starts: np.ndarray, lengths_s: np.ndarray) -> np.ndarray:
-    """1 where t falls in a pulse [start, start + length) (each pulse seen at its start)."""
-    out = np.zeros(t.size)
-    for start, length in zip(starts, lengths_s, strict=True):
-        out[(t >= start - 1e-6) & (t < start + max(length, 1e-6))] = 1.0
-    return out
+def _merged(intervals: list[tuple[float, float]]) -> np.ndarray:
+    """Overlapping or touching [start, end) intervals joined, sorted: (n, 2)."""
+    out: list[list[float]] = []
+    for start, end in sorted(intervals):
+        if out and start <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], end)
+        else:
+            out.append([start, end])
+    return np.array(out, dtype=float).reshape(-1, 2)
 
 
-def valve_signals(run: Run, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(fill, drain) valve open (1) or closed (0) at times t, as the Uno drives them: the
-    valve commands' plain states, plus every timed pulse for its length (a ValveCommand
+def valve_openings(run: Run) -> tuple[np.ndarray, np.ndarray]:
+    """(fill, drain) valve openings [start, end) [s], (n, 2) each, as the Uno drives them:
+    the valve commands' plain states, plus every timed pulse for its length (a ValveCommand
     with pulse_ms, the Uno's O: that valve; a PumpCommand with pulse_ms, its U: the pump's
     direction's valve, VALVE_SETTLE_MS before and after the pump). A pulse's command and
     the idle command after it can carry one stamp: held as plain states, the pulse would
-    vanish (and its two edges with it)."""
+    vanish (and its two edges with it); two pulses in consecutive frames are two openings
+    (sampled at the frame rate they would look like one)."""
     v = run.series["valves"]
     tv = v["t_s"].to_numpy(float)
     v_pulse = v["pulse_ms"].to_numpy(float) if "pulse_ms" in v else np.zeros(tv.size)
     pumped = run.has("pump") and "pulse_ms" in run.series["pump"]
-    if pumped:
-        pu = run.series["pump"]
-        tp, d = pu["t_s"].to_numpy(float), pu["direction"].to_numpy(float)
-        p_pulse = pu["pulse_ms"].to_numpy(float)
     out = []
     for column, sign in (("fill_valve_open", 1.0), ("drain_valve_open", -1.0)):
-        flag = v[column].to_numpy(float)
-        state = _hold(tv, np.where(v_pulse > 0, 0.0, flag), t)
-        timed = (v_pulse > 0) & (flag > 0.5)
-        on = _pulses_on(t, tv[timed], v_pulse[timed] / MS_PER_S)
+        flag = v[column].to_numpy(float) > 0.5
+        intervals, opened = [], None
+        for t, is_open in zip(tv[v_pulse <= 0], flag[v_pulse <= 0], strict=True):
+            if is_open and opened is None:
+                opened = t
+            elif not is_open and opened is not None:
+                intervals.append((opened, t))
+                opened = None
+        if opened is not None:
+            intervals.append((opened, np.inf))
+        timed = (v_pulse > 0) & flag
+        intervals += [(t, t + ms / MS_PER_S) for t, ms in zip(tv[timed], v_pulse[timed],
+                                                              strict=True)]
         if pumped:
-            timed = (p_pulse > 0) & (d == sign)
-            on = np.fmax(on, _pulses_on(t, tp[timed], (p_pulse[timed] + 2 * VALVE_SETTLE_MS)
-                                        / MS_PER_S))
-        out.append(np.fmax(state, on))
+            pu = run.series["pump"]
+            tp, ms = pu["t_s"].to_numpy(float), pu["pulse_ms"].to_numpy(float)
+            timed = (ms > 0) & (pu["direction"].to_numpy(float) == sign)
+            intervals += [(t, t + (m + 2 * VALVE_SETTLE_MS) / MS_PER_S)
+                          for t, m in zip(tp[timed], ms[timed], strict=True)]
+        out.append(_merged(intervals))
     return out[0], out[1]
+
+
+def valve_signals(run: Run, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(fill, drain) valve open (1) or closed (0) at times t (``valve_openings``; an opening
+    shorter than the sampling is seen at its start)."""
+    out = []
+    for openings in valve_openings(run):
+        state = np.zeros(t.size)
+        for start, end in openings:
+            state[(t >= start - 1e-6) & (t < max(end, start + 1e-6))] = 1.0
+        out.append(state)
+    return out[0], out[1]
+
+
+def _valve_edges(openings: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Every opening's and closing's time [s] (an opening still open has no closing)."""
+    times = np.concatenate([o.reshape(-1) for o in openings])
+    return np.sort(times[np.isfinite(times)])
+
+
+def _with_edges(m: LegMetrics, edges: np.ndarray, t0_s: float, t_end_s: float) -> LegMetrics:
+    """The leg's valve edge counts from the edge times (leg_metrics' definitions: the
+    leg's edges before its end; the hold's after its settling)."""
+    before_end = edges < t_end_s
+    per_min = m.hold_valve_switchings_per_min
+    if m.hold_duration_s > 0.0:
+        hold = int(np.sum(before_end & (edges > t0_s + m.settling_time_s)))
+        per_min = hold / (m.hold_duration_s / 60.0)
+    return replace(m, valve_switchings=int(np.sum(before_end & (edges > t0_s))),
+                   hold_valve_switchings_per_min=per_min)
 
 
 def depth_signal(run: Run) -> tuple[np.ndarray, np.ndarray, str]:
@@ -205,8 +246,10 @@ def leg_table(run: Run, *, tolerance_m: float | None = None) -> pd.DataFrame:
             st = run.series["state"]
             kwargs["pump_power_w"] = _hold(st["t_s"].to_numpy(float),
                                            st["pump_power_w"].to_numpy(float), tl)
+        edges = None
         if run.has("valves"):
             kwargs["fill_valve"], kwargs["drain_valve"] = valve_signals(run, tl)
+            edges = _valve_edges(valve_openings(run))
         tank_key = "plant_tank" if run.has("plant_tank") else "tank" if run.has("tank") else None
         if tank_key:
             tk = run.series[tank_key]
@@ -218,6 +261,8 @@ def leg_table(run: Run, *, tolerance_m: float | None = None) -> pd.DataFrame:
         # can already carry the next leg's setpoint, so pass the leg's own value, and its
         # end (the next goal's start: the first command of that goal is not this hold's)
         m = leg_metrics(tl, z[sel], leg.setpoint_m, t_end_s=leg.t_end_s, **kwargs)
+        if edges is not None:          # from the openings themselves, not their samples
+            m = _with_edges(m, edges, float(tl[0]), leg.t_end_s)
         rows.append({"run": run.name, "leg": leg.index, "setpoint_m": leg.setpoint_m,
                      "t_end_s": leg.t_end_s, "depth_source": source, **m.as_dict()})
     return pd.DataFrame(rows)
