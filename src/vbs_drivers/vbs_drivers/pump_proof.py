@@ -9,7 +9,8 @@ heavy; then nothing can bring it back (README, "The fault matrix"). So:
 
 - **Ceiling.** Without a valid proof, fills may take the (flow-count) water up to the
   neutral water + ``unproven_excess_kg``: the ``pump_unproven`` interlock refuses fills within
-  one frame's fill of it (interlocks.PROOF_FRAME_FILL_KG) and clips mass steps to it (``allowance_kg``). The surface's first dive fills from a
+  one frame's fill of it (interlocks.PROOF_FRAME_FILL_KG); a mass step past it waits for the
+  proof and is then done whole (vbs_drivers.allocator). The surface's first dive fills from a
   light vehicle up to neutral unproven; an empty tank is never asked to prove anything.
 - **Validity.** A proof holds ``validity_s`` (10 s). Any drain with the pump running that
   moved more flow pulses than the passive flow alone would have (``passive_rate_kg_s`` of
