@@ -243,12 +243,17 @@ def envelope_session(tmp_path_factory):
     return out
 
 
-def test_goal_after_an_idle_at_the_surface_arrives_near_the_bound(graph_session):
-    res = graph_session["idle_goal"]
+def _idle_goal_arrival(session) -> tuple[float, float, float]:
+    """The session's 10 m goal after its 20 s idle: (true arrival [s], overshoot [m], the
+    time-optimal bound [s]); the goal itself must have succeeded."""
+    res = session["idle_goal"]
     assert res.success, res.message
-    rows = _goal_rows(graph_session, res)
-    arrival, overshoot = _true_arrival_and_overshoot(rows, 10.0)
-    bound = _bound_entry_s(0.0, 10.0)
+    arrival, overshoot = _true_arrival_and_overshoot(_goal_rows(session, res), 10.0)
+    return arrival, overshoot, _bound_entry_s(0.0, 10.0)
+
+
+def test_goal_after_an_idle_at_the_surface_arrives_near_the_bound(graph_session):
+    arrival, overshoot, bound = _idle_goal_arrival(graph_session)
     print(f"idle 20 s -> 10 m: true arrival {arrival:.1f} s (bound {bound:.1f} s, ratio "
           f"{arrival / bound:.2f}), overshoot {overshoot:.2f} m")
     assert arrival <= RATIO_MAX * bound, f"arrival {arrival:.1f} s vs bound {bound:.1f} s"
@@ -310,11 +315,7 @@ def test_goal_after_an_idle_with_the_envelope(envelope_session):
     with the 2 cores loaded 4.8). 1.25x is asserted without the envelope above and with it
     in process (test_stop_envelope); here ENVELOPE_RATIO_MAX, so that the check fails on a
     broken plan, not on a busy machine."""
-    res = envelope_session["idle_goal"]
-    assert res.success, res.message
-    rows = _goal_rows(envelope_session, res)
-    arrival, overshoot = _true_arrival_and_overshoot(rows, 10.0)
-    bound = _bound_entry_s(0.0, 10.0)
+    arrival, overshoot, bound = _idle_goal_arrival(envelope_session)
     print(f"envelope {ENVELOPE_M} m, idle 20 s -> 10 m: true arrival {arrival:.1f} s (bound "
           f"{bound:.1f} s, ratio {arrival / bound:.2f}), overshoot {overshoot:.2f} m")
     assert arrival <= ENVELOPE_RATIO_MAX * bound, f"arrival {arrival:.1f} s vs bound " \

@@ -194,8 +194,12 @@ def valve_openings(run: Run) -> tuple[np.ndarray, np.ndarray]:
 def valve_signals(run: Run, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(fill, drain) valve open (1) or closed (0) at times t (``valve_openings``; an opening
     shorter than the sampling is seen at its start)."""
+    return _sampled(valve_openings(run), t)
+
+
+def _sampled(openings_by_valve, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     out = []
-    for openings in valve_openings(run):
+    for openings in openings_by_valve:
         state = np.zeros(t.size)
         for start, end in openings:
             state[(t >= start - 1e-6) & (t < max(end, start + 1e-6))] = 1.0
@@ -235,6 +239,8 @@ def depth_signal(run: Run) -> tuple[np.ndarray, np.ndarray, str]:
 def leg_table(run: Run, *, tolerance_m: float | None = None) -> pd.DataFrame:
     """One row per leg: the leg and its LegMetrics (vbs_control.metrics.leg_metrics)."""
     t, z, source = depth_signal(run)
+    openings = valve_openings(run) if run.has("valves") else None
+    edges = None if openings is None else _valve_edges(openings)
     rows = []
     for leg in segment_legs(run):
         sel = (t >= leg.t_start_s) & (t <= leg.t_end_s)
@@ -246,10 +252,8 @@ def leg_table(run: Run, *, tolerance_m: float | None = None) -> pd.DataFrame:
             st = run.series["state"]
             kwargs["pump_power_w"] = _hold(st["t_s"].to_numpy(float),
                                            st["pump_power_w"].to_numpy(float), tl)
-        edges = None
-        if run.has("valves"):
-            kwargs["fill_valve"], kwargs["drain_valve"] = valve_signals(run, tl)
-            edges = _valve_edges(valve_openings(run))
+        if openings is not None:
+            kwargs["fill_valve"], kwargs["drain_valve"] = _sampled(openings, tl)
         tank_key = "plant_tank" if run.has("plant_tank") else "tank" if run.has("tank") else None
         if tank_key:
             tk = run.series[tank_key]
