@@ -11,6 +11,7 @@ from vbs_bringup.closed_loop import Scenario, run_scenario
 from vbs_control.estimator import DepthEstimator
 from vbs_control.hold import HoldConfig, HoldRegulator
 from vbs_control.model import VehicleModel
+from vbs_control.step_ramp import StepRamp
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import load_profile
 from vbs_sim.sensors import PressureTransducer
@@ -177,3 +178,57 @@ def test_braked_approach_lands_with_one_step_and_stops_at_rest(target_m):
     assert edges == 3
     after = slice(i_end, int(np.searchsorted(t, t[i_end] + 3.0)))
     assert np.max(np.abs(run.true_velocity_mps[after])) < 0.008
+
+
+def test_the_landing_leaves_the_vehicle_at_rest_within_the_periods_quantum():
+    """The landing's step is sent at the control period nearest to its ideal instant, for
+    the pulse's real start (hold.step_latency_s: 0 here, as in the simulated graph): the
+    speed left when its ramp ends is then the estimate's error plus at most half a period's
+    deceleration (|a| dt / 2 = 1.4 mm/s at 30 m with ~110 g of braking buoyancy). The mean
+    true speed 1-3 s after the pulse, four noise seeds, < 3 mm/s (sent at the first period
+    past a 0.15 s latency instead, it was +4 to +5 mm/s: the vehicle still sinking)."""
+    left = []
+    for seed in (1, 2, 3, 4):
+        run = run_scenario(Scenario("land", 0.0, 30.0, hold_s=0.0, seed=seed),
+                           "cascaded_pid", duration_s=80.0)
+        t = run.t_s
+        i0 = int(np.argmax(np.abs(run.depth_m - 30.0) <= 0.5))
+        fill = run.fill_valve[i0:] > 0.5
+        i_end = i0 + int(np.flatnonzero(fill[:-1] & ~fill[1:])[0]) + 1
+        after = (t >= t[i_end] + 1.0) & (t <= t[i_end] + 3.0)
+        left.append(float(np.mean(run.true_velocity_mps[after])))
+    assert max(abs(w) for w in left) < 0.003, left
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_a_long_steps_water_enters_the_estimate_as_it_flows(seed):
+    """The landing's ~110 g at 30 m runs 1.7 s through the fill valve (vbs_control.step_ramp):
+    through the pulse the estimate's net buoyancy stays within 10 g of the plant's (one
+    period of the pulse's 68 g/s flow, 7 g, plus the estimate's own grams). Added at once
+    when the driver reported the step, it was ~103 g ahead, then pulled back by the count a
+    period late."""
+    run = run_scenario(Scenario("land", 0.0, 30.0, hold_s=0.0, seed=seed), "cascaded_pid",
+                       duration_s=80.0)
+    i0 = int(np.argmax(np.abs(run.depth_m - 30.0) <= 0.5))
+    fill = run.fill_valve[i0:] > 0.5
+    a = i0 + int(np.argmax(fill))
+    b = i0 + int(np.flatnonzero(fill[:-1] & ~fill[1:])[0]) + 1
+    assert run.t_s[b] - run.t_s[a] > 1.0                       # a long pulse
+    err = (run.est_net_buoyancy_kg - run.net_buoyancy_kg)[a:b + 1]
+    assert np.max(np.abs(err)) < 0.010, np.max(np.abs(err))
+
+
+def test_a_steps_ramp_starts_at_its_pulse_and_a_late_report_catches_up():
+    """vbs_control.step_ramp: the start is the later of sent + latency and one period before
+    the report; what flowed before the estimate's time goes in at once, the rest by period."""
+    ramp = StepRamp()
+    # sent at 10.0, reported in the next period's actuator state, 1 s pulse of 0.1 kg
+    assert ramp.report(0.1, 10.0, 0.0, 10.1, 0.1, 1.0, 10.0) == pytest.approx(0.0)
+    assert ramp.due_kg(10.1) == pytest.approx(0.01)
+    assert ramp.due_kg(10.6) == pytest.approx(0.05)
+    # a step held back (the drain path's proof) and reported 1 s after it was sent; the
+    # estimate is already 0.05 s into its pulse: the previous step's rest and that go in
+    left = ramp.report(-0.02, 20.0, 0.0, 21.0, 0.1, 0.5, 20.95)
+    assert left == pytest.approx(0.04 + -0.02 * 0.05 / 0.5)
+    assert ramp.due_kg(21.5) == pytest.approx(-0.02 * 0.45 / 0.5)
+    assert ramp.due_kg(30.0) == 0.0

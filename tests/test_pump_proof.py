@@ -51,8 +51,9 @@ def test_a_healthy_pump_passes_the_proof_at_depth_at_several_fills(depth_m, wate
 @pytest.mark.parametrize("depth_m", [30.0, 59.5])
 def test_a_fill_step_past_neutral_waits_for_the_proof_and_is_then_done_whole(depth_m):
     """A hold's 5 g step from 1 g light, no drain in the last validity_s: the step waits
-    (not done, no partial step) while the driver proves the drain path, then goes whole:
-    the plant ends 5 g heavier than it was, as the step's report says."""
+    (not done, no partial step) while the driver proves the drain path, then goes whole in
+    the proof's refill pulse (two pulses in all, not three: two valve edges fewer): the
+    plant ends 5 g heavier than it was, as the step's report says."""
     rig = Rig(depth_m, NEUTRAL_KG - 0.001)
     rig.step(IDLE)
     before = rig.plant.state.water_mass_kg
@@ -62,6 +63,7 @@ def test_a_fill_step_past_neutral_waits_for_the_proof_and_is_then_done_whole(dep
     stats, act = rig.core.proof.stats, rig.core.allocator.status
     assert (stats.proofs, stats.passed) == (1, 1), stats.last_verdict
     assert act.last_step_id == 1 and act.last_step_mass_kg == pytest.approx(0.005, rel=0.05)
+    assert rig.pulses_sent == 2                          # the proof's drain, refill + step
     moved = rig.plant.state.water_mass_kg - before
     assert moved == pytest.approx(0.005, abs=1.2 * PULSE_KG)   # the proof's refill: a count
 

@@ -288,7 +288,7 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
         status = alloc.status
         loop.on_actuators(energy, (cmd.pump_voltage_v, cmd.pump_direction,
                                    cmd.fill_valve_open, cmd.drain_valve_open),
-                          (status.last_step_id or 0, status.last_step_mass_kg))
+                          (status.last_step_id or 0, status.last_step_mass_kg), st.t_s)
         plant_cmd = cmd
         power = 0.0
         fill_seen, drain_seen = cmd.fill_valve_open, cmd.drain_valve_open

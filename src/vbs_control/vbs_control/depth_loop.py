@@ -45,6 +45,7 @@ from .leg_energy import LegEnergy
 from .loop_config import LOOP_SPECS, LoopConfig
 from .loop_state import STATE_PERIOD_S, LoopState, read_state, write_state
 from .recovery import heaviness_cap, planning_caps, stop_envelope
+from .step_ramp import StepLedger
 
 MODE_IDLE, MODE_DEPTH, MODE_EMERGENCY = 0, 1, 2      # vbs_interfaces/srv/SetMode MODE_*
 MODE_NAMES = {MODE_IDLE: "idle", MODE_DEPTH: "depth", MODE_EMERGENCY: "emergency_surface"}
@@ -85,9 +86,8 @@ class DepthLoop:
                                       delay_s=self.cfg.recovery_delay_s)   # None: off
         self.controller.set_caps(*planning_caps(self.cap, self.envelope))
         self.controller.set_mass_steps(self.cfg.hold_mass_steps)
-        self._step_id = 0                   # BallastCommand.step_id of the last step sent
-        self._step_mass_kg = 0.0
-        self._steps_seen: int | None = None  # ActuatorState.last_step_id accounted for
+        self.steps = StepLedger()           # mass steps sent and reported (their water)
+        self._period_s = 0.1                # [s] between the last two depth samples
         self.energy = LegEnergy.from_profile(profile, self.model)
         self.rated_depth_m = float(self.model.rated_depth_m)
         self.mode = MODE_IDLE
@@ -130,7 +130,8 @@ class DepthLoop:
         """One control step per depth sample (+ down, its variance): the command to send."""
         if self.last_t_s is not None and t_s > self.last_t_s:
             rate = self._flow_rate_kgps()          # the flow over the last period
-            self.estimator.predict(t_s - self.last_t_s, rate)
+            self._period_s = t_s - self.last_t_s
+            self.estimator.predict(self._period_s, rate, self.steps.ramp.due_kg(t_s))
             self.controller.applied_rate_kgps = None if self.applied is None else rate
         self.last_t_s = t_s
         started = self.estimator.started
@@ -157,10 +158,10 @@ class DepthLoop:
             elif self.controller.mass_steps and (out.phase == PHASE_HOLD
                                                  or self.controller.economy_stepped):
                 if out.mass_step_kg:
-                    self._step_id += 1
-                    self._step_mass_kg = float(out.mass_step_kg)
+                    self.steps.send(out.mass_step_kg, t_s)
                 # repeated between steps: the driver holds the ballast (valves closed)
-                command = LoopCommand(CMD_MASS_STEP, 0.0, self._step_mass_kg, self._step_id)
+                command = LoopCommand(CMD_MASS_STEP, 0.0, self.steps.mass_kg,
+                                      self.steps.step_id)
             else:
                 command = LoopCommand(CMD_RATE, float(out.rate_kg_s))
         elif self.mode == MODE_EMERGENCY:
@@ -184,21 +185,22 @@ class DepthLoop:
         self.estimator.update_water_mass(water_mass_kg, max(variance_kg2, 1e-8), ahead_kg)
 
     def on_actuators(self, pump_energy_j: float, applied: tuple | None = None,
-                     step: tuple[int, float] | None = None) -> None:
-        """The driver's ActuatorState: its pump energy estimate [J], what it applies
-        (pump voltage [V], direction, fill open, drain open) and the last mass step it
-        carried out (last_step_id, last_step_mass_kg: added to the tank water once)."""
+                     step: tuple[int, float] | None = None,
+                     stamp_s: float | None = None) -> None:
+        """The driver's ActuatorState at ``stamp_s`` (None: now): its pump energy estimate
+        [J], what it applies (pump voltage [V], direction, fill open, drain open) and the
+        last mass step it carried out (last_step_id, last_step_mass_kg: added to the tank
+        water once, as it flows: vbs_control.step_ramp)."""
         self.pump_energy_j = float(pump_energy_j)
         if applied is not None:
             self.applied = applied
         if step is not None:
-            step_id, mass_kg = int(step[0]), float(step[1])
-            if self._steps_seen is None:
-                self._steps_seen = step_id        # what a previous life of ours sent:
-                self._step_id = max(self._step_id, step_id)   # go on numbering from it
-            elif step_id != self._steps_seen:
-                self._steps_seen = step_id
-                self.estimator.add_water_step(mass_kg)
+            mass_kg, est, now = float(step[1]), self.estimator.state, self.last_t_s or 0.0
+            hold = self.controller.hold
+            self.estimator.add_water_step(self.steps.reported(
+                int(step[0]), mass_kg, hold.cfg.step_latency_s,
+                now if stamp_s is None else stamp_s, self._period_s,
+                hold.step_duration_s(mass_kg, max(est.depth_m, 0.0), est.water_mass_kg), now))
 
     def _flow_rate_kgps(self) -> float:
         """The flow now: what the driver applies (valve before pump, deadband), else asked."""

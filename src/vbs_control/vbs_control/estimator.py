@@ -46,6 +46,7 @@ from .model import VehicleModel
 
 _Z, _W, _MW, _DELTA = range(4)
 _MIN_WATER_VAR_KG2 = 1.0e-8   # [kg^2] floor of a water-mass reading's variance (0.1 g)
+STEP_RELATIVE_SD = 0.1          # a mass step's water is uncertain by this fraction of it
 
 
 @dataclass(frozen=True)
@@ -156,10 +157,18 @@ class DepthEstimator:
     def _net_buoyancy(self, x: np.ndarray) -> float:
         return x[_MW] - self.model.neutral_water_mass_kg + x[_DELTA]   # eq. 14
 
-    def predict(self, dt_s: float, rate_kg_s: float) -> None:
-        """Propagate by dt_s with the ballast flow rate_kg_s (+ into the tank) over it."""
+    def predict(self, dt_s: float, rate_kg_s: float, step_kg: float = 0.0) -> None:
+        """Propagate by dt_s with the ballast flow rate_kg_s (+ into the tank) over it;
+        ``step_kg``: a timed mass step's water over it (vbs_control.step_ramp; uncertain
+        as in ``add_water_step``)."""
         if dt_s <= 0.0:
+            if step_kg:
+                self.add_water_step(step_kg)
             return
+        if step_kg:
+            rate_kg_s += step_kg / dt_s
+            self.P[_MW, _MW] += (STEP_RELATIVE_SD * step_kg) ** 2
+            self._steps_pending = True
         if self.pinned:
             self._predict_pinned(dt_s, rate_kg_s)
             return
@@ -312,7 +321,7 @@ class DepthEstimator:
         if self.pinned:
             self._apply_pin()               # the bias stays frozen; dB follows the water
 
-    def add_water_step(self, mass_kg: float, relative_sd: float = 0.1) -> None:
+    def add_water_step(self, mass_kg: float, relative_sd: float = STEP_RELATIVE_SD) -> None:
         """A mass step the driver carried out (BallastCommand.MODE_MASS_STEP, its model
         estimate, + fills): a known input to the tank water, uncertain by ``relative_sd``
         of itself (the flow count, 2.3 g a pulse, cannot resolve a gram-level step)."""

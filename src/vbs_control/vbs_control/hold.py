@@ -40,9 +40,14 @@ moving away from the setpoint; with a resolution r (a = g r / (m + m_a)) the per
    descent) or heavy (an ascent) by up to ``step_landing_buoyancy_kg``. The step that ends
    the braking is timed so that its ramp ends as the vehicle stops: dB goes from dB_est to
    the target linearly over the pulse (``step_duration_s``), so the speed it still takes off
-   is about |a| T_p / 2; it is sent when |w| <= |a| (T_p / 2 + LANDING_LATENCY_S) (eq. 17).
-   Sent at rest instead, the vehicle would already move back at |a| x the pulse and the
-   latency (~15-20 mm/s at 30 m: the limit cycle starts 0.1 m wide). Its target is neutral
+   is about |a| T_p / 2, and the pulse starts ``step_latency_s`` after the command (0 in the
+   simulated graph, whose lockstep applies the answer to a frame at that frame; ~0.1 s in
+   HIL's co-simulation); so it is sent at the control period nearest to
+   |w| = |a| (T_p / 2 + step_latency_s), i.e. as soon as |w| <= |a| (T_p / 2 +
+   step_latency_s + dt / 2) (eq. 17): the period's quantum then leaves at most |a| dt / 2
+   of speed (1.4 mm/s at 30 m) instead of |a| dt. Sent at rest instead, the vehicle would
+   already move back at |a| x the pulse and the latency (~15-20 mm/s at 30 m: the limit
+   cycle starts 0.1 m wide). Its target is neutral
    when the stop is within ``min_room_fraction`` x ``band_m``/2 of the setpoint, else the
    return leg's |dB| towards it (the limit cycle then starts as wide as the stop error).
 """
@@ -59,8 +64,6 @@ from .model import VehicleModel
 # periods after a valve closes before the flow count is final: one period of flow while the
 # valve closes (vbs_drivers.sequencer) and one for the count to reach the telemetry
 SETTLE_PERIODS = 2
-# [s] a mass step's command to its pulse's start: the driver's period and the Uno's frame
-LANDING_LATENCY_S = 0.15
 STOP_HORIZON_S = 60.0          # [s] a buoyancy that has not stopped the vehicle by then does not
 STOP_STEP_S = 0.05             # [s] integration step of stop_error_m
 PULSE_MAX_S = PULSE_MS_MAX / 1000.0   # [s] longest timed pulse of the Uno
@@ -105,6 +108,9 @@ class HoldConfig:
                                             doc="MASS_STEP: the hold takes over a braked "
                                                 "approach up to this |dB| and times the step "
                                                 "that ends it (0: off)")
+    step_latency_s: float = param(0.0, "s", 0.0, 1.0,
+                                  doc="MASS_STEP: a step's command to its pulse's start (the "
+                                      "landing's timing; HIL: 0.1)")
 
     def __post_init__(self):
         check_fields(self, "hold.")
@@ -307,7 +313,7 @@ class HoldRegulator:
         if self.landing:
             landing = self._landing_step(depth_m - target_depth_m, velocity_mps,
                                          net_buoyancy_kg, water_mass_kg, depth_m, res,
-                                         limits, b_limits_kg)
+                                         limits, b_limits_kg, dt_s)
             if landing is not None:
                 return landing
         b_new = self.planned_buoyancy_kg(
@@ -324,7 +330,7 @@ class HoldRegulator:
         return HoldCommand(0.0, water_mass_kg + dm, dm, step_kg=dm)
 
     def _landing_step(self, error_m, velocity_mps, net_buoyancy_kg, water_mass_kg, depth_m,
-                      res, limits, b_limits_kg) -> HoldCommand | None:
+                      res, limits, b_limits_kg, dt_s) -> HoldCommand | None:
         """The hold's first step after a braked approach (module docstring, 4): wait while
         the vehicle is still stopping, then the one step that ends the braking; None when
         the vehicle is not (any longer) braking to a stop (the planner takes over)."""
@@ -345,7 +351,7 @@ class HoldRegulator:
             return None
         t_pulse = self.step_duration_s(dm, depth_m, water_mass_kg)
         a = m.acceleration_mps2(w, b)                                        # eq. 17
-        if abs(w) > abs(a) * (0.5 * t_pulse + LANDING_LATENCY_S):
+        if abs(w) > abs(a) * (0.5 * (t_pulse + dt_s) + c.step_latency_s):
             return HoldCommand(0.0, water_mass_kg, 0.0)   # still stopping: wait
         self.landing = False
         self._idle_s = 0.0

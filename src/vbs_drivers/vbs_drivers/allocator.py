@@ -30,8 +30,9 @@ driver's pump proof, under the same conditions); ``status.last_step_id`` /
 still runs (on the ``t_s`` clock). A non-idle command while a pulse runs cancels it (so does
 the Uno); an idle one lets it finish. A fill step that the drain path's proof holds back
 (``pump_unproven``: past the neutral water with no recent proof) waits, not done, while the
-driver runs the proof, and is then carried out whole (clipped to what the ceiling left, it
-was lost: the hold asked again, larger, and overshot).
+driver runs the proof, and is then carried out whole, in the proof's refill pulse
+(``pending_fill_kg`` / ``complete_step``: one pulse, not the refill and then the step;
+clipped to what the ceiling left, it was lost: the hold asked again, larger, and overshot).
 """
 from __future__ import annotations
 
@@ -349,6 +350,24 @@ class BallastAllocator:
             return False
         self._start(pulse, t_s)
         return True
+
+    def pending_fill_kg(self, request: BallastRequest | None) -> float:
+        """[kg] the fill of ``request`` when it is a mass step the drain path's proof holds
+        back (``pump_unproven``, not yet done), else 0: the proof's refill pulse carries it
+        (vbs_drivers.pump_proof: one pulse instead of two, two valve edges fewer)."""
+        st = self.status
+        if (request is None or Mode(request.mode) is not Mode.MASS_STEP
+                or request.step_id == st.last_step_id or request.mass_step_kg <= 0.0
+                or st.step_limited_by != PUMP_UNPROVEN):
+            return 0.0
+        return request.mass_step_kg
+
+    def complete_step(self, request: BallastRequest, moved_kg: float,
+                      limited_by: str = "") -> None:
+        """Report ``request``'s mass step done by a pulse started elsewhere (``start_pulse``)."""
+        st = self.status
+        st.last_step_id, st.last_step_mass_kg = request.step_id, moved_kg
+        st.step_limited_by = limited_by
 
     def _mass_step(self, reading: TankReading, active: dict[str, set[int]],
                    t_s: float | None) -> str:

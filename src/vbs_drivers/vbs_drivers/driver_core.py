@@ -388,7 +388,7 @@ class DriverCore(CalibrationRunner):
                 cmd, limited, forced = self._allocate(stamp_ns, frame.stamp_s)
                 if limited == PUMP_PROOF and valid:
                     self.proof.start(frame.stamp_s, reading, self.converter.flow,
-                                     pressure.depth_m)
+                                     pressure.depth_m, self.last_ballast_request)
                 pulse = self._take_pulse(frame.stamp_s)
                 if forced or not valid:
                     out = StampedCommand(cmd, stamp_ns, limited, pulse)

@@ -10,7 +10,7 @@ heavy; then nothing can bring it back (README, "The fault matrix"). So:
 - **Ceiling.** Without a valid proof, fills may take the (flow-count) water up to the
   neutral water + ``unproven_excess_kg``: the ``pump_unproven`` interlock refuses fills within
   one frame's fill of it (interlocks.PROOF_FRAME_FILL_KG); a mass step past it waits for the
-  proof and is then done whole (vbs_drivers.allocator). The surface's first dive fills from a
+  proof and is then done whole, in the proof's refill pulse (vbs_drivers.allocator). The surface's first dive fills from a
   light vehicle up to neutral unproven; an empty tank is never asked to prove anything.
 - **Validity.** A proof holds ``validity_s`` (10 s). Any drain with the pump running that
   moved more flow pulses than the passive flow alone would have (``passive_rate_kg_s`` of
@@ -63,7 +63,15 @@ from vbs_sim.parameters import check_fields, param
 from vbs_uno.protocol import PULSE_MS_MAX, VALVE_SETTLE_MS
 
 from vbs_drivers.backends.base import Pulse
-from vbs_drivers.interlocks import PUMP_UNPROVEN, TankReading, blocked_directions, first_blocking
+from vbs_drivers.allocator import BallastRequest
+from vbs_drivers.interlocks import (
+    NO_RETURN,
+    PUMP_UNPROVEN,
+    TANK_FULL,
+    TankReading,
+    blocked_directions,
+    first_blocking,
+)
 from vbs_drivers.pulses import MS_PER_S, PulseSizer
 from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry
 
@@ -116,6 +124,11 @@ class PulseStarter(Protocol):
     sizer: PulseSizer
 
     def start_pulse(self, pulse: Pulse, t_s: float | None) -> bool: ...
+
+    def pending_fill_kg(self, request: BallastRequest | None) -> float: ...
+
+    def complete_step(self, request: BallastRequest, moved_kg: float,
+                      limited_by: str = "") -> None: ...
 
     @property
     def pulses_cancelled(self) -> int: ...
@@ -247,12 +260,13 @@ class DrainProof:
         return Pulse(-1, v, ms), ""
 
     def start(self, t_s: float, reading: TankReading, flow: FlowIntegrator,
-              depth_m: float) -> None:
+              depth_m: float, owner: BallastRequest | None = None) -> None:
         """While wanted: the proof pulse, started through the allocator once the valves are
         closed and settled (the caller takes it with ``take_pulse``); after a passed proof,
-        the refill pulse."""
+        the refill pulse, which also carries the owner's request (``owner``) when that is
+        the fill step the proof held back."""
         if self.state == REFILL:
-            self._start_refill(t_s, reading)
+            self._start_refill(t_s, reading, owner)
         if self.state != WANTED:
             return
         pulse, why = self.plan(reading, flow)
@@ -265,9 +279,12 @@ class DrainProof:
             self.stats.proofs += 1
             self._watch = self._watch_for(pulse, True, t_s, reading, flow, depth_m)
 
-    def _start_refill(self, t_s: float, reading: TankReading) -> None:
+    def _start_refill(self, t_s: float, reading: TankReading,
+                      owner: BallastRequest | None) -> None:
         """Put back what a passed proof drained (one pulse sized as a mass step, through the
-        fill direction's interlocks), so the controller sees no lasting disturbance."""
+        fill direction's interlocks), so the controller sees no lasting disturbance; a fill
+        step of the owner's that waited for the proof goes in the same pulse (reported done
+        with its share, clipped last)."""
         if math.isfinite(self._refill_end_s):
             return                                     # running: on_frame ends it
         active = blocked_directions(self.allocator.sizer.limits, reading)   # (rated depth:
@@ -275,8 +292,10 @@ class DrainProof:
         active.pop(PUMP_UNPROVEN, None)
         blocked = first_blocking(active, 1)
         lim = self.allocator.sizer.limits
-        mass = min(self._refill_kg, reading.fill_allowance_kg,
-                   lim.tank_full_water_mass_kg - reading.water_mass_kg)
+        step_kg = 0.0 if blocked else self.allocator.pending_fill_kg(owner)
+        room = {"": self._refill_kg + step_kg, NO_RETURN: reading.fill_allowance_kg,
+                TANK_FULL: lim.tank_full_water_mass_kg - reading.water_mass_kg}
+        clipped_by, mass = min(room.items(), key=lambda kv: kv[1])
         plan = None if blocked or mass <= 0.0 else self.allocator.sizer.size(mass, reading)
         if plan is None or plan.pulse is None:
             self.state = IDLE
@@ -285,7 +304,11 @@ class DrainProof:
         elif self.allocator.start_pulse(plan.pulse, t_s):
             settle = 2 * VALVE_SETTLE_MS if plan.pulse.voltage_v > 0.0 else 0
             self._refill_end_s = t_s + (plan.pulse.duration_ms + settle) / MS_PER_S + 0.1
-            self.stats.refilled_kg += plan.mass_kg
+            refilled = min(plan.mass_kg, self._refill_kg)
+            self.stats.refilled_kg += refilled
+            if step_kg > 0.0:
+                self.allocator.complete_step(owner, plan.mass_kg - refilled,
+                                             clipped_by or plan.limited_by)
 
     def on_pulse(self, pulse: Pulse, t_s: float, reading: TankReading, flow: FlowIntegrator,
                  depth_m: float) -> None:

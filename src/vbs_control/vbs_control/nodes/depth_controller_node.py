@@ -110,7 +110,8 @@ class DepthControllerNode(Node):
     def on_actuators(self, msg: ActuatorState):
         self.loop.on_actuators(msg.pump_energy_j, (msg.pump_voltage_v, msg.pump_direction,
                                                    msg.fill_valve_open, msg.drain_valve_open),
-                               (msg.last_step_id, msg.last_step_mass_kg))
+                               (msg.last_step_id, msg.last_step_mass_kg),
+                               stamp_to_s(msg.header.stamp))
 
     def on_setpoint(self, msg: Float64):
         reason = self.loop.set_setpoint(float(msg.data))
