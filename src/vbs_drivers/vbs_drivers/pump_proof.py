@@ -62,8 +62,8 @@ from typing import Protocol
 from vbs_sim.parameters import check_fields, param
 from vbs_uno.protocol import PULSE_MS_MAX, VALVE_SETTLE_MS
 
-from vbs_drivers.backends.base import Pulse
 from vbs_drivers.allocator import BallastRequest
+from vbs_drivers.backends.base import Pulse
 from vbs_drivers.interlocks import (
     NO_RETURN,
     PUMP_UNPROVEN,
