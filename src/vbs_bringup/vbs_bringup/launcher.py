@@ -89,7 +89,6 @@ class NodeSpec:
 HIL_PLANT = NodeSpec("plant", "vbs_drivers", "hil_plant", hil_plant_params.PARAMETERS,
                      hil_plant_params.CHECKS)
 HIL_PTY_LINK = "uno.pty"    # in the run folder: symlink to the emulator's pty
-HIL_STEP_LATENCY_S = 0.1    # [s] a mass step's command to its pulse in the plant, HIL (measured)
 
 NODE_SPECS = {
     "recorder": NodeSpec("recorder", "vbs_bringup", "recorder", recorder_params.PARAMETERS,
@@ -134,10 +133,8 @@ def build_parameters(args, run_dir: Path) -> dict:
         pty = str(run_dir / HIL_PTY_LINK)
         mode["/**/plant"]["ros__parameters"].update({"pty_link": pty})
         mode["/**/driver"] = {"ros__parameters": {"backend": "serial", "port": pty}}
-        # the co-simulation hands a pulse to the plant up to a frame after the firmware
-        # started it (vbs_drivers.hil_uno): the landing's step is timed for that
-        mode["/**/depth_controller"] = {"ros__parameters": {
-            "hold.step_latency_s": HIL_STEP_LATENCY_S}}
+        mode["/**/depth_controller"] = {"ros__parameters": {      # the landing's timing
+            "hold.step_latency_s": hil_plant_params.STEP_LATENCY_S}}
     elif args.backend:
         mode["/**/driver"] = {"ros__parameters": {"backend": args.backend}}
     for name, spec in NODE_SPECS.items():

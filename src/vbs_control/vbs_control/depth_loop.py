@@ -200,7 +200,8 @@ class DepthLoop:
             self.estimator.add_water_step(self.steps.reported(
                 int(step[0]), mass_kg, hold.cfg.step_latency_s,
                 now if stamp_s is None else stamp_s, self._period_s,
-                hold.step_duration_s(mass_kg, max(est.depth_m, 0.0), est.water_mass_kg), now))
+                lambda: hold.step_duration_s(mass_kg, max(est.depth_m, 0.0),
+                                             est.water_mass_kg), now))
 
     def _flow_rate_kgps(self) -> float:
         """The flow now: what the driver applies (valve before pump, deadband), else asked."""

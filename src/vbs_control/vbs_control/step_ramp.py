@@ -21,6 +21,7 @@ No ROS in here.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 
@@ -76,9 +77,10 @@ class StepLedger:
         self.mass_kg, self.sent_s = float(mass_kg), t_s
 
     def reported(self, step_id: int, mass_kg: float, latency_s: float, reported_s: float,
-                 period_s: float, duration_s: float, now_s: float) -> float:
+                 period_s: float, duration_s: Callable[[], float], now_s: float) -> float:
         """The driver's last step; returns the water to add to the estimate at once [kg]
-        (StepRamp.report; 0 when the step is not new)."""
+        (StepRamp.report; 0 when the step is not new). ``duration_s``: its pulse's length
+        [s], asked only for a new step (every actuator state calls this)."""
         if self.seen is None:
             self.seen = step_id
             self.step_id = max(self.step_id, step_id)
@@ -87,5 +89,5 @@ class StepLedger:
             return 0.0
         self.seen = step_id
         sent_s = self.sent_s if step_id == self.step_id else -math.inf
-        return self.ramp.report(mass_kg, sent_s, latency_s, reported_s, period_s, duration_s,
-                                now_s)
+        return self.ramp.report(mass_kg, sent_s, latency_s, reported_s, period_s,
+                                duration_s(), now_s)

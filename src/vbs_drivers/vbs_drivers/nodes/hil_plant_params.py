@@ -24,4 +24,9 @@ OWN: tuple[ParamSpec, ...] = (
                   "diagnostics warn"),
 )
 PARAMETERS: tuple[ParamSpec, ...] = plant_params.PARAMETERS + OWN
+# [s] a mass step's command to its pulse in the plant (measured on the plant's tank in HIL
+# runs: the co-simulation hands a pulse to the plant up to a frame after the firmware
+# started it, vbs_drivers.hil_uno); the launcher gives it to the controller
+# (hold.step_latency_s) for the landing's timing
+STEP_LATENCY_S = 0.1
 CHECKS = plant_params.CHECKS
