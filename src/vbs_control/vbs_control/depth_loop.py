@@ -86,8 +86,7 @@ class DepthLoop:
                                       delay_s=self.cfg.recovery_delay_s)   # None: off
         self.controller.set_caps(*planning_caps(self.cap, self.envelope))
         self.controller.set_mass_steps(self.cfg.hold_mass_steps)
-        self.steps = StepLedger()           # mass steps sent and reported (their water)
-        self._period_s = 0.1                # [s] between the last two depth samples
+        self.steps, self._period_s = StepLedger(), 0.1   # steps sent/reported; [s] period
         self.energy = LegEnergy.from_profile(profile, self.model)
         self.rated_depth_m = float(self.model.rated_depth_m)
         self.mode = MODE_IDLE
