@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 from vbs_control.depth_loop import CMD_EMERGENCY, CMD_IDLE, CMD_MASS_STEP, DepthLoop
 from vbs_control.goal_events import EVENT_SUCCEEDED, GoalSpec
+from vbs_control.step_ramp import PulseReport
 from vbs_drivers.allocator import BallastRequest, Mode
 from vbs_drivers.driver_core import NS_PER_S, DriverCore
 from vbs_drivers.driver_outputs import StampedCommand
@@ -144,7 +145,9 @@ class LoopController:
                                                  a.command.pump_direction,
                                                  a.command.fill_valve_open,
                                                  a.command.drain_valve_open),
-                               (a.last_step_id, a.last_step_mass_kg))
+                               a.last_step_id, PulseReport(
+                                   a.pulses_started, a.pulse_mass_kg, a.pulse_flow_start_s,
+                                   a.pulse_flow_s), rig.t_s)
         cmd = self.loop.on_depth(rig.t_s, out.pressure.depth_m, out.pressure.depth_variance_m2)
         self._next_leg()
         if cmd.mode == CMD_EMERGENCY:

@@ -11,7 +11,7 @@ from vbs_bringup.closed_loop import Scenario, run_scenario
 from vbs_control.estimator import DepthEstimator
 from vbs_control.hold import HoldConfig, HoldRegulator
 from vbs_control.model import VehicleModel
-from vbs_control.step_ramp import StepRamp
+from vbs_control.step_ramp import PulseReport, StepLedger
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import load_profile
 from vbs_sim.sensors import PressureTransducer
@@ -218,17 +218,22 @@ def test_a_long_steps_water_enters_the_estimate_as_it_flows(seed):
     assert np.max(np.abs(err)) < 0.010, np.max(np.abs(err))
 
 
-def test_a_steps_ramp_starts_at_its_pulse_and_a_late_report_catches_up():
-    """vbs_control.step_ramp: the start is the later of sent + latency and one period before
-    the report; what flowed before the estimate's time goes in at once, the rest by period."""
-    ramp = StepRamp()
-    # sent at 10.0, reported in the next period's actuator state, 1 s pulse of 0.1 kg
-    assert ramp.report(0.1, 10.0, 0.0, 10.1, 0.1, 1.0, 10.0) == pytest.approx(0.0)
-    assert ramp.due_kg(10.1) == pytest.approx(0.01)
-    assert ramp.due_kg(10.6) == pytest.approx(0.05)
-    # a step held back (the drain path's proof) and reported 1 s after it was sent; the
-    # estimate is already 0.05 s into its pulse: the previous step's rest and that go in
-    left = ramp.report(-0.02, 20.0, 0.0, 21.0, 0.1, 0.5, 20.95)
+def test_a_pulses_ramp_starts_at_the_drivers_flow_start_and_a_late_report_catches_up():
+    """vbs_control.step_ramp: each new pulse the driver reports (its count) flows from the
+    driver's flow start (+ the link's latency) over its flow duration; what the estimate's
+    time has passed goes in at once, the rest by period; a repeated report adds nothing, and
+    the first report only sets the count (a pulse before this controller is the count's)."""
+    ledger = StepLedger()
+    assert ledger.pulse(PulseReport(3, 0.05, 5.0, 0.5), 0.0, 5.0) == 0.0   # first: count
+    # a 1 s pulse of 0.1 kg flowing from 10.0, reported at the estimate's 10.0
+    assert ledger.pulse(PulseReport(4, 0.1, 10.0, 1.0), 0.0, 10.0) == pytest.approx(0.0)
+    assert ledger.pulse(PulseReport(4, 0.1, 10.0, 1.0), 0.0, 10.1) == 0.0   # the same one
+    assert ledger.ramp.due_kg(10.1) == pytest.approx(0.01)
+    assert ledger.ramp.between_kg(10.1, 10.6) == pytest.approx(0.05)          # nothing taken
+    assert ledger.ramp.due_kg(10.6) == pytest.approx(0.05)
+    # the next one (a proof's drain, 0.5 s) reported late, the estimate already 0.05 s into
+    # it with a 0.1 s latency: the last pulse's rest and the passed share go in at once
+    left = ledger.pulse(PulseReport(5, -0.02, 20.85, 0.5), 0.1, 21.0)
     assert left == pytest.approx(0.04 + -0.02 * 0.05 / 0.5)
-    assert ramp.due_kg(21.5) == pytest.approx(-0.02 * 0.45 / 0.5)
-    assert ramp.due_kg(30.0) == 0.0
+    assert ledger.ramp.due_kg(21.5) == pytest.approx(-0.02 * 0.45 / 0.5)
+    assert ledger.ramp.due_kg(30.0) == 0.0

@@ -48,6 +48,48 @@ def test_a_healthy_pump_passes_the_proof_at_depth_at_several_fills(depth_m, wate
     assert rig.core.proof.state == "idle"
 
 
+
+@pytest.mark.parametrize("depth_m", [30.0, 59.5])
+def test_the_controllers_estimate_follows_the_proofs_pulses(depth_m):
+    """The proof's drain and refill are timed pulses the driver reports (ActuatorState
+    pulses_started, pulse_mass_kg, pulse_flow_*; vbs_control.step_ramp): the depth
+    controller's net buoyancy estimate follows the plant's through them within 1 g (the
+    flow count alone: 2-4.5 g behind, a period late), and after them it is within 1 g of
+    the plant's although the count, its flow reversed twice, ends up to 2 pulses (4.6 g)
+    off (it had 2-4.5 g: a hold then chases the difference). Three noise seeds."""
+    for seed in (1, 2, 3):
+        rig = Rig(depth_m, NEUTRAL_KG, seed=seed)
+        ctl = LoopController()                           # idle: the estimator runs
+        rig.run(20.0, controller=ctl)
+        rig.core.proof.want(rig.t_s)
+        est0 = ctl.loop.estimator.state.net_buoyancy_kg
+        plant0 = rig.plant.state.net_buoyancy_kg
+        worst = 0.0
+        for _ in range(30):
+            plant_kg = rig.plant.state.net_buoyancy_kg   # at the frame's time
+            rig.step(controller=ctl)
+            est_kg = ctl.loop.estimator.state.net_buoyancy_kg
+            worst = max(worst, abs((est_kg - est0) - (plant_kg - plant0)))
+        assert rig.pulses_sent == 2 and rig.core.proof.stats.passed == 1
+        assert worst < 0.001, (seed, worst)
+        db_error = ctl.loop.estimator.state.net_buoyancy_kg - rig.plant.state.net_buoyancy_kg
+        assert abs(db_error) < 0.001, (seed, db_error)
+        # a hold's gram steps after it, each moving the count a pulse or not (and the count
+        # reversing): the estimate stays within 2 g of the plant's dB (it was 4-7 g: the
+        # count's offset, left in the water, became news at the next pulse counted)
+        worst = 0.0
+        for step_id, mass_kg in enumerate((0.002, -0.002, 0.003), start=1):
+            def drive(r, out, m=mass_kg, i=step_id, c=ctl):
+                c(r, out)                                # the estimate; our own steps
+                return step_request(m, i)
+            for _ in range(30):
+                plant_kg = rig.plant.state.net_buoyancy_kg
+                rig.step(controller=drive)
+                est_kg = ctl.loop.estimator.state.net_buoyancy_kg
+                worst = max(worst, abs(est_kg - plant_kg))
+        assert rig.pulses_sent == 5
+        assert worst < 0.002, (seed, worst)
+
 @pytest.mark.parametrize("depth_m", [30.0, 59.5])
 def test_a_fill_step_past_neutral_waits_for_the_proof_and_is_then_done_whole(depth_m):
     """A hold's 5 g step from 1 g light, no drain in the last validity_s: the step waits

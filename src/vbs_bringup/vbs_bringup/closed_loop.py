@@ -39,6 +39,7 @@ from vbs_control.depth_loop import (
 )
 from vbs_control.metrics import LegMetrics, leg_metrics
 from vbs_control.model import VehicleModel
+from vbs_control.step_ramp import PulseReport
 from vbs_drivers.allocator import BallastAllocator, BallastRequest, Mode
 from vbs_drivers.interlocks import TankReading
 from vbs_drivers.limits import DriverLimits
@@ -288,7 +289,9 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
         status = alloc.status
         loop.on_actuators(energy, (cmd.pump_voltage_v, cmd.pump_direction,
                                    cmd.fill_valve_open, cmd.drain_valve_open),
-                          (status.last_step_id or 0, status.last_step_mass_kg), st.t_s)
+                          status.last_step_id or 0, PulseReport(
+                              status.pulses_started, status.pulse_mass_kg,
+                              status.pulse_flow_start_s, status.pulse_flow_s), st.t_s)
         plant_cmd = cmd
         power = 0.0
         fill_seen, drain_seen = cmd.fill_valve_open, cmd.drain_valve_open

@@ -45,7 +45,7 @@ from .leg_energy import LegEnergy
 from .loop_config import LOOP_SPECS, LoopConfig
 from .loop_state import STATE_PERIOD_S, LoopState, read_state, write_state
 from .recovery import heaviness_cap, planning_caps, stop_envelope
-from .step_ramp import StepLedger
+from .step_ramp import CountGate, PulseReport, StepLedger
 
 MODE_IDLE, MODE_DEPTH, MODE_EMERGENCY = 0, 1, 2      # vbs_interfaces/srv/SetMode MODE_*
 MODE_NAMES = {MODE_IDLE: "idle", MODE_DEPTH: "depth", MODE_EMERGENCY: "emergency_surface"}
@@ -87,6 +87,7 @@ class DepthLoop:
         self.controller.set_caps(*planning_caps(self.cap, self.envelope))
         self.controller.set_mass_steps(self.cfg.hold_mass_steps)
         self.steps, self._period_s = StepLedger(), 0.1   # steps sent/reported; [s] period
+        self.count_gate = CountGate()
         self.energy = LegEnergy.from_profile(profile, self.model)
         self.rated_depth_m = float(self.model.rated_depth_m)
         self.mode = MODE_IDLE
@@ -127,6 +128,7 @@ class DepthLoop:
     # --- sensor path ----------------------------------------------------------------------
     def on_depth(self, t_s: float, depth_m: float, variance_m2: float) -> LoopCommand:
         """One control step per depth sample (+ down, its variance): the command to send."""
+        self._fuse_counts(self.count_gate.flush())   # its actuator state never came
         if self.last_t_s is not None and t_s > self.last_t_s:
             rate = self._flow_rate_kgps()          # the flow over the last period
             self._period_s = t_s - self.last_t_s
@@ -141,14 +143,10 @@ class DepthLoop:
         if self._reset_pending and self.estimator.started:
             self._reset_controller(est)
         out = None
-        if self._brake_dir and self.mode == MODE_DEPTH:
-            command = self._brake(est)
-            if command is not None:
-                self.last_rate_kg_s, self.last_output = command.rate_kg_s, None
-                self._track_goal(t_s, est)
-                self._watch_leak(t_s, est)
-                return command
-        if self.mode == MODE_DEPTH and self.estimator.started:
+        command = self._brake(est) if self._brake_dir and self.mode == MODE_DEPTH else None
+        if command is not None:
+            pass                                 # a cancel's brake (``_brake``)
+        elif self.mode == MODE_DEPTH and self.estimator.started:
             out = self.controller.update(t_s, est, self.setpoint_m)
             if self.braking and out.phase == PHASE_HOLD:
                 self.braking = False
@@ -157,7 +155,7 @@ class DepthLoop:
             elif self.controller.mass_steps and (out.phase == PHASE_HOLD
                                                  or self.controller.economy_stepped):
                 if out.mass_step_kg:
-                    self.steps.send(out.mass_step_kg, t_s)
+                    self.steps.send(out.mass_step_kg)
                 # repeated between steps: the driver holds the ballast (valves closed)
                 command = LoopCommand(CMD_MASS_STEP, 0.0, self.steps.mass_kg,
                                       self.steps.step_id)
@@ -177,30 +175,36 @@ class DepthLoop:
 
     def on_tank(self, water_mass_kg: float, variance_kg2: float,
                 stamp_s: float | None = None) -> None:
-        """The flow count's water [kg] and variance [kg^2] at ``stamp_s`` (None: now): a count
-        stamped after the last depth sample is compared with the flow until then."""
-        lead_s = 0.0 if stamp_s is None or self.last_t_s is None else stamp_s - self.last_t_s
-        ahead_kg = min(max(lead_s, 0.0), MAX_COUNT_LEAD_S) * self._flow_rate_kgps()
-        self.estimator.update_water_mass(water_mass_kg, max(variance_kg2, 1e-8), ahead_kg)
+        """The flow count's water [kg] and variance [kg^2] at ``stamp_s`` (None: now), fused
+        after the same frame's actuator state (step_ramp.CountGate); a count stamped after
+        the last depth sample is compared with the flow until then."""
+        self._fuse_counts(self.count_gate.count(water_mass_kg, variance_kg2, stamp_s))
+
+    def _fuse_counts(self, counts: list) -> None:
+        for water_mass_kg, variance_kg2, stamp_s in counts:
+            t0 = self.last_t_s
+            lead_s = 0.0 if stamp_s is None or t0 is None else \
+                min(max(stamp_s - t0, 0.0), MAX_COUNT_LEAD_S)
+            ahead_kg = lead_s * self._flow_rate_kgps() + (self.steps.ramp.between_kg(
+                t0, t0 + lead_s) if lead_s else 0.0)   # the flow, and a pulse's, until then
+            self.estimator.update_water_mass(water_mass_kg, max(variance_kg2, 1e-8), ahead_kg)
 
     def on_actuators(self, pump_energy_j: float, applied: tuple | None = None,
-                     step: tuple[int, float] | None = None,
+                     last_step_id: int | None = None, pulse: PulseReport | None = None,
                      stamp_s: float | None = None) -> None:
         """The driver's ActuatorState at ``stamp_s`` (None: now): its pump energy estimate
-        [J], what it applies (pump voltage [V], direction, fill open, drain open) and the
-        last mass step it carried out (last_step_id, last_step_mass_kg: added to the tank
-        water once, as it flows: vbs_control.step_ramp)."""
+        [J], what it applies (pump voltage [V], direction, fill open, drain open), the last
+        mass step it carried out (our steps are numbered on from it) and its last timed
+        pulse (its water added to the tank's once, as it flows: vbs_control.step_ramp)."""
         self.pump_energy_j = float(pump_energy_j)
         if applied is not None:
             self.applied = applied
-        if step is not None:
-            mass_kg, est, now = float(step[1]), self.estimator.state, self.last_t_s or 0.0
-            hold = self.controller.hold
-            self.estimator.add_water_step(self.steps.reported(
-                int(step[0]), mass_kg, hold.cfg.step_latency_s,
-                now if stamp_s is None else stamp_s, self._period_s,
-                lambda: hold.step_duration_s(mass_kg, max(est.depth_m, 0.0),
-                                             est.water_mass_kg), now))
+        if last_step_id is not None:
+            self.steps.driver_step(last_step_id)
+        if pulse is not None:
+            self.estimator.add_water_step(self.steps.pulse(
+                pulse, self.controller.hold.cfg.step_latency_s, self.last_t_s or 0.0))
+        self._fuse_counts(self.count_gate.actuators(stamp_s))
 
     def _flow_rate_kgps(self) -> float:
         """The flow now: what the driver applies (valve before pump, deadband), else asked."""
@@ -343,10 +347,6 @@ class DepthLoop:
         if self.cap is None or excess <= 0.0:
             return math.inf, math.inf
         return (self.cap.no_return_depth_m(excess), self.cap.margin_m(est.depth_m, excess))
-
-    @property
-    def leak_drift_kg(self) -> float:
-        return self.leak.drift_kg
 
     @property
     def leak_warning(self) -> str:

@@ -127,6 +127,8 @@ class DepthEstimator:
                           c.initial_water_var_kg2, c.initial_bias_var_kg2])
         self.started = False               # a valid depth sample has been fused
         self._steps_pending = False        # mass steps the flow count has not resolved
+        self._count_dir = 0                # +1 / -1: the way the count last moved
+        self._count_reversals = 0          # reversals of it since the steps began
         self.pinned = False                # floating at the surface (module docstring)
         self.rejected_depth_samples = 0    # readings outside the valid range
         self._frozen_bias = (bias_kg, c.initial_bias_var_kg2)
@@ -223,6 +225,14 @@ class DepthEstimator:
             self._apply_pin()
 
     # -- measurements -----------------------------------------------------------------
+    def _bound_variance(self, index: int, variance: float) -> None:
+        """Scale state ``index``'s row and column of P so its variance is at most
+        ``variance`` (its correlations kept: P stays positive definite)."""
+        if self.P[index, index] > variance:
+            f = float(np.sqrt(variance / self.P[index, index]))
+            self.P[index, :] *= f
+            self.P[:, index] *= f
+
     def _update_scalar(self, index: int, value: float, variance: float, name: str) -> None:
         if not variance > 0.0:
             raise ValueError(f"estimator: {name} variance must be > 0, got {variance}")
@@ -296,6 +306,9 @@ class DepthEstimator:
         if self._water_var_last is not None and variance_kg2 > self._water_var_last:
             added += variance_kg2 - self._water_var_last
         if self._water_last is not None and mass_kg != self._water_last:
+            moved = 1 if mass_kg > self._water_last else -1
+            self._count_reversals += self._count_dir == -moved
+            self._count_dir = moved
             # the count moved: where the true mass sits inside the last pulse is new (the
             # filter had averaged the old one into delta)
             added += quant
@@ -307,13 +320,27 @@ class DepthEstimator:
         # with no pump rate commanded): process noise of m_w sized by the innovation itself
         innovation = mass_kg - ahead_kg - self.x[_MW]
         pulse = self.model.flow_pulse_mass_kg
-        if self._steps_pending and abs(innovation) <= pulse:
-            # a gram-level step (add_water_step) the count cannot resolve: the count only
-            # bounds the water to within one pulse of it, so it is no news while the
-            # estimate stays inside that interval
-            pass
+        # the count's resolution: a pulse; and a flow that reverses (the proof's drain and
+        # refill) leaves the pulse the wheel had begun counted the other way: the count's
+        # offset moves by up to a pulse (in the simulated graph the count ended 2 pulses
+        # off the truth after a proof, and the estimate with it: dB 4.5 g wrong)
+        tol = pulse * (1 + min(self._count_reversals, 1))
+        if self._steps_pending and abs(innovation) <= tol:
+            # a step (add_water_step) the count cannot resolve: the count only bounds the
+            # water to within ``tol`` of it, so the estimate (inside that interval) stays;
+            # but its uncertainty is no more than the interval's (uniform: tol^2/3). Else a
+            # long step's 10 % (a landing's 110 g: 11 g) stayed in m_w's variance, and the
+            # depth noise moved dB by +-4 g in the seconds after it
+            self._bound_variance(_MW, tol * tol / 3.0)
+            if self._count_reversals:
+                # past half a pulse the difference is the count's new offset, not water:
+                # m_w (the count's frame) takes it and delta the opposite, dB unchanged
+                # (left in m_w, the next pulse counted made it news at once: +8 g of dB)
+                shift = innovation - min(max(innovation, -0.5 * pulse), 0.5 * pulse)
+                self.x[_MW] += shift
+                self.x[_DELTA] -= shift
         else:
-            self._steps_pending = False
+            self._steps_pending, self._count_reversals = False, 0
             if innovation * innovation > quant:
                 self.P[_MW, _MW] += innovation * innovation
             self._update_scalar(_MW, mass_kg - ahead_kg, max(quant, _MIN_WATER_VAR_KG2),

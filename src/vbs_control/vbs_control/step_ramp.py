@@ -1,93 +1,134 @@
-"""A timed mass step's water as the tank takes it in: a ramp over the pulse, not a jump.
+"""A timed pulse's water as the tank takes it in: a ramp over the pulse, not a jump.
 
-The driver reports a mass step (ActuatorState.last_step_id / last_step_mass_kg) once it has
-started its pulse; the water then flows for the pulse's length (the valve alone where the
-pressures push that way, else the pump: vbs_control.hold.HoldRegulator.step_duration_s; a
-landing's 110 g at 30 m runs 1.6 s). Added to the estimate at once, a long step put the
-water up to the whole step ahead of the tank; the flow count then pulled it back and the
-estimate followed the count a period late (its update comes after the period's depth
-sample): dB 5 g behind the truth through a landing's ramp in the simulated graph, 15 g in
-HIL, a velocity error of 2-4 mm/s when the ramp ended (eq. 17 integrated), which the hold
-then chased with extra steps. Here the step goes into the estimator's prediction as the
-known flow it is (``due_kg`` per period), from its start:
-
-    start = max(sent + step_latency_s, reported - period)
-
-(sent: the control period that sent the step; reported: the actuator state that first
-carries it, at most a period after its pulse started; a step the drain path's proof held
-back is reported when it is finally done). What a late report missed goes in at once.
-No ROS in here.
+The driver reports every timed pulse it starts, whoever asked for it (ActuatorState
+``pulses_started``, ``pulse_mass_kg``, ``pulse_flow_start``, ``pulse_flow_duration_s``): a
+hold's mass step, the drain path's proof (a drain at the pump's top voltage, 1.1 s at 60 m)
+and the proof's refill (which also carries a fill step the proof held back). While a pulse
+runs the driver's applied command is idle (the Uno times the pulse), so without the report
+the estimate learnt a pulse's water only from the flow count, a period late (its update comes
+after the period's depth sample) and in 2.3 g pulses:
+- a step added at once when reported put the water up to the whole step ahead of the tank
+  (a landing's 110 g at 30 m runs 1.6 s): dB 5 g behind the truth through the ramp in the
+  simulated graph, 15 g in HIL, 2-4 mm/s of velocity error when it ended (eq. 17);
+- the proof's drain and refill were not predicted at all: at 59.5 m a 27 g proof left the
+  velocity estimate 5-7 mm/s behind the truth, and the hold chased it out to -0.28 m.
+Here each new pulse goes into the estimator's prediction as the known flow it is
+(``due_kg`` per period), from the driver's own start (plus ``latency_s``, the link's: 0 in
+the simulated graph, ~0.1 s in HIL) over the driver's flow duration. What the estimate's time
+has already passed goes in at once. A pulse that a later non-idle command cancels (a new
+goal's rate mid-pulse) goes on in the ramp: the flow count's update corrects the estimate
+once it differs by more than a pulse (vbs_control.estimator). No ROS in here.
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 
 @dataclass
 class StepRamp:
-    """The water of the step in flight [kg] over [start_s, start_s + duration_s]."""
+    """The water of the pulse in flight [kg] over [start_s, start_s + duration_s]."""
 
     mass_kg: float = 0.0
     start_s: float = math.inf
     duration_s: float = 0.0
     taken_kg: float = 0.0
 
-    def report(self, mass_kg: float, sent_s: float, latency_s: float, reported_s: float,
-               period_s: float, duration_s: float, now_s: float) -> float:
-        """The driver reported a new step (module docstring); returns the water to add at
-        once [kg]: what was left of the previous step and what this one moved by ``now_s``
-        (the estimate's time)."""
-        start_s = max(sent_s + latency_s, reported_s - period_s)
-        return self.start(mass_kg, start_s, duration_s) + self.due_kg(now_s)
-
     def start(self, mass_kg: float, start_s: float, duration_s: float) -> float:
-        """A new step; returns what was left of the previous one [kg] (its pulse has ended:
-        the driver starts a step only after the last pulse)."""
+        """A new pulse; returns what was left of the previous one [kg] (its pulse has ended:
+        the driver starts a pulse only after the last one)."""
         left = self.mass_kg - self.taken_kg
         self.mass_kg, self.start_s, self.taken_kg = float(mass_kg), float(start_s), 0.0
         self.duration_s = max(float(duration_s), 0.0) if math.isfinite(duration_s) else 0.0
         return left
 
+    def _fraction(self, t_s: float) -> float:
+        if t_s <= self.start_s:
+            return 0.0
+        return 1.0 if self.duration_s <= 0.0 else min((t_s - self.start_s) / self.duration_s,
+                                                      1.0)
+
+    def between_kg(self, from_s: float, until_s: float) -> float:
+        """The pulse's water that flows between the two times [kg] (nothing is taken)."""
+        return self.mass_kg * (self._fraction(until_s) - self._fraction(from_s))
+
     def due_kg(self, until_s: float) -> float:
-        """The step's water that has flowed by ``until_s`` and was not taken yet [kg]."""
+        """The pulse's water that has flowed by ``until_s`` and was not taken yet [kg]."""
         if self.mass_kg == self.taken_kg or until_s <= self.start_s:
             return 0.0
-        frac = 1.0 if self.duration_s <= 0.0 else min((until_s - self.start_s)
-                                                      / self.duration_s, 1.0)
-        due = self.mass_kg * frac - self.taken_kg
+        due = self.mass_kg * self._fraction(until_s) - self.taken_kg
         self.taken_kg += due
         return due
 
 
+@dataclass(frozen=True)
+class PulseReport:
+    """The driver's last timed pulse (the ActuatorState fields of the module docstring)."""
+
+    count: int                  # pulses_started
+    mass_kg: float              # [kg] + fills
+    flow_start_s: float         # [s] when its water starts to flow (nan: unknown)
+    flow_s: float               # [s] for how long
+
+
 class StepLedger:
     """The mass steps this controller sent (BallastCommand.step_id, numbered on from what a
-    previous life of ours sent) and the ones the driver reported done, each reported once."""
+    previous life of ours sent) and the driver's timed pulses, each taken once."""
 
     def __init__(self):
         self.step_id = 0                  # of the last step sent
         self.mass_kg = 0.0                # [kg] its mass (repeated until the next one)
-        self.sent_s = -math.inf           # [s] when it was sent
-        self.seen: int | None = None      # ActuatorState.last_step_id accounted for
+        self.numbered = False             # step_id follows the driver's last_step_id
+        self.pulses_seen: int | None = None
         self.ramp = StepRamp()
 
-    def send(self, mass_kg: float, t_s: float) -> None:
+    def send(self, mass_kg: float) -> None:
         self.step_id += 1
-        self.mass_kg, self.sent_s = float(mass_kg), t_s
+        self.mass_kg = float(mass_kg)
 
-    def reported(self, step_id: int, mass_kg: float, latency_s: float, reported_s: float,
-                 period_s: float, duration_s: Callable[[], float], now_s: float) -> float:
-        """The driver's last step; returns the water to add to the estimate at once [kg]
-        (StepRamp.report; 0 when the step is not new). ``duration_s``: its pulse's length
-        [s], asked only for a new step (every actuator state calls this)."""
-        if self.seen is None:
-            self.seen = step_id
-            self.step_id = max(self.step_id, step_id)
+    def driver_step(self, step_id: int) -> None:
+        """The driver's last_step_id: the first one numbers our steps on from it."""
+        if not self.numbered:
+            self.numbered = True
+            self.step_id = max(self.step_id, int(step_id))
+
+    def pulse(self, report: PulseReport, latency_s: float, now_s: float) -> float:
+        """The driver's last pulse; returns the water to add to the estimate at once [kg]
+        (the previous pulse's rest and what this one moved by ``now_s``, the estimate's
+        time; 0 when the pulse is not new). The first report only sets the count: a pulse
+        started before this controller ran is the flow count's."""
+        if self.pulses_seen is None or report.count == self.pulses_seen:
+            self.pulses_seen = report.count
             return 0.0
-        if step_id == self.seen:
-            return 0.0
-        self.seen = step_id
-        sent_s = self.sent_s if step_id == self.step_id else -math.inf
-        return self.ramp.report(mass_kg, sent_s, latency_s, reported_s, period_s,
-                                duration_s(), now_s)
+        self.pulses_seen = report.count
+        start_s = report.flow_start_s if math.isfinite(report.flow_start_s) else now_s
+        return (self.ramp.start(report.mass_kg, start_s + latency_s, report.flow_s)
+                + self.ramp.due_kg(now_s))
+
+
+class CountGate:
+    """A frame's flow count waits for the same frame's actuator state: the driver publishes
+    the count (TankState) before the actuator state that reports the frame's new pulse, so
+    fused at once, a pulse's first water in the count was news the estimate followed, and
+    the report then added it again (a landing's first period: 7 g twice, the count pulled
+    it back a period later). ``count``/``actuators`` return the counts to fuse now (0 or 1;
+    stamps in s, None: fuse at once); ``flush``: the one still waiting (its actuator state
+    never came: fused at the next depth sample)."""
+
+    def __init__(self):
+        self.pending: tuple[float, float, float | None] | None = None
+        self.actuators_s = -math.inf
+
+    def count(self, water_mass_kg: float, variance_kg2: float, stamp_s: float | None):
+        self.pending = (water_mass_kg, variance_kg2, stamp_s)
+        return self.flush() if stamp_s is None or stamp_s <= self.actuators_s else []
+
+    def actuators(self, stamp_s: float | None):
+        self.actuators_s = math.inf if stamp_s is None else stamp_s
+        waiting = self.pending is not None and (self.pending[2] is None
+                                                or self.pending[2] <= self.actuators_s)
+        return self.flush() if waiting else []
+
+    def flush(self) -> list[tuple[float, float, float | None]]:
+        pending, self.pending = self.pending, None
+        return [] if pending is None else [pending]

@@ -115,8 +115,11 @@ class AllocatorStatus:
     last_step_mass_kg: float = 0.0     # [kg] what it moved (model estimate), + fills
     step_limited_by: str = ""          # the limit that clipped or refused that step
     pulse_active: bool = False         # a pulse this allocator started still runs
-    pulses_started: int = 0
+    pulses_started: int = 0            # every timed pulse: a step's, the proof's, its refill
     pulses_cancelled: int = 0          # running pulses a non-idle command cancelled
+    pulse_mass_kg: float = 0.0         # [kg] the last pulse's water (model estimate), + fills
+    pulse_flow_start_s: float = math.nan   # [s] when its water starts to flow (t_s clock)
+    pulse_flow_s: float = 0.0          # [s] how long it flows (the valve's, or the pump's run)
 
 
 class BallastAllocator:
@@ -335,20 +338,29 @@ class BallastAllocator:
         return self.sequencer.closed_and_settled(t_s) and not (
             t_s is not None and t_s < self._pulse_end_s)
 
-    def _start(self, pulse: Pulse, t_s: float | None) -> None:
+    def _start(self, pulse: Pulse, t_s: float | None, mass_kg: float) -> None:
+        """Start ``pulse``, which moves ``mass_kg`` (model estimate, + fills): reported in
+        the status (ActuatorState.pulses_started, pulse_mass_kg, pulse_flow_*) so that the
+        controller's estimate takes a pulse's water as it flows, whoever started it."""
         self._pulse = pulse
-        self.status.pulses_started += 1
-        settle = 2 * VALVE_SETTLE_MS if pulse.voltage_v > 0.0 else 0
+        st = self.status
+        st.pulses_started += 1
+        pump = pulse.voltage_v > 0.0
+        st.pulse_mass_kg, st.pulse_flow_s = float(mass_kg), pulse.duration_ms / 1000.0
+        st.pulse_flow_start_s = math.nan if t_s is None else \
+            t_s + (VALVE_SETTLE_MS / 1000.0 if pump else 0.0)   # the pump after its valve
         if t_s is not None:
-            self._pulse_end_s = t_s + (pulse.duration_ms + settle + 1) / 1000.0
-            self.status.pulse_active = True
+            self._pulse_end_s = t_s + (pulse.duration_ms + (2 * VALVE_SETTLE_MS if pump
+                                                            else 0) + 1) / 1000.0
+            st.pulse_active = True
 
-    def start_pulse(self, pulse: Pulse, t_s: float | None) -> bool:
-        """Start a pulse sized elsewhere (the driver's pump proof) once the hydraulics are
-        ready, as a step's would be; False: not yet (call again on the next frame)."""
+    def start_pulse(self, pulse: Pulse, t_s: float | None, mass_kg: float) -> bool:
+        """Start a pulse sized elsewhere (the driver's pump proof: ``mass_kg`` its model
+        water, + fills) once the hydraulics are ready, as a step's would be; False: not yet
+        (call again on the next frame)."""
         if not self._ready_for_pulse(t_s):
             return False
-        self._start(pulse, t_s)
+        self._start(pulse, t_s, mass_kg)
         return True
 
     def pending_fill_kg(self, request: BallastRequest | None) -> float:
@@ -393,7 +405,7 @@ class BallastAllocator:
         if plan is not None:
             limited_by = limited_by or plan.limited_by
             if plan.pulse is not None:
-                self._start(plan.pulse, t_s)
+                self._start(plan.pulse, t_s, plan.mass_kg)
                 moved = plan.mass_kg
         st.last_step_id, st.last_step_mass_kg = req.step_id, moved
         st.step_limited_by = limited_by

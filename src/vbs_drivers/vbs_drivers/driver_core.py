@@ -403,15 +403,15 @@ class DriverCore(CalibrationRunner):
 
     def _actuators(self, frame: RawTelemetry, reading: TankReading, limited_by: str
                    ) -> ActuatorEstimate:
-        applied = self._last_cmd or IDLE
-        st = self.allocator.status
+        applied, st = self._last_cmd or IDLE, self.allocator.status
         return ActuatorEstimate(
             applied, self._pump_power_w(applied, reading), self.pump_energy_j,
             limited_by, self.failsafe_active, st.rejected_count,
             st.pulse_active or frame.pulse_state != 0, st.last_step_id or 0,
             st.last_step_mass_kg, self.failsafe_reason, frame.autonomy_state,
             frame.guard_level, self.authority.owner, self.recovery.state.margin_m,
-            self.drop_weight.released or frame.drop_weight_state != 0, self.drop_weight.reason)
+            self.drop_weight.released or frame.drop_weight_state != 0, self.drop_weight.reason,
+            st.pulses_started, st.pulse_mass_kg, st.pulse_flow_start_s, st.pulse_flow_s)
 
     def on_wall_tick(self) -> StampedCommand | None:
         """The wall clock (no telemetry needed): a depth_stale failsafe fires here, and while

@@ -39,6 +39,10 @@ class ActuatorEstimate:
     no_return_margin_m: float = math.inf
     drop_weight_released: bool = False   # the driver released it or the Uno reports it gone
     drop_weight_reason: str = ""         # vbs_drivers.drop_weight_policy
+    pulses_started: int = 0              # the last timed pulse (AllocatorStatus.pulse_*)
+    pulse_mass_kg: float = 0.0           # [kg] its model water, + fills
+    pulse_flow_start_s: float = math.nan   # [s] when its water starts to flow
+    pulse_flow_s: float = 0.0            # [s] how long it flows
 
 
 @dataclass(frozen=True)

@@ -123,7 +123,7 @@ class PulseStarter(Protocol):
 
     sizer: PulseSizer
 
-    def start_pulse(self, pulse: Pulse, t_s: float | None) -> bool: ...
+    def start_pulse(self, pulse: Pulse, t_s: float | None, mass_kg: float) -> bool: ...
 
     def pending_fill_kg(self, request: BallastRequest | None) -> float: ...
 
@@ -240,24 +240,26 @@ class DrainProof:
                       passive_n + self.config.pass_fraction * self.config.pulses, depth_m,
                       pulse_kg, self.allocator.pulses_cancelled)
 
-    def plan(self, reading: TankReading, flow: FlowIntegrator) -> tuple[Pulse | None, str]:
-        """The proof pulse at ``reading``, or (None, why)."""
+    def plan(self, reading: TankReading, flow: FlowIntegrator
+             ) -> tuple[Pulse | None, float, str]:
+        """(the proof pulse at ``reading``, its model water [kg, - drains], '') or
+        (None, 0, why)."""
         values = (reading.water_mass_kg, reading.sea_pressure_pa, reading.tank_air_pressure_pa)
         if not all(math.isfinite(v) for v in values):
-            return None, "no valid estimate"
+            return None, 0.0, "no valid estimate"
         v = self.allocator.sizer.limits.pump_max_voltage_v
         path, passive = self._rates(reading, v)
         if path - passive <= 0.0:
-            return None, "the pump cannot drain against this head"
+            return None, 0.0, "the pump cannot drain against this head"
         pulse_kg = flow.model.pulse_mass_kg
         ms = math.ceil(self.config.pulses * pulse_kg / (path - passive) * MS_PER_S)
         if ms > PULSE_MS_MAX:
-            return None, (f"{self.config.pulses:g} pulses need {ms} ms at {v:g} V here, "
+            return None, 0.0, (f"{self.config.pulses:g} pulses need {ms} ms at {v:g} V here, "
                           f"more than one pulse ({PULSE_MS_MAX} ms)")
         mass = path * ms / MS_PER_S + passive * 2.0 * VALVE_SETTLE_MS / MS_PER_S
         if not self._water_for(reading, mass, flow):
-            return None, f"too little water to drain {mass * 1e3:.0f} g"
-        return Pulse(-1, v, ms), ""
+            return None, 0.0, f"too little water to drain {mass * 1e3:.0f} g"
+        return Pulse(-1, v, ms), -mass, ""
 
     def start(self, t_s: float, reading: TankReading, flow: FlowIntegrator,
               depth_m: float, owner: BallastRequest | None = None) -> None:
@@ -269,12 +271,12 @@ class DrainProof:
             self._start_refill(t_s, reading, owner)
         if self.state != WANTED:
             return
-        pulse, why = self.plan(reading, flow)
+        pulse, mass_kg, why = self.plan(reading, flow)
         if pulse is None:
             self.state, self._retry_s = IDLE, t_s + RETRY_S
             self.events.append(f"pump proof not possible here ({why}): fills past the "
                                "ceiling refused")
-        elif self.allocator.start_pulse(pulse, t_s):   # else valves still closing
+        elif self.allocator.start_pulse(pulse, t_s, mass_kg):   # else valves still closing
             self.state = RUNNING
             self.stats.proofs += 1
             self._watch = self._watch_for(pulse, True, t_s, reading, flow, depth_m)
@@ -301,7 +303,7 @@ class DrainProof:
             self.state = IDLE
             self.events.append(f"pump proof: {self._refill_kg * 1e3:.1f} g not put back "
                                f"({blocked or 'too small for a pulse'})")
-        elif self.allocator.start_pulse(plan.pulse, t_s):
+        elif self.allocator.start_pulse(plan.pulse, t_s, plan.mass_kg):
             settle = 2 * VALVE_SETTLE_MS if plan.pulse.voltage_v > 0.0 else 0
             self._refill_end_s = t_s + (plan.pulse.duration_ms + settle) / MS_PER_S + 0.1
             refilled = min(plan.mass_kg, self._refill_kg)

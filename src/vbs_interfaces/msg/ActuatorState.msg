@@ -16,6 +16,12 @@ uint8 uno_guard_level          # UnoTelemetry.GUARD_*
 bool pulse_active              # a timed pulse is running
 uint32 last_step_id            # BallastCommand.step_id of the last MODE_MASS_STEP carried out
 float64 last_step_mass_kg      # [kg] water mass that step moved (model estimate), + fills
+uint32 pulses_started          # timed pulses the driver started: steps, the drain path's proof
+                               # and its refill (a new number: a new pulse, described below)
+float64 pulse_mass_kg          # [kg] the water the last pulse moves (model estimate), + fills
+builtin_interfaces/Time pulse_flow_start  # when its water starts to flow (a valve pulse's
+                               # opening; a pump pulse's pump, after its valve settles)
+float64 pulse_flow_duration_s  # [s] how long its water flows
 string command_source          # the node whose ballast commands the driver obeys ("" = none yet)
 float64 no_return_margin_m     # [m] depth margin above the no-return depth for the present ballast (inf when light)
 bool drop_weight_released      # the drop weight is gone (the driver released it, or the Uno reports it released)

@@ -33,6 +33,7 @@ from vbs_sim.profile import load_profile
 from vbs_control import goal_events as ge
 from vbs_control.depth_loop import MODE_EMERGENCY, MODE_NAMES, PHASE_IDLE, DepthLoop
 from vbs_control.nodes import depth_controller_params as spec
+from vbs_control.step_ramp import PulseReport
 from vbs_interfaces.action import GoToDepth
 from vbs_interfaces.msg import (
     ActuatorState,
@@ -108,10 +109,13 @@ class DepthControllerNode(Node):
                           stamp_to_s(msg.header.stamp))
 
     def on_actuators(self, msg: ActuatorState):
+        start = msg.pulse_flow_start
         self.loop.on_actuators(msg.pump_energy_j, (msg.pump_voltage_v, msg.pump_direction,
                                                    msg.fill_valve_open, msg.drain_valve_open),
-                               (msg.last_step_id, msg.last_step_mass_kg),
-                               stamp_to_s(msg.header.stamp))
+                               msg.last_step_id, PulseReport(
+                                   msg.pulses_started, msg.pulse_mass_kg,
+                                   stamp_to_s(start) if start.sec or start.nanosec else math.nan,
+                                   msg.pulse_flow_duration_s), stamp_to_s(msg.header.stamp))
 
     def on_setpoint(self, msg: Float64):
         reason = self.loop.set_setpoint(float(msg.data))
@@ -262,7 +266,7 @@ class DepthControllerNode(Node):
             ("pinned_at_surface", str(est.pinned)),
             ("rejected_depth_samples", str(lp.estimator.rejected_depth_samples)),
             ("no_return_depth_m", f"{no_return:.2f}"), ("no_return_margin_m", f"{margin:.2f}"),
-            ("leak_drift_kg", f"{lp.leak_drift_kg:.3f}")), hardware_id="vbs")
+            ("leak_drift_kg", f"{lp.leak.drift_kg:.3f}")), hardware_id="vbs")
         self.diag_pub.publish(DiagnosticArray(header=header, status=[status]))
 
 

@@ -2,6 +2,8 @@
 mixin of vbs_drivers.nodes.driver_node.DriverNode, which owns the lifecycle and inputs)."""
 from __future__ import annotations
 
+import math
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rclpy.clock import Clock, ClockType
@@ -122,6 +124,11 @@ class DriverIO:
         act.pulse_active = bool(a.pulse_active)
         act.last_step_id = int(a.last_step_id)
         act.last_step_mass_kg = float(a.last_step_mass_kg)
+        act.pulses_started = int(a.pulses_started)
+        act.pulse_mass_kg = float(a.pulse_mass_kg)
+        if math.isfinite(a.pulse_flow_start_s):
+            act.pulse_flow_start = ns_to_stamp(int(round(a.pulse_flow_start_s * 1e9)))
+        act.pulse_flow_duration_s = float(a.pulse_flow_s)
         act.command_source = a.command_source
         act.no_return_margin_m = float(a.no_return_margin_m)
         act.drop_weight_released = bool(a.drop_weight_released)
