@@ -237,3 +237,56 @@ def test_a_pulses_ramp_starts_at_the_drivers_flow_start_and_a_late_report_catche
     assert left == pytest.approx(0.04 + -0.02 * 0.05 / 0.5)
     assert ledger.ramp.due_kg(21.5) == pytest.approx(-0.02 * 0.45 / 0.5)
     assert ledger.ramp.due_kg(30.0) == 0.0
+
+
+def test_a_step_held_back_for_the_proof_is_planned_again_for_the_speed_the_proof_gave(model):
+    """vbs_control.step_ramp.StepLedger / HoldRegulator.amend_step_kg: a crossing's fill
+    step, held by the driver behind the drain path's proof, waits while the proof drains
+    18 g; the vehicle, rising at 8 mm/s at the setpoint, gains speed meanwhile. The step
+    planned again at the end of the drain (the refill about to put the 18 g back) stops the
+    vehicle within the band (eq. 17-18 integrated from the refill's middle with the new
+    buoyancy); the step planned before the proof does not."""
+    hold = HoldRegulator(model, HoldConfig(band_m=0.1))
+    hold.step_mode = True
+    z, target, water = 29.995, 30.0, model.neutral_water_mass_kg
+    e0, w0, b0 = z - target, -0.008, -0.001       # rising past the setpoint, 1 g light
+    b_limits = (-0.5, 0.5)
+    res = hold.cfg.step_resolution_kg
+    b_plan = hold.planned_buoyancy_kg(e0, w0, b0, res, hold.max_buoyancy_kg(
+        hold.resolution_kg(z, water, 0.1)))
+    step_before = b_plan - b0
+    assert hold.stop_error_m(e0, w0, b0 + step_before) >= -0.1 - 1e-3   # it was right then
+    # the proof: 18 g out for 0.6 s until the refill's middle (drain, settle, judge, refill)
+    drained, t_proof = 0.018, 0.6
+    a = model.acceleration_mps2(w0, b0 - drained)
+    w1, e1 = w0 + a * t_proof, e0 + (w0 + 0.5 * a * t_proof) * t_proof
+    amended = hold.amend_step_kg(target + e1, w1, b0 - drained, water - drained, target, 0.1,
+                                 b_limits, drained, 0.0)
+    assert amended is not None and amended > step_before + 0.001
+    # from the refill's middle: the old step falls short of the band, the new one holds it
+    assert hold.stop_error_m(e1, w1, b0 + step_before) < -0.1
+    tau = 0.5 * hold.step_duration_s(drained, z, water) + 0.1     # amend_step_kg's horizon
+    w2 = w1 + model.acceleration_mps2(w1, b0 - drained) * tau
+    e2 = e1 + 0.5 * (w1 + w2) * tau
+    assert hold.stop_error_m(e2, w2, b0 + amended) >= -0.1 - 1e-3
+
+
+def test_the_ledger_amends_a_held_step_until_the_driver_reports_it_done():
+    """StepLedger: a step sent waits; a pulse the driver reports meanwhile is not ours (the
+    proof's drain: its water is coming back in the refill); the step may be amended until
+    the driver's last_step_id says it is done, then amendments change nothing."""
+    ledger = StepLedger()
+    ledger.driver_step(0)
+    ledger.pulse(PulseReport(1, 0.0, 0.0, 0.0), 0.0, 0.0)        # sets the count
+    ledger.send(0.004)
+    assert ledger.pending and ledger.held_back(10.0) is None     # no proof: not held
+    ledger.pulse(PulseReport(2, -0.018, 10.0, 0.3), 0.0, 10.0)   # the proof's drain
+    coming, left = ledger.held_back(10.1)
+    assert coming == pytest.approx(0.018) and left == pytest.approx(0.2)
+    ledger.amend(0.007)
+    assert (ledger.step_id, ledger.mass_kg) == (1, 0.007)       # same id, new mass
+    ledger.driver_step(1)                                        # done in the refill
+    ledger.pulse(PulseReport(3, 0.025, 10.6, 0.35), 0.0, 10.6)
+    assert not ledger.pending and ledger.held_back(11.0) is None
+    ledger.amend(0.002)
+    assert ledger.mass_kg == 0.007

@@ -92,8 +92,7 @@ class DepthLoop:
         self.rated_depth_m = float(self.model.rated_depth_m)
         self.mode = MODE_IDLE
         self.setpoint_m = 0.0
-        self.braking = False
-        self._brake_dir = 0                 # +1 / -1: braking a descent / an ascent
+        self.braking, self._brake_dir = False, 0   # _brake_dir +1/-1: braking a descent/ascent
         self.last_t_s: float | None = None
         self.last_rate_kg_s = 0.0
         self.pump_energy_j = 0.0
@@ -156,6 +155,8 @@ class DepthLoop:
                                                  or self.controller.economy_stepped):
                 if out.mass_step_kg:
                     self.steps.send(out.mass_step_kg)
+                elif (held := self.steps.held_back(t_s)) is not None:   # behind a proof
+                    self.steps.amend(self.controller.amend_step_kg(est, *held))
                 # repeated between steps: the driver holds the ballast (valves closed)
                 command = LoopCommand(CMD_MASS_STEP, 0.0, self.steps.mass_kg,
                                       self.steps.step_id)
@@ -165,8 +166,7 @@ class DepthLoop:
             command = LoopCommand(CMD_EMERGENCY)
         else:
             command = LoopCommand(CMD_IDLE)
-        self.last_rate_kg_s = command.rate_kg_s
-        self.last_output = out
+        self.last_rate_kg_s, self.last_output = command.rate_kg_s, out
         self._track_goal(t_s, est)
         self._watch_leak(t_s, est)
         if self.state_file and t_s - self._last_state_s >= STATE_PERIOD_S:

@@ -329,6 +329,28 @@ class HoldRegulator:
         self.manoeuvres += 1
         return HoldCommand(0.0, water_mass_kg + dm, dm, step_kg=dm)
 
+    def amend_step_kg(self, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
+                      water_mass_kg: float, target_depth_m: float, dt_s: float,
+                      b_limits_kg: tuple[float, float], coming_kg: float,
+                      ahead_s: float = 0.0) -> float | None:
+        """The mass of a step the driver holds back (vbs_control.step_ramp.StepLedger: the
+        drain path's proof runs first), planned again as in 1 for the state when the
+        proof's refill, which carries it, is half in: ``ahead_s`` [s] (the proof's drain
+        still running) plus half the refill's pulse, at the present acceleration (eq.
+        17-18), with the water the refill puts back (``coming_kg``) counted in; None: no
+        stop to plan (the step stays as it was)."""
+        b_now = net_buoyancy_kg + coming_kg
+        tau = ahead_s + 0.5 * self.step_duration_s(coming_kg, depth_m, water_mass_kg) + dt_s
+        a = self.model.acceleration_mps2(velocity_mps, net_buoyancy_kg)      # eq. 17
+        w_end = velocity_mps + a * tau
+        e_end = depth_m - target_depth_m + 0.5 * (velocity_mps + w_end) * tau  # eq. 18
+        b_new = self.planned_buoyancy_kg(
+            e_end, w_end, b_now, self.cfg.step_resolution_kg,
+            self.max_buoyancy_kg(self.resolution_kg(depth_m, water_mass_kg, dt_s)))
+        if b_new is None:
+            return None
+        return min(max(b_new, b_limits_kg[0]), b_limits_kg[1]) - b_now
+
     def _landing_step(self, error_m, velocity_mps, net_buoyancy_kg, water_mass_kg, depth_m,
                       res, limits, b_limits_kg, dt_s) -> HoldCommand | None:
         """The hold's first step after a braked approach (module docstring, 4): wait while

@@ -48,6 +48,10 @@ class StepRamp:
         return 1.0 if self.duration_s <= 0.0 else min((t_s - self.start_s) / self.duration_s,
                                                       1.0)
 
+    def left_s(self, now_s: float) -> float:
+        """[s] until the pulse's water has all flowed (0: it has)."""
+        return max(self.start_s + self.duration_s - now_s, 0.0) if self.mass_kg else 0.0
+
     def between_kg(self, from_s: float, until_s: float) -> float:
         """The pulse's water that flows between the two times [kg] (nothing is taken)."""
         return self.mass_kg * (self._fraction(until_s) - self._fraction(from_s))
@@ -73,24 +77,51 @@ class PulseReport:
 
 class StepLedger:
     """The mass steps this controller sent (BallastCommand.step_id, numbered on from what a
-    previous life of ours sent) and the driver's timed pulses, each taken once."""
+    previous life of ours sent) and the driver's timed pulses, each taken once.
+
+    A step held back by the driver (a fill past neutral waiting for the drain path's proof,
+    vbs_drivers.pump_proof) is not done while other pulses run: the proof's drain, then the
+    refill that puts its water back and carries the step. ``coming_kg`` is the water that
+    refill will put back (minus the drains reported while the step waits); the step's mass
+    may be planned again until the driver reports it done (``amend``: the same step_id with
+    a new mass; the driver reads the mass when the refill starts, and ignores an amendment
+    of a step it has done). Planned before the proof, the step was too small for the speed
+    the proof's drain (18 g for 0.3-1 s) gave the vehicle: 2-4 mm/s at 30-60 m in the
+    graph, and the hold needed one more step."""
 
     def __init__(self):
         self.step_id = 0                  # of the last step sent
         self.mass_kg = 0.0                # [kg] its mass (repeated until the next one)
         self.numbered = False             # step_id follows the driver's last_step_id
+        self.pending = False              # the last step is not done yet
+        self.coming_kg = 0.0              # [kg] water a held-back step's refill puts back
         self.pulses_seen: int | None = None
         self.ramp = StepRamp()
 
     def send(self, mass_kg: float) -> None:
         self.step_id += 1
         self.mass_kg = float(mass_kg)
+        self.pending, self.coming_kg = True, 0.0
+
+    def held_back(self, now_s: float) -> tuple[float, float] | None:
+        """(coming_kg, [s] the running pulse still flows) while the last step waits behind
+        other pulses (the proof), else None."""
+        if not (self.pending and self.coming_kg):
+            return None
+        return self.coming_kg, self.ramp.left_s(now_s)
+
+    def amend(self, mass_kg: float | None) -> None:
+        if mass_kg is not None and self.pending:
+            self.mass_kg = float(mass_kg)
 
     def driver_step(self, step_id: int) -> None:
-        """The driver's last_step_id: the first one numbers our steps on from it."""
+        """The driver's last_step_id: the first one numbers our steps on from it; ours
+        there is done."""
         if not self.numbered:
             self.numbered = True
             self.step_id = max(self.step_id, int(step_id))
+        if int(step_id) == self.step_id:
+            self.pending, self.coming_kg = False, 0.0
 
     def pulse(self, report: PulseReport, latency_s: float, now_s: float) -> float:
         """The driver's last pulse; returns the water to add to the estimate at once [kg]
@@ -101,6 +132,8 @@ class StepLedger:
             self.pulses_seen = report.count
             return 0.0
         self.pulses_seen = report.count
+        if self.pending:                  # not ours: the proof's drain (module doc)
+            self.coming_kg -= report.mass_kg
         start_s = report.flow_start_s if math.isfinite(report.flow_start_s) else now_s
         return (self.ramp.start(report.mass_kg, start_s + latency_s, report.flow_s)
                 + self.ramp.due_kg(now_s))

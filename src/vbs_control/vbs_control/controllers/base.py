@@ -254,8 +254,9 @@ class DepthController(EconomyMixin, ABC):
         self.reference.reset(z, w, b)
         self._reset_strategy()
 
-    def _hold_output(self, dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
-                     b_sd: float = 0.0) -> ControlOutput:
+    def _hold_limits(self, z: float, bias: float) -> tuple[float, float]:
+        """(lowest, highest) net buoyancy the hold may plan [kg]: the tank's margins, the
+        heaviness cap and the stop envelope."""
         m, margin = self.model, self.cfg.tank_margin_kg
         n = m.neutral_water_mass_kg
         b_lim = (m.water_min_kg + margin - n + bias, m.water_max_kg - margin - n + bias)
@@ -263,6 +264,23 @@ class DepthController(EconomyMixin, ABC):
             b_lim = (b_lim[0], min(b_lim[1], max(self.heavy_cap(z), 0.0)))
         if self.light_cap is not None:
             b_lim = (max(b_lim[0], -max(self.light_cap(z), 0.0)), b_lim[1])
+        return b_lim
+
+    def amend_step_kg(self, estimate, coming_kg: float, ahead_s: float = 0.0
+                      ) -> float | None:
+        """A hold's mass step the driver holds back, planned again now
+        (hold.HoldRegulator.amend_step_kg); None: not holding, or nothing to change."""
+        if not (self._holding and self.hold.step_mode):
+            return None
+        e = estimate
+        return self.hold.amend_step_kg(
+            e.depth_m, e.velocity_mps, e.net_buoyancy_kg, e.water_mass_kg, self._hold_target_m,
+            self.cfg.period_s, self._hold_limits(e.depth_m, e.buoyancy_bias_kg), coming_kg,
+            ahead_s)
+
+    def _hold_output(self, dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
+                     b_sd: float = 0.0) -> ControlOutput:
+        b_lim = self._hold_limits(z, bias)
         # the hold regulates to the setpoint itself (at rest, neutral): the reference's
         # nominal model cannot fill below the rated depth and would lead it astray there
         cmd = self.hold.update(dt, z, w, b, m_w, self._hold_target_m, drain_max, fill_max,
