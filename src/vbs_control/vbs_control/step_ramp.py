@@ -127,7 +127,9 @@ class StepLedger:
         """The driver's last pulse; returns the water to add to the estimate at once [kg]
         (the previous pulse's rest and what this one moved by ``now_s``, the estimate's
         time; 0 when the pulse is not new). The first report only sets the count: a pulse
-        started before this controller ran is the flow count's."""
+        started before this controller ran is the flow count's. Call ``driver_step`` with
+        the same actuator state first: a pulse that does our step is then not counted as
+        the proof's."""
         if self.pulses_seen is None or report.count == self.pulses_seen:
             self.pulses_seen = report.count
             return 0.0

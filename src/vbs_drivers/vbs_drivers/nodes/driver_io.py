@@ -11,7 +11,7 @@ from rclpy.task import Future
 from sensor_msgs.msg import FluidPressure
 from std_msgs.msg import Float64
 from vbs_sim.calibration import CalibrationError
-from vbs_sim.nodes.common import diagnostic_status, ns_to_stamp
+from vbs_sim.nodes.common import diagnostic_status, ns_to_stamp, s_to_stamp
 
 from vbs_drivers.driver_core import StampedCommand, TelemetryOutput
 from vbs_drivers.telemetry import RawTelemetry
@@ -127,7 +127,7 @@ class DriverIO:
         act.pulses_started = int(a.pulses_started)
         act.pulse_mass_kg = float(a.pulse_mass_kg)
         if math.isfinite(a.pulse_flow_start_s):
-            act.pulse_flow_start = ns_to_stamp(int(round(a.pulse_flow_start_s * 1e9)))
+            act.pulse_flow_start = s_to_stamp(a.pulse_flow_start_s)
         act.pulse_flow_duration_s = float(a.pulse_flow_s)
         act.command_source = a.command_source
         act.no_return_margin_m = float(a.no_return_margin_m)
