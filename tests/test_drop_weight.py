@@ -81,13 +81,14 @@ def test_hil_coupling_lets_the_weight_go_when_the_harness_reports_d4_high():
     line = ("state t_ms=12.0 pwm_ocr=0 pwm_connected=0 pump_duty=0.00000 pump_dir=0 fill=0 "
             "drain=0 led=1 adc0_mv=2200 flow_hz=0.000 pulses_sent=0 resets=0 rx_dropped=0 "
             "tx_lost=0 pump_high_us=0.00 fill_high_us=0.00 drain_high_us=0.00 "
-            "adc_conversions=16 drop=1")
-    pins = PinState.parse(line)
+            "adc_conversions=16 drop={drop} pump_on_us=0.00 pump_run_duty=0.00000 "
+            "pump_run_dir=0")
+    pins = PinState.parse(line.format(drop=1))
     cmd = actuator_command_from_pins(pins, 14.8)
     assert pins.drop_weight and cmd.release_drop_weight
     plant = Plant(PROFILE, initial_depth_m=64.0)
     assert plant.step(0.1, cmd).drop_weight_released
-    assert not actuator_command_from_pins(PinState.parse(line[:-1] + "0"), 14.8) \
+    assert not actuator_command_from_pins(PinState.parse(line.format(drop=0)), 14.8) \
         .release_drop_weight
 
 

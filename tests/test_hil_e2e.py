@@ -10,7 +10,7 @@ import json
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +39,7 @@ from vbs_uno.simavr import PinState
 
 from vbs_sim import topics
 from vbs_uno import board, protocol, simavr
+from vbs_uno import frames as protocol_frames
 
 ROOT = Path(__file__).resolve().parents[1]
 NS = topics.DEFAULT_NAMESPACE
@@ -64,16 +65,24 @@ def test_hil_uno_is_an_uno_stage_that_leaves_telemetry_to_the_firmware():
 
 def test_pump_pins_map_to_voltage_and_direction():
     duty = (board.pump_pwm_for_mv(12000) + 1) / (board.PWM_TOP + 1)   # fast PWM duty
-    fill = actuator_command_from_pins(_pins(pump_duty=duty, pump_dir_high=True, fill_open=True),
-                                      SUPPLY_V)
+    run = dict(pump_duty=duty, pump_run_duty=duty)
+    fill = actuator_command_from_pins(
+        _pins(**run, pump_dir_high=True, pump_run_dir_high=True, fill_open=True), SUPPLY_V)
     assert fill.pump_direction == 1 and fill.fill_valve_open and not fill.drain_valve_open
     # the firmware's PWM step is 1/256 of the supply: within half a step of 12 V
     assert fill.pump_voltage_v == pytest.approx(12.0, abs=SUPPLY_V / 256 / 2)
-    drain = actuator_command_from_pins(_pins(pump_duty=duty, drain_open=True), SUPPLY_V)
+    drain = actuator_command_from_pins(_pins(**run, drain_open=True), SUPPLY_V)
     assert drain.pump_direction == -1 and drain.drain_valve_open
     # direction relay energised but no PWM: the pump is off, whatever D7 says
-    off = actuator_command_from_pins(_pins(pump_dir_high=True), SUPPLY_V)
+    off = actuator_command_from_pins(_pins(pump_dir_high=True, pump_run_duty=duty), SUPPLY_V)
     assert (off.pump_direction, off.pump_voltage_v) == (0, 0.0)
+    # a run that ended before the look, but owed to the plant: the run's voltage and D7
+    owed = actuator_command_from_pins(_pins(pump_run_duty=duty, pump_run_dir_high=True),
+                                      SUPPLY_V, pump_on=True)
+    assert owed.pump_direction == 1 and owed.pump_voltage_v == fill.pump_voltage_v
+    # no run yet: nothing to owe
+    none = actuator_command_from_pins(_pins(), SUPPLY_V, pump_on=True)
+    assert (none.pump_direction, none.pump_voltage_v) == (0, 0.0)
 
 
 def test_flow_pulse_rate_from_volume_moved_and_stall():
@@ -159,6 +168,84 @@ def test_hil_stage_gives_the_plant_a_12_ms_valve_pulse_whole(avr_toolchain):
     print(f"HIL 12 ms valve pulse at {depth:.0f} m: plant took {gained * 1000:.3f} g "
           f"(by hand {expected * 1000:.3f} g)")
     assert gained == pytest.approx(expected, rel=0.02)
+
+
+@pytest.mark.firmware
+@pytest.mark.parametrize("first_mv, second_mv", [(14000, 9000), (9000, 14000)])
+def test_hil_stage_gives_each_timed_pump_pulse_its_own_voltage_and_length(
+        avr_toolchain, first_mv, second_mv):
+    """Two timed drain pump pulses at 30 m at different voltages, the plant looked at once a
+    100 ms frame (as the HIL plant node does): the first (300 ms) is seen running, the second
+    (80 ms, inside one frame) never is. Each moves the water a hand-stepped plant moves with
+    the energy a hand-stepped plant takes with its own voltage and length. The stage used to
+    give an unseen pulse the voltage of the last run it saw and its high time / that run's
+    duty as its length (9 V for 80 ms became 14 V for 52 ms: the same water, the pump curve's
+    flow being about proportional to the voltage, but 1.5x the pump's energy)."""
+    quiet = load_profile("standalone_vbs", overrides={"sensor.transducer.noise_std_v": 0.0})
+    depth, settle_s = 59.5, protocol.VALVE_SETTLE_MS / 1000.0
+    pulses = {8: (first_mv, 300), 20: (second_mv, 80)}      # frame -> (mV, ms)
+    moved, used, runs = {}, {}, {}
+    with simavr.SimavrBoard(build_first=False) as emu:
+        port = emu.open_serial(0.0)
+        plant = PumpLoggingPlant(quiet, initial_depth_m=depth, seed=1)
+        uno = HilUno(emu, BridgeConfig.from_profile(quiet), time.monotonic)
+        t, m0, e0 = 0.0, None, None
+        for k in range(32):
+            if k in (14, 26):                       # both pulses long over
+                moved[k] = plant.state.water_mass_kg - m0
+                used[k] = plant.state.pump_energy_j - e0
+                runs[k] = plant.pump_log
+            if k in pulses:
+                plant.pump_log = []
+            if k in pulses:                         # sent 60 ms into the frame: the second
+                mv, ms = pulses[k]                  # pulse's pump runs 10-90 ms into the next
+                m0, e0 = plant.state.water_mass_kg, plant.state.pump_energy_j
+                emu.step(60.0)
+                port.write(encode(protocol_frames.PumpPulse(k, -1, mv, ms)))
+                emu.step(40.0)
+            else:
+                emu.step(100.0)
+            advance_plant(plant, uno, t, 0.1, 0.01)
+            t += 0.1
+            uno.sample(plant, 0.1)
+    for k, (mv, ms) in pulses.items():
+        ref = Plant(quiet, initial_depth_m=depth, seed=1)
+        r0 = ref.state.water_mass_kg
+        valve = ActuatorCommand(0.0, 0, False, True)
+        ref.step(settle_s, valve)
+        ref.step(ms / 1000.0, replace(valve, pump_voltage_v=pump_volts(mv), pump_direction=-1))
+        ref.step(settle_s, valve)
+        expected, energy = ref.state.water_mass_kg - r0, ref.state.pump_energy_j
+        got, got_energy = moved[k + 6], used[k + 6]
+        print(f"{mv / 1000:.0f} V {ms} ms at {depth:.0f} m: plant moved {got * 1000:.2f} g "
+              f"with {got_energy:.3f} J (by hand {expected * 1000:.2f} g, {energy:.3f} J)")
+        on_s = sum(dt for dt, _, _ in runs[k + 6])
+        mean_v = sum(dt * v for dt, v, _ in runs[k + 6]) / on_s
+        print(f"  the plant's pump: {on_s * 1000:.1f} ms at {mean_v:.2f} V")
+        assert {d for _, _, d in runs[k + 6]} == {-1}
+        assert on_s == pytest.approx(ms / 1000.0, abs=0.002)       # the 1 ms tick, twice
+        assert mean_v == pytest.approx(pump_volts(mv), abs=SUPPLY_V / 256)
+        assert expected < -0.5e-3 and energy > 0.0
+        assert got == pytest.approx(expected, rel=0.02)
+        assert got_energy == pytest.approx(energy, rel=0.02)
+
+
+class PumpLoggingPlant(Plant):
+    """A plant that logs its pump's steps: (dt [s], voltage [V], direction)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.pump_log = []
+
+    def step(self, dt_s, cmd):
+        if cmd.pump_direction:
+            self.pump_log.append((dt_s, cmd.pump_voltage_v, cmd.pump_direction))
+        return super().step(dt_s, cmd)
+
+
+def pump_volts(mv: int) -> float:
+    """[V] the mean voltage the firmware's PWM gives for a commanded mV."""
+    return board.pump_voltage_for_pwm(board.pump_pwm_for_mv(mv))
 
 
 def test_realtime_monitor_ratio_and_worst_window():

@@ -8,16 +8,20 @@ but the data path is the real one:
     driver (serial backend) --pty--> firmware in simavr --pins--> HilUno --> Plant
     Plant --sensor voltage, flow--> HilUno --A0, D2--> firmware --telemetry--> driver
 
-- pins -> plant (`actuator_command`): pump voltage = duty measured on D5 x the firmware's
-  pump supply (vbs_uno.board.PUMP_SUPPLY_MV); direction from D7 (HIGH fill, LOW drain) while the
-  pump runs; valves from D8 (fill) and D9 (drain); the failsafe flag from the D13 LED. The
-  plant advances a frame at a time, after the frame's wall time has passed, in 10 ms pieces,
-  and a firmware pulse can be shorter (a 12 ms valve pulse, both edges between two steps):
-  each output's active time is taken from the harness's exact high-time counters
-  (`PinTimer`), read fresh at the frame's first piece, and the plant has the output on for
-  exactly the time it has not yet had (the step split at `next_event_s`): each pulse whole,
-  and never more (a pin merely seen high used to stay on for the whole frame: a 40 ms pulse
-  under way at the frame's start got the frame's 100 ms, +4 +- 3 g per mass step).
+- pins -> plant (`actuator_command`): the pump runs at the duty of its latest run on D5
+  (OCR0B) x the firmware's pump supply (vbs_uno.board.PUMP_SUPPLY_MV), in the direction D7
+  (HIGH fill, LOW drain) had during it; valves from D8 (fill) and D9 (drain); the failsafe flag
+  from the D13 LED. The plant advances a frame at a time, after the frame's wall time has
+  passed, in 10 ms pieces, and a firmware pulse can be shorter (a 12 ms valve pulse, both
+  edges between two steps): each output's active time is taken from the harness's exact
+  counters (`PinTimer`: the valves' high time, the pump's driven time), read fresh at the
+  frame's first piece, and the plant has the output on for exactly the time it has not yet
+  had (the step split at `next_event_s`): each pulse whole, and never more. The harness keeps
+  the latest run's duty and direction after it ends, so a timed pump pulse inside one frame
+  has its own. (The pump's time used to be its PWM high time / the duty seen at the look:
+  a pin merely seen high used to stay on for the whole frame, and a duty seen wrong in a
+  HIL dive's 26 s pump drain left the plant's pump on for 48 s after the firmware stopped it,
+  so that the hold's next drain pulses moved their valve time's water, 2.6x.)
 - plant -> pins (`sample`): A0 = the transducer's noise-free output (the harness adds the
   profile's transducer noise at every conversion, so the 16x reading dithers as on
   hardware; eq. 8-10 happen in the firmware's ADC and the driver), clipped to the ADC's
@@ -38,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import VehicleProfile
@@ -89,25 +93,30 @@ class BridgeConfig:
         return cls(**values)
 
 
-def actuator_command_from_pins(pins: PinState, pump_supply_v: float) -> ActuatorCommand:
-    """What the board's output pins make the plant's actuators do."""
-    running = pins.pump_duty > 0.0
-    direction = (1 if pins.pump_dir_high else -1) if running else 0
-    return ActuatorCommand(pump_voltage_v=pins.pump_duty * pump_supply_v if running else 0.0,
-                           pump_direction=direction, fill_valve_open=pins.fill_open,
-                           drain_valve_open=pins.drain_open,
-                           release_drop_weight=pins.drop_weight)
+def actuator_command_from_pins(pins: PinState, pump_supply_v: float,
+                               pump_on: bool | None = None) -> ActuatorCommand:
+    """What the board's output pins make the plant's actuators do. `pump_on`: does the pump
+    run in the plant's step (HilUno's PinTimer says; default: D5 is driven now); it runs at
+    the duty and D7 level of its latest run, which the harness keeps after the run ends."""
+    if pump_on is None:
+        pump_on = pins.pump_duty > 0.0
+    running = pump_on and pins.pump_run_duty > 0.0
+    return ActuatorCommand(
+        pump_voltage_v=pins.pump_run_duty * pump_supply_v if running else 0.0,
+        pump_direction=(1 if pins.pump_run_dir_high else -1) if running else 0,
+        fill_valve_open=pins.fill_open, drain_valve_open=pins.drain_open,
+        release_drop_weight=pins.drop_weight)
 
 
 class PinTimer:
-    """One output pin's active time, given to the plant in full and never more.
+    """One output's active time, given to the plant in full and never more.
 
-    `total_s` is the pin's exact high time since the first look (the harness's counter,
-    which includes a high phase under way; for the pump pin its PWM high time / duty). The
-    plant has the output on while it has had less than `total_s` (`owed_s` > 0: a pulse
-    both of whose edges fell between two looks, or the part of a long opening the counter
-    has shown so far), for that difference and no longer: the plant gets every pulse's
-    whole length, at most a frame late (the frame it advances after the fact)."""
+    `total_s` is the output's exact active time since the first look (the harness's counter,
+    which includes a phase under way). The plant has the output on while it has had less
+    than `total_s` (`owed_s` > 0: a pulse both of whose edges fell between two looks, or the
+    part of a long opening the counter has shown so far), for that difference and no longer:
+    the plant gets every pulse's whole length, at most a frame late (the frame it advances
+    after the fact)."""
 
     def __init__(self):
         self.high = False
@@ -116,11 +125,13 @@ class PinTimer:
         self._counter: float | None = None      # the harness counter at the last update
         self._on_since: float | None = None     # [s, plant] the output on since
 
-    def update(self, high: bool, counter_s: float, scale: float = 1.0) -> None:
-        """The pin's level and the harness's high-time counter [s]; the counter's growth
-        since the last update counts `scale` times (the pump: 1 / its PWM duty)."""
+    def update(self, high: bool, counter_s: float) -> None:
+        """The output's level and the harness's active-time counter [s]; a counter below
+        the last one is an older state line (the counters only grow) and changes nothing."""
         if self._counter is not None:
-            self.total_s += (counter_s - self._counter) * scale
+            if counter_s < self._counter:
+                return
+            self.total_s += counter_s - self._counter
         else:
             self.total_s = self.applied_s = 0.0   # count from the first look on
         self._counter = counter_s
@@ -227,7 +238,6 @@ class HilUno(UnoStage):
         self.pins: PinState | None = None
         self.booted = False
         self.fill, self.drain, self.pump = PinTimer(), PinTimer(), PinTimer()
-        self._pump_direction, self._pump_voltage_v = 0, 0.0   # of the pump's last run
         self._frame_started = False          # the frame's first actuator_command came
         board.set_adc0_noise(config.adc_noise_std_v * SIMAVR_ADC_SCALE)
 
@@ -256,19 +266,14 @@ class HilUno(UnoStage):
         fresh = not self._frame_started
         self._frame_started = True
         self.pins = pins = self.board.pin_state() if fresh else self._pins()
-        live = actuator_command_from_pins(pins, self.cfg.pump_supply_v)
-        if live.pump_direction:
-            self._pump_direction, self._pump_voltage_v = live.pump_direction, live.pump_voltage_v
-        duty = self._pump_voltage_v / self.cfg.pump_supply_v if self._pump_voltage_v else 1.0
         self.fill.update(pins.fill_open, pins.fill_high_us / 1e6)
         self.drain.update(pins.drain_open, pins.drain_high_us / 1e6)
-        self.pump.update(live.pump_direction != 0, pins.pump_high_us / 1e6, 1.0 / duty)
-        pump_on = self.pump.command(t_s)
-        return ActuatorCommand(
-            pump_voltage_v=self._pump_voltage_v if pump_on else 0.0,
-            pump_direction=self._pump_direction if pump_on else 0,
-            fill_valve_open=self.fill.command(t_s), drain_valve_open=self.drain.command(t_s),
-            release_drop_weight=pins.drop_weight)   # D4 HIGH: the plant lets the weight go
+        self.pump.update(pins.pump_duty > 0.0, pins.pump_on_us / 1e6)
+        command = actuator_command_from_pins(pins, self.cfg.pump_supply_v,
+                                             pump_on=self.pump.command(t_s))
+        # valves: each pulse whole (PinTimer), the drop weight as D4 says (HIGH: release)
+        return replace(command, fill_valve_open=self.fill.command(t_s),
+                       drain_valve_open=self.drain.command(t_s))
 
     def next_event_s(self, t_s: float) -> float:
         return min(timer.next_event_s(t_s) for timer in (self.fill, self.drain, self.pump))

@@ -9,10 +9,17 @@
  *   state t_ms=<sim ms> pwm_ocr=<OCR0B> pwm_connected=<0|1> pump_duty=<0..1> pump_dir=<0|1>
  *         fill=<0|1> drain=<0|1> led=<0|1> adc0_mv=<mV> flow_hz=<Hz> pulses_sent=<n>
  *         resets=<n> rx_dropped=<n> tx_lost=<n> pump_high_us=<us> fill_high_us=<us>
- *         drain_high_us=<us> adc_conversions=<n> drop=<0|1>
+ *         drain_high_us=<us> adc_conversions=<n> drop=<0|1> pump_on_us=<us>
+ *         pump_run_duty=<0..1> pump_run_dir=<0|1>
  *   ok <command>   |   err <message>
  * The *_high_us are the simulated microseconds each pin has been HIGH since the start (the
  * pump pin's counts its PWM high phases): a pulse's length is the difference across it.
+ * pump_on_us is the simulated time the pump has been driven since the start (from a rising
+ * edge on D5 while Timer0 drives it or it stays HIGH; seen at every D5 edge and 1 ms tick): a
+ * run's length is its difference, whatever the duty. pump_run_duty / pump_run_dir are the duty, (OCR0B + 1) /
+ * 256 or 1 for a static HIGH, and the D7 level of the pump's latest run (kept after it ends;
+ * 0 before the first): a timed pulse that starts and ends between two state lines has them
+ * as its mean voltage and direction.
  * stdin (one command per line):
  *   adc0 <volts>        A0 voltage (clipped to 0..5 V)
  *   adc0_noise <volts>  white noise (1 sigma) added to A0 at every conversion start, so an
@@ -93,6 +100,10 @@ static avr_cycle_count_t pump_rise = 0, pump_prev_rise = 0, pump_fall = 0, pump_
 static avr_cycle_count_t pump_high = 0, fill_high = 0, drain_high = 0;
 static avr_cycle_count_t fill_rise = 0, drain_rise = 0;
 static double pump_duty_edges = -1.0;   /* from the last full PWM period, -1 = none yet */
+static double pump_run_duty = 0.0;      /* duty of the latest pump run (kept after it), 0 = none */
+static int pump_run_dir = 0;            /* D7 at the latest run's rising edges */
+static avr_cycle_count_t pump_on_acc = 0, pump_on_since = 0;   /* [cycles] driven time */
+static int pump_driven = 0;
 
 static struct timespec wall_ref;
 static avr_cycle_count_t cycle_ref = 0;
@@ -121,6 +132,22 @@ static void logger(avr_t *a, const int level, const char *fmt, va_list ap) {
 static uint8_t pwm_ocr(void) { return avr->data[0x48]; /* OCR0B (data space address) */ }
 static int pwm_connected(void) { return (avr->data[0x44] >> 5) & 1; /* TCCR0A.COM0B1 */ }
 
+/* Is the pump driven? From a rising edge on D5 while Timer0 stays on it (its low phases
+ * included) or D5 stays HIGH; accumulates the driven time (a run ending in a low phase is
+ * seen at the next 1 ms tick). */
+static void track_pump_driven(void) {
+  int on = pump_level || (pump_driven && pwm_connected());
+  if (on && !pump_driven) pump_on_since = avr->cycle;
+  if (!on && pump_driven) pump_on_acc += avr->cycle - pump_on_since;
+  pump_driven = on;
+}
+
+static double pump_on_us(void) {
+  track_pump_driven();
+  avr_cycle_count_t acc = pump_on_acc + (pump_driven ? avr->cycle - pump_on_since : 0);
+  return acc * 1e6 / avr->frequency;
+}
+
 static double pump_duty(void) {
   /* Edge-timed duty of the last full period while Timer0 drives the pin and it toggles;
    * else the static pin level (analogWrite 0/255 disconnect the timer: digitalWrite). */
@@ -144,13 +171,14 @@ static void print_state(void) {
           "state t_ms=%.3f pwm_ocr=%u pwm_connected=%d pump_duty=%.5f pump_dir=%d fill=%d "
           "drain=%d led=%d adc0_mv=%u flow_hz=%.3f pulses_sent=%llu resets=%u rx_dropped=%llu "
           "tx_lost=%llu pump_high_us=%.2f fill_high_us=%.2f drain_high_us=%.2f "
-          "adc_conversions=%llu drop=%d\n",
+          "adc_conversions=%llu drop=%d pump_on_us=%.2f pump_run_duty=%.5f pump_run_dir=%d\n",
           avr->cycle * 1000.0 / avr->frequency, pwm_ocr(), pwm_connected(), pump_duty(),
           dir_level, fill_level, drain_level, led_level, adc0_mv, flow_hz,
           (unsigned long long)pulses_sent, resets, (unsigned long long)rx_dropped,
           (unsigned long long)tx_lost, high_us(pump_high, pump_level, pump_rise),
           high_us(fill_high, fill_level, fill_rise), high_us(drain_high, drain_level, drain_rise),
-          (unsigned long long)adc_conversions, drop_level);
+          (unsigned long long)adc_conversions, drop_level, pump_on_us(), pump_run_duty,
+          pump_run_dir);
   fflush(out);
 }
 
@@ -162,10 +190,13 @@ static void pump_pin_hook(avr_irq_t *irq, uint32_t value, void *param) {
   if (level == pump_level) return;
   pump_level = level;
   pump_edge = avr->cycle;
+  track_pump_driven();
   if (!level) pump_high += avr->cycle - pump_rise;
   if (level) {
     pump_prev_rise = pump_rise;
     pump_rise = avr->cycle;
+    pump_run_dir = dir_level;
+    pump_run_duty = pwm_connected() ? (pwm_ocr() + 1) / 256.0 : 1.0;   /* fast PWM; 255: HIGH */
     if (pump_prev_rise && pump_fall > pump_prev_rise && pump_rise > pump_fall) {
       double d = (double)(pump_fall - pump_prev_rise) / (double)(pump_rise - pump_prev_rise);
       if (fabs(d - pump_duty_edges) > DUTY_CHANGE) state_changed = 1;
@@ -530,6 +561,7 @@ int main(int argc, char **argv) {
     }
     if (avr->cycle < next_tick) continue;
     next_tick += tick;
+    track_pump_driven();
     if (poll_io(0)) break;
     uart_flush_in();
     if (state_changed || (report_ms && avr->cycle >= next_report)) {

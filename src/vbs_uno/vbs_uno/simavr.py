@@ -81,6 +81,9 @@ class PinState:
     drain_high_us: float = 0.0  # [us] time D9 (drain valve) was HIGH since start
     adc_conversions: int = 0    # ADC conversions the firmware started
     drop_weight: bool = False   # D4 level: the drop-weight release output (HIGH = release)
+    pump_on_us: float = 0.0     # [us] time the pump was driven since start (any duty)
+    pump_run_duty: float = 0.0  # [0..1] duty of the pump's latest run (kept after it; 0: none)
+    pump_run_dir_high: bool = False  # D7 during the pump's latest run (HIGH = fill routing)
 
     def pump_voltage_v(self, supply_mv: int = PUMP_SUPPLY_MV) -> float:
         """[V] average voltage the PWM driver puts on the pump."""
@@ -98,7 +101,9 @@ class PinState:
             resets=int(kv["resets"]), rx_dropped=int(kv["rx_dropped"]),
             tx_lost=int(kv["tx_lost"]), pump_high_us=float(kv["pump_high_us"]),
             fill_high_us=float(kv["fill_high_us"]), drain_high_us=float(kv["drain_high_us"]),
-            adc_conversions=int(kv["adc_conversions"]), drop_weight=kv.get("drop") == "1")
+            adc_conversions=int(kv["adc_conversions"]), drop_weight=kv.get("drop") == "1",
+            pump_on_us=float(kv["pump_on_us"]), pump_run_duty=float(kv["pump_run_duty"]),
+            pump_run_dir_high=kv["pump_run_dir"] == "1")
 
 
 class SimavrBoard:
