@@ -27,7 +27,9 @@ from vbs_drivers.hil_uno import (
     adc_input_v,
     flow_pulse_rate_hz,
 )
+from vbs_drivers.nodes import hil_plant_params
 from vbs_drivers.nodes.driver_params import PARAMETERS as DRIVER_PARAMETERS
+from vbs_sim.nodes import plant_params
 from vbs_sim.parameters import defaults
 from vbs_sim.plant import ActuatorCommand, Plant
 from vbs_sim.profile import load_profile
@@ -486,6 +488,21 @@ def test_emulator_keeps_wall_time_with_the_graph_running(hil_run):
     assert 0.95 <= ratio <= 1.05 and 0.95 <= firmware_ratio <= 1.05
     assert worst >= 0.9
     assert emu["rx_dropped"] == "0" and emu["tx_lost"] == "0"
+
+
+@pytest.mark.ros
+@pytest.mark.firmware
+@pytest.mark.slow
+def test_plant_meets_the_board_every_tick_and_publishes_once_a_frame(hil_run):
+    """The HIL plant ticks at cosim_rate_hz (the pins' timing in, A0 and the flow pulses
+    out) but publishes its ground truth at telemetry_rate_hz, as the simulated plant does."""
+    states = hil_run.series[f"{NS}/{topics.PLANT_STATE}"]
+    t = np.array([_stamp_s(m) for m in states])
+    rate_hz = (len(t) - 1) / (t[-1] - t[0])
+    frame_hz = defaults(plant_params.PARAMETERS)["telemetry_rate_hz"]
+    print(f"\nHIL plant: {rate_hz:.2f} Hz of plant states (frames {frame_hz:.0f} Hz, ticks "
+          f"{defaults(hil_plant_params.PARAMETERS)['cosim_rate_hz']:.0f} Hz)")
+    assert rate_hz == pytest.approx(frame_hz, rel=0.05)
 
 
 @pytest.mark.ros

@@ -11,13 +11,14 @@ but the data path is the real one:
 - pins -> plant (`actuator_command`): the pump runs at the duty of its latest run on D5
   (OCR0B) x the firmware's pump supply (vbs_uno.board.PUMP_SUPPLY_MV), in the direction D7
   (HIGH fill, LOW drain) had during it; valves from D8 (fill) and D9 (drain); the failsafe flag
-  from the D13 LED. The plant advances a frame at a time, after the frame's wall time has
-  passed, in 10 ms pieces, and a firmware pulse can be shorter (a 12 ms valve pulse, both
+  from the D13 LED. The plant advances a co-simulation tick at a time (hil_plant's
+  cosim_rate_hz, 50 Hz; it publishes once a telemetry_rate_hz frame), after the tick's wall
+  time has passed, in 10 ms pieces, and a firmware pulse can be shorter (a 12 ms valve pulse, both
   edges between two steps): each output's active time is taken from the harness's exact
   counters (`PinTimer`: the valves' high time, the pump's driven time), read fresh at the
-  frame's first piece, and the plant has the output on for exactly the time it has not yet
+  tick's first piece, and the plant has the output on for exactly the time it has not yet
   had (the step split at `next_event_s`): each pulse whole, and never more. The harness keeps
-  the latest run's duty and direction after it ends, so a timed pump pulse inside one frame
+  the latest run's duty and direction after it ends, so a timed pump pulse inside one tick
   has its own. (The pump's time used to be its PWM high time / the duty seen at the look:
   a pin merely seen high used to stay on for the whole frame, and a duty seen wrong in a
   HIL dive's 26 s pump drain left the plant's pump on for 48 s after the firmware stopped it,
@@ -29,9 +30,10 @@ but the data path is the real one:
   the ATmega328P converts floor(V 1024 / V_ref) (datasheet; the driver's bin-centre
   conversion), which read 1/1024 of the count shallow: 0.05 m at 30 m, 0.08 m at 60 m, held
   by the controller as a true depth error; D2 = hall pulses at |water flow| x the profile's pulses per litre (the
-  rotor stalls below its minimum flow), the flow averaged over the last frame so that the
-  pulses add up to the volume that moved (the firmware sees it one frame,
-  1/telemetry_rate_hz, late).
+  rotor stalls below its minimum flow), the flow averaged over the last tick so that the
+  pulses add up to the volume that moved (the firmware sees it a tick, 1/cosim_rate_hz,
+  late; with the tick a 10 Hz frame, as before, the count lagged a 48 g/s drain by ~5 g and
+  the controller's buoyancy bias took it in, 5-7 g wrong when the drain stopped).
 - Commands do not come on topics in this mode (the driver talks to the firmware over the
   pty), so `command_pump` / `command_valves` do nothing, and the plant does not publish
   `uno/telemetry` (`publishes_telemetry = False`): the driver publishes what it receives.
@@ -115,7 +117,7 @@ class PinTimer:
     which includes a phase under way). The plant has the output on while it has had less
     than `total_s` (`owed_s` > 0: a pulse both of whose edges fell between two looks, or the
     part of a long opening the counter has shown so far), for that difference and no longer:
-    the plant gets every pulse's whole length, at most a frame late (the frame it advances
+    the plant gets every pulse's whole length, at most a tick late (the tick it advances
     after the fact)."""
 
     def __init__(self):
@@ -238,7 +240,7 @@ class HilUno(UnoStage):
         self.pins: PinState | None = None
         self.booted = False
         self.fill, self.drain, self.pump = PinTimer(), PinTimer(), PinTimer()
-        self._frame_started = False          # the frame's first actuator_command came
+        self._tick_started = False           # the tick's first actuator_command came
         board.set_adc0_noise(config.adc_noise_std_v * SIMAVR_ADC_SCALE)
 
     def boot(self) -> None:
@@ -261,10 +263,10 @@ class HilUno(UnoStage):
         return state if state is not None else self.board.pin_state()
 
     def actuator_command(self, t_s: float) -> ActuatorCommand:
-        # the frame's first piece: the counters as they stand now, at the end of the wall
-        # time the frame advances over (PinTimer); later pieces: the latest state line
-        fresh = not self._frame_started
-        self._frame_started = True
+        # the tick's first piece: the counters as they stand now, at the end of the wall
+        # time the tick advances over (PinTimer); later pieces: the latest state line
+        fresh = not self._tick_started
+        self._tick_started = True
         self.pins = pins = self.board.pin_state() if fresh else self._pins()
         self.fill.update(pins.fill_open, pins.fill_high_us / 1e6)
         self.drain.update(pins.drain_open, pins.drain_high_us / 1e6)
@@ -285,7 +287,7 @@ class HilUno(UnoStage):
 
     # --- plant -> pins -----------------------------------------------------------------------
     def sample(self, plant: Plant, dt_s: float) -> None:
-        """Put the frame's transducer voltage on A0 and its water flow on D2; read the pins
+        """Put the tick's transducer voltage on A0 and its water flow on D2; read the pins
         back (a fresh state line) and time the emulator against the wall clock."""
         s = plant.state
         self.adc0_v = adc_input_v(plant.transducer.ideal_voltage_v(s.sea_pressure_pa), self.cfg)
@@ -298,7 +300,7 @@ class HilUno(UnoStage):
             self.board.set_flow_rate_hz(rate)
             self.flow_rate_hz = rate
         self.pins = self.board.pin_state()
-        self._frame_started = False
+        self._tick_started = False
         if self.booted:
             self.timing.add(self._wall(), self.pins.t_ms / MS_PER_S)
 

@@ -64,6 +64,7 @@ class HilPlantNode(PlantNode):
             raise ParameterError(f"pty_link = {link}: exists and is not a symlink; refusing "
                                  "to replace it")
         config = BridgeConfig.from_profile(profile)   # ValueError names the profile key
+        self.ticks_per_frame = max(1, round(v["cosim_rate_hz"] / v["telemetry_rate_hz"]))
 
         self.board = SimavrBoard(speed=1.0, report_ms=v["emulator_report_ms"],
                                  build_first=v["emulator_build"],

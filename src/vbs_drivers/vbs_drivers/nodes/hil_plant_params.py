@@ -19,14 +19,19 @@ OWN: tuple[ParamSpec, ...] = (
                   "< 0: boot at start"),
     ParamSpec("boot_timeout_s", 30.0, "s, wall", 0.0, 600.0,
               doc="boot anyway if no driver appeared by then"),
+    ParamSpec("cosim_rate_hz", 50.0, "Hz, wall", 1.0, 200.0,
+              doc="the plant and the emulated board meet this often: the plant takes the "
+                  "pins' timing and puts its sensors (A0, the flow pulses on D2) on the pins; "
+                  "what the firmware reads is up to a tick old (the plant publishes at "
+                  "telemetry_rate_hz)"),
     ParamSpec("realtime_warn_ratio", 0.9, "-", 0.0, 1.0,
               doc="emulator simulated/wall time ratio over its window below which "
                   "diagnostics warn"),
 )
 PARAMETERS: tuple[ParamSpec, ...] = plant_params.PARAMETERS + OWN
-# [s] a mass step's command to its pulse in the plant (measured on the plant's tank in HIL
-# runs: the co-simulation hands a pulse to the plant up to a frame after the firmware
-# started it, vbs_drivers.hil_uno); the launcher gives it to the controller
-# (hold.step_latency_s) for the landing's timing
-STEP_LATENCY_S = 0.1
+# [s] a mass step's command to its pulse in the plant: the co-simulation hands a pulse to
+# the plant up to a tick (1 / cosim_rate_hz) after the firmware started it
+# (vbs_drivers.hil_uno); the launcher gives it to the controller (hold.step_latency_s) for
+# the landing's timing
+STEP_LATENCY_S = 1.0 / next(p.default for p in OWN if p.name == "cosim_rate_hz")
 CHECKS = plant_params.CHECKS

@@ -49,6 +49,9 @@ class PlantNode(Node):
     NODE_NAME = "plant"
     PARAMETERS = plant_params.PARAMETERS   # a subclass (the HIL plant) extends the table
     CHECKS = plant_params.CHECKS
+    # real time: the plant meets its Uno stage this many times a frame and publishes once a
+    # frame (the HIL plant's make_uno sets its co-simulation ticks)
+    ticks_per_frame = 1
 
     def __init__(self):
         super().__init__(self.NODE_NAME)
@@ -62,6 +65,7 @@ class PlantNode(Node):
                                                   else v["initial_water_mass_kg"]),
                            seed=None if v["seed"] < 0 else v["seed"], faults=self.faults)
         self.uno = self.make_uno(profile)
+        self.tick = 0
         # the Uno stage (the twin) is not thread-safe: commands arrive on the executor's
         # thread while the simulated-time thread steps it
         self.uno_lock = threading.RLock()
@@ -93,7 +97,7 @@ class PlantNode(Node):
             self.thread.start()
         else:
             self.last_wall = time.monotonic()
-            self.create_timer(self.frame_dt_s, self.on_real_time_tick)
+            self.create_timer(self.frame_dt_s / self.ticks_per_frame, self.on_real_time_tick)
         self.get_logger().info(
             f"plant ready: profile {profile.name}, {v['telemetry_rate_hz']:.0f} Hz frames, "
             f"{self.substeps} RK4 steps each, "
@@ -204,7 +208,9 @@ class PlantNode(Node):
         now = time.monotonic()
         elapsed, self.last_wall = now - self.last_wall, now
         self.advance(min(elapsed, 10 * self.frame_dt_s))
-        self.publish_frame()
+        self.tick = (self.tick + 1) % self.ticks_per_frame
+        if self.tick == 0:
+            self.publish_frame()
 
     def advance(self, dt_s: float):
         """dt_s of physics in equal steps, each split where the Uno changes an output by
