@@ -13,6 +13,7 @@ from vbs_bringup.closed_loop import Action, Scenario, run_scenario, simulate
 from vbs_control.depth_loop import CMD_RATE, MODE_DEPTH, MODE_IDLE, DepthLoop
 from vbs_control.estimator import DepthEstimator
 from vbs_control.leg_energy import LegEnergy
+from vbs_control.loop_config import LoopConfig
 from vbs_control.model import VehicleModel
 from vbs_control.recovery import heaviness_cap
 from vbs_sim.no_return import DrainModel
@@ -358,3 +359,35 @@ def test_respawned_loop_without_a_state_holds_the_depth_it_finds(profile, tmp_pa
     fresh = DepthLoop(profile, state_file=str(tmp_path / "missing2.json"))
     fresh.on_depth(0.0, -0.05, 1e-3)                 # at the surface: stays idle
     assert fresh.mode == MODE_IDLE
+
+
+@pytest.mark.parametrize("latency_s", [0.0, 0.1])
+def test_a_lagging_flow_count_is_compared_with_the_water_it_shows(profile, latency_s):
+    """count_latency_s: in a pump drain at 30 m the flow count lags the plant's water by
+    0.1 s (HIL with 10 Hz co-simulation ticks measured 0.114 s; 50 Hz ticks 0.04 s). Told
+    the lag, the loop compares the count with its water 0.1 s before the count's stamp
+    and follows the plant's water; not told, it is pulled a lag's flow high (more water than
+    there is, a drain seen late: the buoyancy bias then took it in, HIL s21_hil1)."""
+    lag_s, dt = 0.1, 0.1
+    loop = DepthLoop(profile, config=LoopConfig(count_latency_s=latency_s))
+    plant = Plant(profile, initial_depth_m=30.0, seed=3)
+    drain = ActuatorCommand(12.0, -1, False, True)
+    t, history = 0.0, [(0.0, plant.state.water_mass_kg)]
+    errors = []
+    for _ in range(120):
+        loop.on_depth(t, plant.state.depth_m, 4e-4)
+        loop.on_actuators(0.0, applied=(12.0, -1, False, True), stamp_s=t)
+        ts, ws = zip(*history, strict=True)
+        loop.on_tank(float(np.interp(t - lag_s, ts, ws)), 1e-8, stamp_s=t)
+        errors.append(loop.estimator.state.water_mass_kg - plant.state.water_mass_kg)
+        plant.step(dt, drain)
+        t += dt
+        history.append((t, plant.state.water_mass_kg))
+    rate = (history[-1][1] - history[-41][1]) / 4.0        # [kg/s] the drain, < 0
+    late = np.array(errors[-40:])
+    print(f"latency {latency_s} s: drain {rate * 1e3:.1f} g/s, water error over the last 4 s "
+          f"{late.mean() * 1e3:+.2f} g (the lag's flow {-rate * lag_s * 1e3:.2f} g)")
+    if latency_s == lag_s:
+        assert abs(late.mean()) < 0.15 * -rate * lag_s
+    else:
+        assert late.mean() == pytest.approx(-rate * lag_s, rel=0.3)

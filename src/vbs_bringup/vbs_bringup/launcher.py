@@ -133,8 +133,9 @@ def build_parameters(args, run_dir: Path) -> dict:
         pty = str(run_dir / HIL_PTY_LINK)
         mode["/**/plant"]["ros__parameters"].update({"pty_link": pty})
         mode["/**/driver"] = {"ros__parameters": {"backend": "serial", "port": pty}}
-        mode["/**/depth_controller"] = {"ros__parameters": {      # the landing's timing
-            "hold.step_latency_s": hil_plant_params.STEP_LATENCY_S}}
+        mode["/**/depth_controller"] = {"ros__parameters": {      # the co-simulation's lags
+            "hold.step_latency_s": hil_plant_params.STEP_LATENCY_S,
+            "count_latency_s": hil_plant_params.COUNT_LATENCY_S}}
     elif args.backend:
         mode["/**/driver"] = {"ros__parameters": {"backend": args.backend}}
     for name, spec in NODE_SPECS.items():

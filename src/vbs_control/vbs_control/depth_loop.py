@@ -182,9 +182,9 @@ class DepthLoop:
 
     def _fuse_counts(self, counts: list) -> None:
         for water_mass_kg, variance_kg2, stamp_s in counts:
-            t0 = self.last_t_s
-            lead_s = 0.0 if stamp_s is None or t0 is None else \
-                min(max(stamp_s - t0, 0.0), MAX_COUNT_LEAD_S)
+            t0, lag = self.last_t_s, self.cfg.count_latency_s   # it shows the water lag early
+            lead_s = 0.0 if t0 is None else min(max((t0 if stamp_s is None else stamp_s) - t0,
+                                                    0.0), MAX_COUNT_LEAD_S) - lag
             ahead_kg = lead_s * self._flow_rate_kgps() + (self.steps.ramp.between_kg(
                 t0, t0 + lead_s) if lead_s else 0.0)   # the flow, and a pulse's, until then
             self.estimator.update_water_mass(water_mass_kg, max(variance_kg2, 1e-8), ahead_kg)

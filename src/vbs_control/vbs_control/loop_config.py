@@ -30,6 +30,10 @@ class LoopConfig:
                                 doc="leak WARN when the buoyancy bias grows heavier by this")
     leak_window_s: float = param(120.0, "s", 10.0, 3600.0,
                                  doc="... within this time")
+    count_latency_s: float = param(0.0, "s", 0.0, 1.0,
+                                   doc="the flow count shows the water this long before its "
+                                       "stamp (its lag in a flow; HIL: 0.04); the estimate's "
+                                       "water is compared with it then")
     hold_mass_steps: bool = param(True, "-",
                                   doc="the hold moves ballast by MODE_MASS_STEP pulses "
                                       "(gram level); false: rate commands")

@@ -29,9 +29,14 @@ OWN: tuple[ParamSpec, ...] = (
                   "diagnostics warn"),
 )
 PARAMETERS: tuple[ParamSpec, ...] = plant_params.PARAMETERS + OWN
-# [s] a mass step's command to its pulse in the plant: the co-simulation hands a pulse to
-# the plant up to a tick (1 / cosim_rate_hz) after the firmware started it
-# (vbs_drivers.hil_uno); the launcher gives it to the controller (hold.step_latency_s) for
-# the landing's timing
-STEP_LATENCY_S = 1.0 / next(p.default for p in OWN if p.name == "cosim_rate_hz")
+# [s] a mass step's command to its pulse in the plant (the landing steps of the default
+# dive: the controller's BallastCommand stamp to the flow's start on the plant's tank,
+# 0.027-0.033 s in s21_hil1-4, with 10 Hz and 50 Hz ticks alike); the launcher gives it to
+# the controller (hold.step_latency_s) for the landing's timing
+STEP_LATENCY_S = 0.03
 CHECKS = plant_params.CHECKS
+# [s] the firmware's flow count lags the plant's water by this in a flow (20 ms ticks, the
+# telemetry frame's timing: count - water against the flow fitted per 20 s window in the
+# default dive, median 0.035-0.039 s, s21_hil2/3; 0.114 s with 10 Hz ticks); the launcher
+# gives it to the controller (count_latency_s)
+COUNT_LATENCY_S = 0.04
