@@ -4,6 +4,9 @@ import sys
 
 import pytest
 from rosgraph_msgs.msg import Clock
+from vbs_drivers.failsafes import FailsafeConfig
+from vbs_sim.nodes import plant_params
+from vbs_sim.parameters import defaults
 
 from vbs_interfaces.msg import UnoTelemetry
 from vbs_sim import topics
@@ -62,6 +65,16 @@ def test_lockstep_plant_waits_for_the_answer_to_each_frame(start_python):
     # answered: the plant steps on the answer, not the timeout: at least 3x the frames a
     # timeout-paced plant would give (hundreds are typical)
     assert answered >= 3 * window_s / timeout_s, (answered, unanswered)
+
+
+def test_a_lost_lockstep_answer_pauses_the_telemetry_well_below_the_drivers_stale_limit():
+    """In lockstep a lost answer (a DDS sample dropped while a respawned node is discovered)
+    holds the plant, and with it the telemetry, for lockstep_timeout_s of wall time. At 2 s
+    it equalled the driver's depth_stale_s: a controller respawn in the suite's supervision
+    test latched depth_stale, the vehicle surfaced and the re-sent goal timed out there
+    (fresh clone, 2026-12-22). Half the driver's limit at most."""
+    lockstep_s = defaults(plant_params.PARAMETERS)["lockstep_timeout_s"]
+    assert lockstep_s <= 0.5 * FailsafeConfig().depth_stale_s
 
 
 def test_plant_node_module_has_no_physics_of_its_own():

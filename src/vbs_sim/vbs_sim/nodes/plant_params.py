@@ -25,8 +25,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               doc="drive simulated time on /clock (else wall-clock real time)"),
     ParamSpec("lockstep", False,
               doc="with publish_clock: wait for the driver's answer to each frame"),
-    ParamSpec("lockstep_timeout_s", 2.0, "s, wall", 0.01, 60.0,
-              doc="max wait for the answer before stepping on"),
+    ParamSpec("lockstep_timeout_s", 1.0, "s, wall", 0.01, 60.0,
+              doc="max wait for the answer before stepping on (below the driver's "
+                  "failsafe.depth_stale_s, 2 s: one lost answer must not pause the "
+                  "telemetry long enough to latch depth_stale)"),
     ParamSpec("startup_timeout_s", 60.0, "s, wall", 0.0, 600.0,
               doc="lockstep: wait this long for the driver to appear"),
     ParamSpec("lockstep_wait_recorder", False,
