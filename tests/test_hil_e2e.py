@@ -111,31 +111,31 @@ def test_pin_timer_gives_the_plant_each_pulse_whole():
     """Plant steps of 10 ms; the pin's exact high time from the harness counter, and never
     more: a pin seen high is on for the time its counter has shown, not for the frame."""
     timer = PinTimer()
-    timer.update(False, 5.0)                    # first look: counts from here
+    timer.update(5.0)                    # first look: counts from here
     assert not timer.command(0.00)
     # a 12 ms pulse entirely between two steps: owed after, the step ends when it is paid
-    timer.update(False, 5.012)
+    timer.update(5.012)
     assert timer.command(0.01) and timer.next_event_s(0.01) == pytest.approx(0.022)
     assert not timer.command(0.022) and timer.owed_s == pytest.approx(0.0)
     # a long opening seen high with 20 ms counted so far: on for those 20 ms, not on and on
-    timer.update(True, 5.032)
+    timer.update(5.032)
     assert timer.command(0.03) and timer.next_event_s(0.03) == pytest.approx(0.05)
     assert not timer.command(0.05)
-    timer.update(True, 5.052)                   # still high, 20 ms more by the next look
+    timer.update(5.052)                   # still high, 20 ms more by the next look
     assert timer.command(0.06) and timer.next_event_s(0.06) == pytest.approx(0.08)
-    timer.update(False, 5.056)                  # it closed 4 ms after that look
+    timer.update(5.056)                  # it closed 4 ms after that look
     assert timer.command(0.08) and timer.next_event_s(0.08) == pytest.approx(0.084)
     assert not timer.command(0.084)
     assert timer.applied_s == pytest.approx(0.012 + 0.044)
     # a 15 ms pulse seen high at its start (counter 1 ms): the plant has 15 ms, nothing is
     # owed or owing after it, so the next 12 ms pulse gets its 12 ms
-    timer.update(True, 5.057)
+    timer.update(5.057)
     assert timer.command(0.09) and timer.next_event_s(0.09) == pytest.approx(0.091)
     assert not timer.command(0.091)
-    timer.update(False, 5.071)
+    timer.update(5.071)
     assert timer.command(0.10) and timer.next_event_s(0.10) == pytest.approx(0.114)
     assert not timer.command(0.114) and timer.owed_s == pytest.approx(0.0)
-    timer.update(False, 5.083)
+    timer.update(5.083)
     assert timer.command(0.12) and timer.next_event_s(0.12) == pytest.approx(0.132)
     assert timer.applied_s + timer.owed_s == pytest.approx(0.012 + 0.044 + 0.015 + 0.012)
 

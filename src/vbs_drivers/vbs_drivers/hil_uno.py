@@ -19,10 +19,10 @@ but the data path is the real one:
   tick's first piece, and the plant has the output on for exactly the time it has not yet
   had (the step split at `next_event_s`): each pulse whole, and never more. The harness keeps
   the latest run's duty and direction after it ends, so a timed pump pulse inside one tick
-  has its own. (The pump's time used to be its PWM high time / the duty seen at the look:
-  a pin merely seen high used to stay on for the whole frame, and a duty seen wrong in a
-  HIL dive's 26 s pump drain left the plant's pump on for 48 s after the firmware stopped it,
-  so that the hold's next drain pulses moved their valve time's water, 2.6x.)
+  has its own. (A pin merely seen high used to stay on for the whole frame; later the pump's
+  time was its PWM high time / the duty seen at the look, and in one HIL dive the plant's
+  pump ran on for up to 17 s after the firmware had stopped it, so that the hold's next
+  drain pulses moved their whole valve opening's water, 2.6x.)
 - plant -> pins (`sample`): A0 = the transducer's noise-free output (the harness adds the
   profile's transducer noise at every conversion, so the 16x reading dithers as on
   hardware; eq. 8-10 happen in the firmware's ADC and the driver), clipped to the ADC's
@@ -121,15 +121,14 @@ class PinTimer:
     after the fact)."""
 
     def __init__(self):
-        self.high = False
         self.total_s = 0.0
         self.applied_s = 0.0
         self._counter: float | None = None      # the harness counter at the last update
         self._on_since: float | None = None     # [s, plant] the output on since
 
-    def update(self, high: bool, counter_s: float) -> None:
-        """The output's level and the harness's active-time counter [s]; a counter below
-        the last one is an older state line (the counters only grow) and changes nothing."""
+    def update(self, counter_s: float) -> None:
+        """The harness's active-time counter [s]; a counter below the last one is an older
+        state line (the counters only grow) and changes nothing."""
         if self._counter is not None:
             if counter_s < self._counter:
                 return
@@ -137,7 +136,6 @@ class PinTimer:
         else:
             self.total_s = self.applied_s = 0.0   # count from the first look on
         self._counter = counter_s
-        self.high = high
 
     @property
     def owed_s(self) -> float:
@@ -268,9 +266,9 @@ class HilUno(UnoStage):
         fresh = not self._tick_started
         self._tick_started = True
         self.pins = pins = self.board.pin_state() if fresh else self._pins()
-        self.fill.update(pins.fill_open, pins.fill_high_us / 1e6)
-        self.drain.update(pins.drain_open, pins.drain_high_us / 1e6)
-        self.pump.update(pins.pump_duty > 0.0, pins.pump_on_us / 1e6)
+        self.fill.update(pins.fill_high_us / 1e6)
+        self.drain.update(pins.drain_high_us / 1e6)
+        self.pump.update(pins.pump_on_us / 1e6)
         command = actuator_command_from_pins(pins, self.cfg.pump_supply_v,
                                              pump_on=self.pump.command(t_s))
         # valves: each pulse whole (PinTimer), the drop weight as D4 says (HIGH: release)

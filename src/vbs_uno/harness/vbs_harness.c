@@ -16,10 +16,10 @@
  * pump pin's counts its PWM high phases): a pulse's length is the difference across it.
  * pump_on_us is the simulated time the pump has been driven since the start (from a rising
  * edge on D5 while Timer0 drives it or it stays HIGH; seen at every D5 edge and 1 ms tick): a
- * run's length is its difference, whatever the duty. pump_run_duty / pump_run_dir are the duty, (OCR0B + 1) /
- * 256 or 1 for a static HIGH, and the D7 level of the pump's latest run (kept after it ends;
- * 0 before the first): a timed pulse that starts and ends between two state lines has them
- * as its mean voltage and direction.
+ * run's length is its difference, whatever the duty. pump_run_duty / pump_run_dir are the
+ * duty, (OCR0B + 1) / 256 or 1 for a static HIGH, and the D7 level of the pump's latest run
+ * (kept after it ends; 0 before the first): a timed pulse that starts and ends between two
+ * state lines has them as its mean voltage and direction.
  * stdin (one command per line):
  *   adc0 <volts>        A0 voltage (clipped to 0..5 V)
  *   adc0_noise <volts>  white noise (1 sigma) added to A0 at every conversion start, so an
