@@ -9,7 +9,7 @@ BAG ?=
 FAULTS ?= kill,fault,split,hil
 ONLY ?=
 
-.PHONY: venv demo test faults lint report firmware analyze bench bench-control bench-stop colcon lock clean
+.PHONY: venv demo test faults lint report firmware analyze bench bench-control bench-stop bench-hold colcon lock clean
 
 venv:
 	@scripts/setup_venv.sh
@@ -49,6 +49,10 @@ bench-control: venv
 # the stopping-distance envelope's trade-off (max_stop_distance_m: arrival vs a cancel's stop)
 bench-stop: venv
 	$(PY) bench/bench_stop_envelope.py
+
+# the depth hold's trade-off (hold.band_m: hold RMS vs valve edges a minute, and the approach's share)
+bench-hold: venv
+	$(PY) bench/bench_hold_band.py
 
 # src/ built with colcon into build/colcon/ (--merge-install): install/lib/<pkg>/<executable>
 colcon: venv

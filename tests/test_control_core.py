@@ -71,6 +71,27 @@ def test_leg_metrics_time_weighted_and_robust_to_nan_and_unsorted_samples():
     assert m.valve_switchings == -1 and math.isnan(m.pump_energy_j)
 
 
+@pytest.mark.parametrize("landing_m, noise_m", [(0.0, 0.0), (0.07, 0.0), (0.07, 0.005)])
+def test_leg_metrics_split_hold_rms_at_the_landing(landing_m, noise_m):
+    """A braked approach from the 0.5 m entry (constant deceleration: e = e_L - d (1 - t/T)^2
+    over T = 6 s, d = 0.5 + e_L), then at rest at e_L for 54 s. The approach's share of
+    hold RMS is the window's RMS with e zeroed from the landing: sqrt(int e^2 / 60 s) with
+    int_0^T (e_L - d (1-t/T)^2)^2 dt = T (e_L^2 - 2 e_L d / 3 + d^2 / 5); the rest is
+    |e_L|. Depth noise of a few mm is no landing (REST_MARGIN_M)."""
+    t = np.arange(0.0, 60.0 + 1e-9, 0.1)          # 10 Hz, as the bags' depth
+    T, d = 6.0, 0.5 + landing_m
+    e = np.where(t < T, landing_m - d * (1.0 - t / T) ** 2, landing_m)
+    noise = noise_m * np.random.default_rng(3).standard_normal(t.size)
+    m = leg_metrics(t, 30.0 + e + noise, 30.0, tolerance_m=0.5)
+    approach = math.sqrt(T * (landing_m**2 - 2 * landing_m * d / 3 + d**2 / 5) / 60.0)
+    tol = 1e-3 + 2 * noise_m
+    assert m.hold_approach_rms_m == pytest.approx(approach, abs=tol)
+    assert m.hold_rest_rms_m == pytest.approx(landing_m, abs=tol)
+    assert m.landing_error_m == pytest.approx(landing_m, abs=tol + noise_m)
+    assert m.hold_rms_m ** 2 == pytest.approx(
+        m.hold_approach_rms_m ** 2 + m.hold_rest_rms_m ** 2 * 54.0 / 60.0, abs=2 * tol)
+
+
 def test_leg_metrics_never_arrived_is_nan():
     t = np.linspace(0, 10, 11)
     m = leg_metrics(t, np.zeros(11), 5.0)

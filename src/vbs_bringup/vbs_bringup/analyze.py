@@ -22,6 +22,8 @@ PIPED_TABLE_WIDTH = 160  # [characters]
 COLUMNS = [("run", "run", ""), ("leg", "leg", ""), ("target_depth_m", "target [m]", ".1f"),
            ("arrival_time_s", "arrival [s]", ".1f"), ("overshoot_m", "overshoot [m]", ".3f"),
            ("settling_time_s", "settling [s]", ".1f"), ("hold_rms_m", "hold RMS [m]", ".3f"),
+           ("hold_approach_rms_m", "approach share [m]", ".3f"),
+           ("hold_rest_rms_m", "landed RMS [m]", ".3f"),
            ("final_error_m", "final err [m]", ".3f"), ("pump_energy_j", "pump energy [J]", ".0f"),
            ("valve_switchings", "valve sw.", "d"),
            ("hold_valve_switchings_per_min", "hold edges/min", ".1f"),

@@ -16,6 +16,13 @@ Definitions (depth z positive down [m], error e = z - z_target):
   goal starts (``t_end_s``): a sample stamped then already carries the next goal's first
   command, so samples after it are dropped and an edge at it or later is the next leg's
   (without ``t_end_s`` the leg ends at its last sample, edges there included).
+- landing: the first rest in the hold window, where the vehicle's progress in the direction
+  of travel (towards the target, and past it on an overshoot) ends: the furthest point
+  before it has come back by more than ``REST_MARGIN_M`` (depth noise of a few mm is no
+  rest: with a bag's plant truth it is exact, with a real vehicle's depth approximate);
+  ``hold_approach_rms_m`` is the hold window's RMS with e zeroed from the landing on (what
+  the approach's last ``tolerance_m`` alone puts into hold RMS), ``hold_rest_rms_m`` the
+  RMS from the landing to the end, ``landing_error_m`` e there.
 - pump energy: integral of the pump electrical power [J].
 - valve switchings: number of state changes of the fill and drain valves (each edge counts).
 """
@@ -26,6 +33,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 _SECONDS_PER_MINUTE = 60.0
+REST_MARGIN_M = 0.02       # [m] a landing is a turn back by more than this (module doc)
 
 
 @dataclass(frozen=True)
@@ -48,6 +56,9 @@ class LegMetrics:
     hold_valve_switchings_per_min: float
     max_tank_pressure_pa: float    # NaN if no tank pressure was given
     tolerance_m: float
+    landing_error_m: float = float("nan")       # e at the landing (module doc)
+    hold_approach_rms_m: float = float("nan")   # the approach's share of hold RMS
+    hold_rest_rms_m: float = float("nan")       # RMS from the landing on
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -137,8 +148,14 @@ def leg_metrics(t_s, depth_m, setpoint_m, *, pump_power_w=None, fill_valve=None,
         hold_max = float(np.max(np.abs(e_hold)))
         hold_start = float(t[settle_idx])
         hold_duration = float(t[-1] - hold_start)
+        landing = _landing_index(e_hold)
+        landing_error = float(e_hold[landing])
+        hold_approach = _time_weighted_rms(
+            t_hold, np.where(np.arange(e_hold.size) < landing, e_hold, 0.0))
+        hold_rest = _time_weighted_rms(t_hold[landing:], e_hold[landing:])
     else:
         settling = hold_rms = hold_max = float("nan")
+        landing_error = hold_approach = hold_rest = float("nan")
         hold_start, hold_duration = float("inf"), 0.0
 
     pump_energy = float("nan")
@@ -176,5 +193,14 @@ def leg_metrics(t_s, depth_m, setpoint_m, *, pump_power_w=None, fill_valve=None,
         hold_duration_s=hold_duration, final_error_m=float(e[-1]),
         pump_energy_j=pump_energy, valve_switchings=switchings,
         hold_valve_switchings_per_min=per_min, max_tank_pressure_pa=max_tank,
-        tolerance_m=float(tolerance_m),
+        tolerance_m=float(tolerance_m), landing_error_m=landing_error,
+        hold_approach_rms_m=hold_approach, hold_rest_rms_m=hold_rest,
     )
+
+
+def _landing_index(e_hold: np.ndarray) -> int:
+    """The hold window's landing sample (module doc)."""
+    progress = (-1.0 if e_hold[0] > 0.0 else 1.0) * e_hold
+    back = np.flatnonzero(np.maximum.accumulate(progress) - progress > REST_MARGIN_M)
+    upto = progress[:back[0]] if back.size else progress
+    return int(np.argmax(upto))
