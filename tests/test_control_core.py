@@ -149,6 +149,21 @@ def test_estimator_converges_on_simulated_quantised_data(model):
     assert abs(est.state.net_buoyancy_kg - plant.state.net_buoyancy_kg) < 0.05
 
 
+@pytest.mark.parametrize("floor_m", [0.06, 0.0])
+def test_the_estimator_fuses_a_depth_with_at_least_its_noise_floor(model, floor_m):
+    """The driver reports the 16x reading's own variance (~0.024 m); the filter fuses a
+    depth with at least estimator.depth_noise_floor_m, its tuning (0: the reading's)."""
+    def fused(floor, variance):
+        est = DepthEstimator(model=model, depth_noise_floor_m=floor)
+        for _ in range(3):
+            est.update_depth(10.0, variance)
+        return est.state.depth_var_m2
+
+    assert fused(floor_m, 0.024 ** 2) == pytest.approx(
+        fused(0.0, max(floor_m, 0.024) ** 2), rel=1e-12)
+    assert (fused(floor_m, 0.024 ** 2) > fused(0.0, 0.024 ** 2)) == (floor_m > 0.024)
+
+
 # -- closed loop -----------------------------------------------------------------------
 @pytest.mark.parametrize("name", ["cascaded_pid", "sliding_mode"])
 def test_closed_loop_arrives_without_overshoot_and_bound_is_below_achieved(name, model):

@@ -55,6 +55,24 @@ def test_mean_depth_error_is_below_2_cm_over_0_to_60_m():
     assert abs(float(np.mean(errors))) < 0.01
 
 
+def test_the_reported_depth_variance_is_the_readings_scatter():
+    """What the driver publishes with each depth (PoseWithCovarianceStamped, z z) is the
+    scatter of the 16x reading: 400 readings at each of a few depths, their SD pooled,
+    against the reported 1 sigma (~0.024 m; it read 0.0595 m, 2.4x, while the 0.41-count
+    noise was taken as not dithering the quantiser)."""
+    model = sensor_model(PROFILE, LIMITS, Calibration())
+    rng = random.Random(5)
+    spreads, reported = [], []
+    for z in (0.4, 10.13, 30.0, 47.77, 59.5):
+        readings = [convert_pressure(model, uno_reading(z, rng), OVERSAMPLE)
+                    for _ in range(FRAMES)]
+        spreads.append(np.var([p.depth_m for p in readings], ddof=1))
+        reported.append(np.mean([p.depth_variance_m2 for p in readings]))
+    measured_sd, reported_sd = np.sqrt(np.mean(spreads)), np.sqrt(np.mean(reported))
+    # 2000 readings: the pooled SD is known to ~2 %
+    assert reported_sd == pytest.approx(measured_sd, rel=0.10), (reported_sd, measured_sd)
+
+
 def test_the_papers_eq9_conversion_reads_shallow_by_the_half_count():
     """What the bin-centre conversion removes: eq. 9 reads ~0.08 m shallow at the surface
     (half a count, less eq. 9's 1023/1024 scale at depth)."""

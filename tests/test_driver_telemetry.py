@@ -1,6 +1,7 @@
 """Raw telemetry -> engineering units (paper eq. 8-11) and tank mass from flow pulses."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -55,15 +56,27 @@ def test_pressure_variance_from_quantisation_and_noise():
     q = 5.0 / 1023                                # [V] one count (eq. 9)
     sigma_n = 0.002                               # profile transducer noise [V]
     slope = 0.4e6                                 # [Pa/V] eq. 10
-    # 0.002 V < q/2: not dithered, so averaging does not shrink the quantisation term
     p1 = convert_pressure(MODEL, 300.0, 1)
     assert p1.variance_pa2 == pytest.approx(slope ** 2 * (q * q / 12 + sigma_n ** 2), rel=1e-12)
+    # the mean of 16: the noise averages, and the quantisation error except the bias the
+    # noise leaves at each level (the sawtooth's first harmonic, damped by the Gaussian:
+    # (q^2 / 2 pi^2) exp(-4 pi^2 sigma^2 / q^2), 0.1 % of q^2 / 12 here)
+    bias = q * q / (2 * math.pi ** 2) * math.exp(-4 * math.pi ** 2 * sigma_n ** 2 / q ** 2)
+    assert bias / (q * q / 12) == pytest.approx(0.0008, abs=0.0002)
     p16 = convert_pressure(MODEL, 300.0, 16)
-    assert p16.variance_pa2 == pytest.approx(slope ** 2 * (q * q / 12 + sigma_n ** 2 / 16),
-                                             rel=1e-12)
+    assert p16.variance_pa2 == pytest.approx(
+        slope ** 2 * ((q * q / 12 + sigma_n ** 2 - bias) / 16 + bias), rel=1e-6)
     assert p1.depth_variance_m2 == pytest.approx(p1.variance_pa2 / (RHO * G) ** 2, rel=1e-12)
     # one count is 0.194 m of sea water: the 1-sigma depth is a fraction of it
     assert 0.05 < math.sqrt(p1.depth_variance_m2) < 0.194
+    assert 0.022 < math.sqrt(p16.depth_variance_m2) < 0.026
+    # without noise an average does not beat the step; with much noise it is all noise
+    quiet = dataclasses.replace(MODEL, noise_std_v=0.0)
+    assert convert_pressure(quiet, 300.0, 16).variance_pa2 == pytest.approx(
+        slope ** 2 * q * q / 12, rel=1e-5)          # B's series, 40 terms and its tail
+    loud = dataclasses.replace(MODEL, noise_std_v=2.0 * q)
+    assert convert_pressure(loud, 300.0, 16).variance_pa2 == pytest.approx(
+        slope ** 2 * (q * q / 12 + 4.0 * q * q) / 16, rel=1e-6)
 
 
 def _integrator(mass=2.0, var=0.0, sigma=0.05) -> FlowIntegrator:

@@ -63,6 +63,10 @@ class EstimatorConfig:
                                    doc="flow-rate error floor")
     bias_walk_kg_per_sqrt_s: float = param(2.0e-4, "kg/sqrt(s)", 0.0, 1.0, lo_open=True,
                                            doc="random walk of the buoyancy bias")
+    depth_noise_floor_m: float = param(0.06, "m", 0.0, 10.0,
+                                       doc="the filter fuses a depth with at least this "
+                                           "1-sigma (its tuning; the 16x reading's own is "
+                                           "~0.024 m)")
     initial_depth_var_m2: float = 0.05
     initial_velocity_var_m2ps2: float = 1.0e-3
     initial_water_var_kg2: float = 1.0e-4
@@ -247,11 +251,17 @@ class DepthEstimator:
         self.P = i_kh @ self.P @ i_kh.T + variance * np.outer(gain, gain)   # Joseph form
 
     def update_depth(self, depth_m: float, variance_m2: float) -> None:
-        """Depth from the pressure sensor (eq. 11) with its variance [m^2]; the surface
-        and the first sample as the module docstring says."""
+        """Depth from the pressure sensor (eq. 11) with its variance [m^2], fused with at
+        least ``depth_noise_floor_m`` (the filter's tuning: its noise levels and the hold
+        were tuned with the 16x reading's variance taken as one count^2 / 12 + the noise's
+        / 16, 0.0595 m; the driver now reports the reading's own, ~0.024 m: fused as that,
+        the 60 s hold windows of bench-hold's runs had 0.082 m RMS / 10.0 valve edges a
+        minute at 30 m and 0.098 / 8.0 at 59.5 m, against 0.090 / 6.7 and 0.094 / 5.7 with
+        the floor); the surface and the first sample as the module docstring says."""
         if not variance_m2 > 0.0:
             raise ValueError(f"estimator: depth variance must be > 0, got {variance_m2}")
         c = self.cfg
+        variance_m2 = max(variance_m2, c.depth_noise_floor_m ** 2)
         if not (np.isfinite(depth_m) and c.min_valid_depth_m <= depth_m <= c.max_valid_depth_m):
             self.rejected_depth_samples += 1
             return

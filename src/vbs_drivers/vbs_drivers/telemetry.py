@@ -17,10 +17,16 @@ so the same formula is unbiased for the mean too. The paper's eq. 9, V = (5/1023
 60 m): the ~0.05-0.07 m shallow readings seen at the surface and at 10 m. The pressure-zero
 calibration measures V_offset through the same conversion, so what it stores is the
 transducer's true zero voltage, consistent with the conversion in use.
-Variance: per sample, quantisation (1 count^2 / 12) plus transducer noise; the mean of N
-samples divides it by N when the noise dithers the quantiser (noise >= 0.5 count), else the
-quantisation term stays (an undithered average does not beat the step); plus the variance
-of the calibrated V_offset. About 0.19 m of sea water per count (eq. 9-11).
+Variance: per sample, quantisation (1 count^2 / 12) plus transducer noise sigma. What the
+noise leaves of the quantiser's sawtooth is a bias at each level, B = sum_k q^2 / (2 pi^2 k^2)
+exp(-4 pi^2 k^2 sigma^2 / q^2) (its Fourier series, each harmonic damped by the Gaussian's
+characteristic function: Widrow's quantisation theorem), which an average keeps; the rest
+scatters from conversion to conversion and the mean of N divides it by N:
+var = (q^2 / 12 + sigma^2 - B) / N + B (no noise: B = q^2 / 12, an undithered average does
+not beat the step); plus the variance of the calibrated V_offset. About 0.19 m of sea water
+per count (eq. 9-11): at the profile's 2 mV (0.41 count) B is 0.1 % of q^2 / 12 and the 16x
+mean's 1 sigma is 0.024 m (the sim Uno's and the HIL harness's readings scatter by 0.024-
+0.027 m).
 
 Tank water from the hall flow sensor: pulses are unsigned, so their direction comes from the
 pump direction in the same frame (the actuator state the interval ran under), else from the
@@ -33,6 +39,7 @@ relief valve venting air when it exceeds sea pressure + cracking pressure (vbs_s
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -190,6 +197,19 @@ class TankEstimate:
     relief_valve_open: bool    # the estimated cushion pressure reached the relief limit
 
 
+@functools.lru_cache(maxsize=8)
+def quantiser_bias_variance(q: float, noise_var: float, harmonics: int = 40) -> float:
+    """B: the variance over levels of the bias a quantiser of step q keeps under Gaussian
+    noise of variance ``noise_var`` (module doc; q^2 / 12 without noise) [q's unit^2]: the
+    first ``harmonics`` terms, the rest at most the last one's damping times the sum of
+    1/k^2 over k > K, ~1 / (K + 1/2))."""
+    damp = [math.exp(-4.0 * math.pi ** 2 * k * k * noise_var / (q * q))
+            for k in range(1, harmonics + 1)]
+    series = (sum(d / (k * k) for k, d in enumerate(damp, start=1))
+              + damp[-1] / (harmonics + 0.5))
+    return q * q / (2.0 * math.pi ** 2) * series
+
+
 def convert_pressure(model: SensorModel, pressure_adc: float, samples: int) -> PressureEstimate:
     """Eq. 8-11 with the variance of the result (see the module doc)."""
     v = model.counts_to_voltage(pressure_adc)          # eq. 9 / bin centre (module doc)
@@ -198,8 +218,8 @@ def convert_pressure(model: SensorModel, pressure_adc: float, samples: int) -> P
     q = model.volts_per_count
     quant_var = q * q / 12.0
     noise_var = model.noise_std_v ** 2
-    dithered = model.noise_std_v >= 0.5 * q
-    sample_var = (quant_var + noise_var) / n if dithered else quant_var + noise_var / n
+    bias_var = quantiser_bias_variance(q, noise_var)               # module doc
+    sample_var = (quant_var + noise_var - bias_var) / n + bias_var
     slope_pa_per_v = model.slope_mpa_per_v * 1.0e6
     var_pa = slope_pa_per_v ** 2 * (sample_var + model.offset_variance_v2)
     rho_g = model.water_density_kgpm3 * model.gravity_mps2
