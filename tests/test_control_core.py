@@ -61,6 +61,20 @@ def test_leg_metrics_hold_ends_when_the_next_goal_starts():
     assert m_all.hold_valve_switchings_per_min == pytest.approx(5 / (61.5 / 60.0))
 
 
+def test_leg_metrics_give_no_edge_rate_for_a_hold_of_a_few_seconds():
+    """A mission that ends on arrival (the demo's surface leg: 7 edges in a 4.1 s hold) has
+    no rate a minute; from MIN_RATE_WINDOW_S of hold on it has one."""
+    def hold_of(hold_s):
+        t = np.arange(0.0, 10.0 + hold_s + 1e-9, 0.1)
+        z = np.where(t < 10.0, 10.0 - t, 0.0)             # arrives at t = 9.5 s (0.5 m)
+        fill = ((t > 10.0) & (t < 10.0 + hold_s / 2)).astype(float)   # 2 hold edges
+        return leg_metrics(t, z, 0.0, fill_valve=fill)
+
+    assert math.isnan(hold_of(4.1).hold_valve_switchings_per_min)
+    m = hold_of(20.0)
+    assert m.hold_valve_switchings_per_min == pytest.approx(2 / (m.hold_duration_s / 60.0))
+
+
 def test_leg_metrics_time_weighted_and_robust_to_nan_and_unsorted_samples():
     t = np.array([0.0, 1.0, 2.0, 10.0, 5.0, np.nan, 3.0])
     z = np.array([10.2, 10.2, 10.2, 10.2, 10.2, 10.2, np.nan])

@@ -12,7 +12,9 @@ Definitions (depth z positive down [m], error e = z - z_target):
 - settling time: time from the leg start after which |e| stays <= tolerance_m to the end of
   the leg (NaN if the last sample is outside the band).
 - hold window: from the settling time to the end of the leg; hold RMS is the time-weighted
-  RMS of e over it, switchings per minute are counted in it. The leg ends when the next
+  RMS of e over it, switchings per minute are counted in it (NaN for a hold shorter than
+  ``MIN_RATE_WINDOW_S``: a mission that ends on arrival holds for a few seconds, and 7 edges
+  in 4 s are no rate of 100 a minute). The leg ends when the next
   goal starts (``t_end_s``): a sample stamped then already carries the next goal's first
   command, so samples after it are dropped and an edge at it or later is the next leg's
   (without ``t_end_s`` the leg ends at its last sample, edges there included).
@@ -33,6 +35,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 _SECONDS_PER_MINUTE = 60.0
+MIN_RATE_WINDOW_S = 10.0   # [s] the shortest hold given valve edges a minute (module doc)
 REST_MARGIN_M = 0.02       # [m] a landing is a turn back by more than this (module doc)
 
 
@@ -177,7 +180,7 @@ def leg_metrics(t_s, depth_m, setpoint_m, *, pump_power_w=None, fill_valve=None,
             count, times = _count_edges(t_all[okt], s[okt])
             switchings += count
             hold_edges += int(np.sum((times > hold_start) & (times < edge_end)))
-        if hold_duration > 0.0:
+        if hold_duration >= MIN_RATE_WINDOW_S:
             per_min = hold_edges / (hold_duration / _SECONDS_PER_MINUTE)
 
     max_tank = float("nan")
