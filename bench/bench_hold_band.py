@@ -79,7 +79,7 @@ def main() -> int:
     print(f"hold band trade-off: {len(rows)} runs ({time.monotonic() - t0:.0f} s); mean "
           f"(max) over the seeds, 60 s windows from the 0.5 m entry")
     print(f"{'band m':>6s} | {'setpoint':>8s} | {'RMS m':>13s} | {'edges/min':>11s} | "
-          f"{'after rest':>10s} | {'approach':>8s} | {'|landing| m':>11s}")
+          f"{'landed RMS':>10s} | {'approach':>8s} | {'|landing| m':>11s}")
     for b in bands:
         for _, target, _ in HOLDS:
             r = [x for x in rows if x["band_m"] == b and x["setpoint_m"] == target]

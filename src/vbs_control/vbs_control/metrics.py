@@ -180,8 +180,7 @@ def leg_metrics(t_s, depth_m, setpoint_m, *, pump_power_w=None, fill_valve=None,
             count, times = _count_edges(t_all[okt], s[okt])
             switchings += count
             hold_edges += int(np.sum((times > hold_start) & (times < edge_end)))
-        if hold_duration >= MIN_RATE_WINDOW_S:
-            per_min = hold_edges / (hold_duration / _SECONDS_PER_MINUTE)
+        per_min = hold_edge_rate_per_min(hold_edges, hold_duration)
 
     max_tank = float("nan")
     if tank_pressure_pa is not None:
@@ -199,6 +198,14 @@ def leg_metrics(t_s, depth_m, setpoint_m, *, pump_power_w=None, fill_valve=None,
         tolerance_m=float(tolerance_m), landing_error_m=landing_error,
         hold_approach_rms_m=hold_approach, hold_rest_rms_m=hold_rest,
     )
+
+
+def hold_edge_rate_per_min(edges: int, hold_duration_s: float) -> float:
+    """Valve edges a minute in a hold of ``hold_duration_s`` (NaN below MIN_RATE_WINDOW_S:
+    module doc)."""
+    if not hold_duration_s >= MIN_RATE_WINDOW_S:
+        return float("nan")
+    return edges / (hold_duration_s / _SECONDS_PER_MINUTE)
 
 
 def _landing_index(e_hold: np.ndarray) -> int:

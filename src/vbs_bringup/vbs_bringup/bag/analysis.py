@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from vbs_control.metrics import MIN_RATE_WINDOW_S, LegMetrics, leg_metrics
+from vbs_control.metrics import LegMetrics, hold_edge_rate_per_min, leg_metrics
 from vbs_uno.protocol import VALVE_SETTLE_MS
 
 from vbs_sim import topics
@@ -218,9 +218,9 @@ def _with_edges(m: LegMetrics, edges: np.ndarray, t0_s: float, t_end_s: float) -
     leg's edges before its end; the hold's after its settling)."""
     before_end = edges < t_end_s
     per_min = m.hold_valve_switchings_per_min
-    if m.hold_duration_s >= MIN_RATE_WINDOW_S:
+    if m.hold_duration_s > 0.0:
         hold = int(np.sum(before_end & (edges > t0_s + m.settling_time_s)))
-        per_min = hold / (m.hold_duration_s / 60.0)
+        per_min = hold_edge_rate_per_min(hold, m.hold_duration_s)
     return replace(m, valve_switchings=int(np.sum(before_end & (edges > t0_s))),
                    hold_valve_switchings_per_min=per_min)
 
