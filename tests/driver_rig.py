@@ -7,8 +7,9 @@ split at the Uno's pulse edges (vbs_sim.uno_stage.advance_plant).
 
 ``Rig`` is the plant, the twin and the driver; ``LoopController`` adds the controller, with
 a mission of (depth_m, hold_s) legs; ``run_mission`` runs a dive with a fault schedule and
-reports what the vehicle did (vbs_bringup.closed_loop drives the allocator alone, without
-the driver's failsafes, proof and release policy: these tests need the whole driver).
+reports what the vehicle did (vbs_bringup.closed_loop drives the allocator and the drain-path
+proof alone, without the driver's failsafes, no-return interlock and release policy: these
+tests need the whole driver).
 Used by tests/test_pump_proof.py and tests/test_drop_weight.py."""
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from vbs_bringup.closed_loop import Scenario, run_scenario
+from vbs_bringup.closed_loop import LegSequence, Scenario, run_scenario, simulate
 from vbs_control.estimator import DepthEstimator
 from vbs_control.hold import HoldConfig, HoldRegulator
 from vbs_control.model import VehicleModel
@@ -163,12 +163,20 @@ def test_braked_approach_lands_with_one_step_and_stops_at_rest(target_m):
     stage's on/off fills and a step sent at rest, 5-7 edges), and for 3 s after that pulse
     the vehicle moves slower than 8 mm/s (before: the step came once the vehicle was already
     rising, 15-30 mm/s at 30 m). 8 mm/s: the landing step is uncertain by a few grams (~5 %
-    of its 40-110 g), which move the vehicle a few mm/s within 3 s (eq. 17)."""
-    start = 0.0 if target_m < 40.0 else 30.0
-    run = run_scenario(Scenario("land", start, target_m, hold_s=0.0), "cascaded_pid",
-                       duration_s=(70.0 if target_m < 40.0 else 85.0) + 15.0)
+    of its 40-110 g), which move the vehicle a few mm/s within 3 s (eq. 17). 59.5 m is the
+    demo's second leg (30 m held 60 s first, the leg sent when that hold is done: a
+    controller that has learnt the vehicle, its dive starting behind the drain path's
+    proof)."""
+    if target_m < 40.0:
+        run = run_scenario(Scenario("land", 0.0, target_m, hold_s=0.0), "cascaded_pid",
+                           duration_s=85.0)
+        after_s = 0.0
+    else:
+        legs = LegSequence([(30.0, 60.0), (60.0, 1e6)])
+        run = simulate([], 260.0, Scenario("land", 0.0, 30.0), "cascaded_pid", script=legs)
+        after_s = legs.starts[1]
     t = run.t_s
-    i0 = int(np.argmax(np.abs(run.depth_m - target_m) <= 0.5))
+    i0 = int(np.argmax((np.abs(run.depth_m - target_m) <= 0.5) & (t >= after_s)))
     fill, drain = run.fill_valve[i0:] > 0.5, run.drain_valve[i0:] > 0.5
     ends = np.flatnonzero(fill[:-1] & ~fill[1:])
     assert ends.size >= 1

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 from vbs_bringup.closed_loop import Action, Scenario, run_scenario, simulate
+from vbs_control.bounds import min_time_between_depths
 from vbs_control.depth_loop import CMD_RATE, MODE_DEPTH, MODE_IDLE, DepthLoop
 from vbs_control.estimator import DepthEstimator
 from vbs_control.leg_energy import LegEnergy
@@ -320,20 +321,32 @@ def test_slow_economy_starts_with_one_mass_step_to_the_cruise_db(model):
     """Economy at 0.05 m/s rides ~10 g: its start is ONE timed fill (MODE_MASS_STEP) to the
     cruise's dB, k v^2 / g (eq. 17 at rest), then closed valves, not rate trims of the 9 V
     flow (which ran the pump five times near the surface, +21 / -8 / +13.5 / -8.5 / +13.5 g,
-    and cruised on 13.5 g at 57 mm/s, whose brake at 59 m then drained 19 g)."""
+    and cruised on 13.5 g at 57 mm/s, whose brake at 59 m then drained 19 g). The step goes
+    past neutral, so the driver's drain-path proof runs first (one drain pulse) and the step
+    rides in its refill pulse, which puts the proof's water back as the flow count saw it:
+    within a flow pulse (vbs_drivers.pump_proof), half of one on average."""
     run = run_scenario(Scenario("e", 0.0, 30.0, hold_s=0.0,
                                 energy_mode=ge.ENERGY_MODE_ECONOMY),
                        controller_overrides={"economy_speed_mps": 0.05}, duration_s=90.0)
-    active = (run.fill_valve > 0) | (run.drain_valve > 0) | (run.pump_power_w > 0)
-    runs = np.diff(np.r_[0, active.astype(int)]) > 0
+    fills = np.flatnonzero(np.diff(np.r_[0, (run.fill_valve > 0).astype(int)]) > 0)
+    drains = np.flatnonzero(np.diff(np.r_[0, (run.drain_valve > 0).astype(int)]) > 0)
+    pump_on = run.pump_power_w > 0
     cruise_db = model.buoyancy_for_velocity_kg(0.05)
     w_end = (run.depth_m[-1] - run.depth_m[-101]) / (run.t_s[-1] - run.t_s[-101])
-    print(f"start: {runs.sum()} pump/valve run(s), dB {1e3 * run.net_buoyancy_kg[-1]:.1f} g "
-          f"(eq. 17: {1e3 * cruise_db:.1f} g), {1e3 * w_end:.1f} mm/s at 80-90 s")
-    assert runs.sum() == 1 and not (run.drain_valve > 0).any()
-    # 10 % (1 g): the step is sized from the estimate's dB at rest (measured 10.22 g true)
-    assert run.net_buoyancy_kg[-1] == pytest.approx(cruise_db, rel=0.1)
-    assert w_end == pytest.approx(0.05, rel=0.05)
+    print(f"start: {fills.size} fill and {drains.size} drain opening(s), dB "
+          f"{1e3 * run.net_buoyancy_kg[-1]:.1f} g (eq. 17: {1e3 * cruise_db:.1f} g), "
+          f"{1e3 * w_end:.1f} mm/s at 80-90 s")
+    assert fills.size == 1                                   # one timed fill: the step
+    assert drains.size <= 1 and (drains.size == 0 or drains[0] < fills[0])   # the proof
+    after = np.arange(pump_on.size) > fills[0] + np.argmin(run.fill_valve[fills[0]:] > 0)
+    assert not (pump_on | (run.fill_valve > 0) | (run.drain_valve > 0))[after].any(), \
+        "a rate trim after the step"
+    # 10 % (1 g): the step is sized from the estimate's dB at rest (measured 10.22 g true
+    # without the proof), + one flow pulse: the proof's refill (8.9 g true, measured)
+    assert abs(run.net_buoyancy_kg[-1] - cruise_db) <= 0.1 * cruise_db + model.flow_pulse_mass_kg
+    # and it cruises at that dB's terminal speed (eq. 17), valves closed
+    assert w_end == pytest.approx(model.terminal_velocity_mps(run.net_buoyancy_kg[-1]),
+                                  rel=0.05)
 
 
 # -- respawn -----------------------------------------------------------------------------
@@ -391,3 +404,42 @@ def test_a_lagging_flow_count_is_compared_with_the_water_it_shows(profile, laten
         assert abs(late.mean()) < 0.15 * -rate * lag_s
     else:
         assert late.mean() == pytest.approx(-rate * lag_s, rel=0.3)
+
+
+@pytest.mark.parametrize("seed", [2, 6])
+def test_a_goal_right_after_a_start_at_depth_waits_for_the_estimate(model, seed):
+    """A controller started (or respawned) at 10 m with the vehicle at rest, given a 30 m goal
+    at once: its filter starts from the 0.5 kg bias prior and fuses its first seconds of
+    depth noise into +-0.2 kg of dB estimate (controllers/base.py). The transit moves no
+    ballast until the dB estimate's standard deviation is below ``start_max_sd_kg`` (~3 s),
+    then dives as from a learnt vehicle. Without the wait these two seeds overshot 30 m by
+    4.0 and 1.4 m (the driver's drain-path proof holding the dive's first fill ~1 s while the
+    estimate swung), 1.9 and 0.7 m on the real DriverCore (tests/driver_rig.py)."""
+    run = run_scenario(Scenario("fresh", 10.0, 30.0, hold_s=30.0, seed=seed), "cascaded_pid")
+    b = min_time_between_depths(model, 10.0, 30.0)
+    entry = float(b.t_s[np.argmax(np.abs(b.depth_m - 30.0) <= 0.5)])
+    moved = (run.fill_valve > 0) | (run.drain_valve > 0)
+    first_s = float(run.t_s[np.argmax(moved)])
+    m = run.metrics
+    print(f"seed {seed}: first valve at {first_s:.1f} s, arrival {m.arrival_time_s:.1f} s "
+          f"({m.arrival_time_s / entry:.2f} x the bound), overshoot {m.overshoot_m:.3f} m")
+    assert first_s >= 1.0, "the transit did not wait for the estimate"
+    assert m.overshoot_m < 0.5
+    assert m.arrival_time_s <= 1.25 * entry
+
+
+def test_the_closed_loop_runs_the_drivers_drain_proof_before_a_fill_past_neutral(model):
+    """vbs_bringup.closed_loop puts the driver's drain-path proof in front of its allocator
+    (vbs_drivers.pump_proof, as the driver core does): a dive from the surface, neutral,
+    fills past neutral with no drain in the last 10 s, so the drain valve opens first for
+    the proof's pulse (8 flow pulses beyond the passive flow: >= 18 g out), then the fill."""
+    run = run_scenario(Scenario("proof", 0.0, 10.0, hold_s=0.0), "cascaded_pid",
+                       duration_s=6.0)
+    fill, drain = run.fill_valve > 0, run.drain_valve > 0
+    i_fill, i_drain = int(np.argmax(fill)), int(np.argmax(drain))
+    assert drain.any() and fill.any() and i_drain < i_fill
+    drained = run.water_mass_kg[0] - np.min(run.water_mass_kg[:i_fill + 1])
+    print(f"proof: drain at {run.t_s[i_drain]:.1f} s, {1e3 * drained:.1f} g out, fill at "
+          f"{run.t_s[i_fill]:.1f} s")
+    assert drained >= 8 * model.flow_pulse_mass_kg
+    assert not drain[i_fill:].any()            # one proof, then the dive's fill

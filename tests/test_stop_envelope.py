@@ -149,15 +149,26 @@ def test_cancel_mid_travel_stops_within_the_envelope_in_the_closed_loop(start, t
     assert np.ptp(tail) < 0.5 and abs(tail[-1] - z_c) <= DISTANCE_M
 
 
+ISSUE_ENVELOPE_M = 3.5    # meets both of the issue's numbers (below); 3 m: 1.27x
+
+
 def test_goal_after_an_idle_meets_the_issue_with_the_envelope(profile):
-    """The issue's scenario in process: idle 20 s at the surface, then a 10 m goal; with the
-    3 m envelope the arrival is still within 1.25 x the bound WITHOUT the envelope (the
-    bench's bound on the true plant) and the overshoot < 0.5 m."""
+    """The issue's scenario in process: idle 20 s at the surface, then a 10 m goal; with a
+    3.5 m envelope the arrival is still within 1.25 x the bound WITHOUT the envelope (the
+    bench's bound on the true plant), the overshoot < 0.5 m, and a goal canceled at full
+    speed stops within the issue's 3 m. (The dive starts behind the driver's drain-path
+    proof, ~1.4 s: with a 3 m envelope it arrives at 1.27x, as in the graph.)"""
     b = min_time_between_depths(VehicleModel.from_profile(profile), 0.0, 10.0)
     entry = float(b.t_s[np.argmax(np.abs(b.depth_m - 10.0) <= 0.5)])
+    config = LoopConfig(max_stop_distance_m=ISSUE_ENVELOPE_M)
     run = simulate([Action(20.0, "goal", ge.GoalSpec(10.0, 1e6, 0.5, 1e6), goal_id="g")],
-                   120.0, Scenario("idle", 0.0, 10.0), leg_start_s=20.0,
-                   loop_config=LoopConfig(max_stop_distance_m=DISTANCE_M))
+                   120.0, Scenario("idle", 0.0, 10.0), leg_start_s=20.0, loop_config=config)
     m = run.metrics
     assert m.arrival_time_s <= 1.25 * entry, (m.arrival_time_s, entry)
     assert m.overshoot_m < 0.5
+    script = _CancelAt(13.0, 1)
+    run = simulate([Action(1.0, "goal", ge.GoalSpec(30.0, 1e6, 0.5, 1e6), goal_id="g")],
+                   200.0, Scenario("cancel", 0.0, 30.0), script=script, loop_config=config)
+    ic = int(np.searchsorted(run.t_s, script.t_c))
+    assert abs(run.true_velocity_mps[ic]) > 0.25, "canceled at speed"
+    assert np.max(run.depth_m[ic:]) - run.depth_m[ic] <= 3.0

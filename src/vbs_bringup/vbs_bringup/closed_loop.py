@@ -10,7 +10,12 @@ Loop per control period (the telemetry period, 0.1 s by default):
   -> the driver's conversion (vbs_drivers.telemetry: eq. 8-11, flow integration)
   -> DepthLoop.on_tank / on_depth (the estimator from its first sample, the mode and goal
   logic, the controller) -> BallastRequest -> BallastAllocator (interlocks, pump curve,
-  valve sequencing) -> ActuatorCommand held on the plant for the next period.
+  valve sequencing) with the driver's drain-path proof in front of it
+  (vbs_drivers.pump_proof, called as vbs_drivers.driver_core calls it: no fill past neutral
+  unless the drain path moved water in the last 10 s, else the 18 g proof pulse and its
+  refill first) -> ActuatorCommand held on the plant for the next period. The driver's
+  failsafes, no-return interlock and drop weight are not in here (tests/driver_rig.py runs
+  the whole DriverCore).
 A mission is a list of timed ``Action``s (goal, cancel, idle, setpoint, emergency) given to
 the loop exactly as the node gives it the action server's requests; ``run_scenario`` is
 the one-goal case (a goal at ``idle_s`` after start-up: 0 = the bench's classic dive).
@@ -41,10 +46,11 @@ from vbs_control.metrics import LegMetrics, leg_metrics
 from vbs_control.model import VehicleModel
 from vbs_control.step_ramp import PulseReport
 from vbs_drivers.allocator import BallastAllocator, BallastRequest, Mode
-from vbs_drivers.interlocks import TankReading
+from vbs_drivers.interlocks import PUMP_UNPROVEN, TankReading
 from vbs_drivers.limits import DriverLimits
 from vbs_drivers.nodes import driver_params
 from vbs_drivers.pulses import pulse_phases
+from vbs_drivers.pump_proof import DrainProof, PumpProofConfig
 from vbs_drivers.telemetry import FlowIntegrator, RawTelemetry, TelemetryConverter, sensor_model
 from vbs_sim.calibration import Calibration
 from vbs_sim.disturbance import Disturbance
@@ -58,6 +64,7 @@ from vbs_control import goal_events as ge
 FRESH_WATER_DENSITY_KGPM3 = 1000.0   # [kg/m^3] fresh water at ~4-20 degC
 # conversions per reading of the graph's sim Uno (the plant node's default)
 OVERSAMPLE = defaults(plant_params.PARAMETERS)["uno_oversample"]
+PROOF_HOLD = BallastRequest(Mode.IDLE)   # the driver's hold while its proof runs (driver_core)
 
 
 @dataclass(frozen=True)
@@ -91,6 +98,28 @@ class Action:
     spec: ge.GoalSpec | None = None
     depth_m: float = 0.0
     goal_id: str = ""
+
+
+class LegSequence:
+    """A ``script`` for simulate: GoToDepth legs (depth [m], hold [s]) one after the other,
+    each sent when the last one succeeds (its hold done), as the mission node sends a
+    mission's legs (tolerance ``tolerance_m``). ``starts``: each leg's start time [s]."""
+
+    def __init__(self, legs: list[tuple[float, float]], tolerance_m: float = 0.5,
+                 leg_timeout_s: float = 900.0):
+        self.legs, self.tolerance_m, self.timeout_s = list(legs), tolerance_m, leg_timeout_s
+        self.starts: list[float] = []
+
+    def poll(self, t_s, loop, state, events) -> list[Action]:
+        done = any(ev.event == ge.EVENT_SUCCEEDED and ev.goal_id == f"leg{len(self.starts) - 1}"
+                   for ev in events)
+        if (self.starts and not done) or len(self.starts) >= len(self.legs):
+            return []
+        depth_m, hold_s = self.legs[len(self.starts)]
+        self.starts.append(t_s)
+        return [Action(t_s, "goal", ge.GoalSpec(depth_m, hold_s, self.tolerance_m,
+                                                self.timeout_s),
+                       goal_id=f"leg{len(self.starts) - 1}")]
 
 
 @dataclass
@@ -221,6 +250,9 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
     flow = FlowIntegrator(smodel, w0, driver["initial_water_mass_std_kg"] ** 2,
                           driver["flow_pulse_sigma_fraction"])
     conv = TelemetryConverter(smodel, flow)
+    proof = DrainProof(PumpProofConfig(), alloc, nominal.neutral_water_mass_kg,
+                       limits.tank_empty_water_mass_kg)
+    accepted = PROOF_HOLD                      # the last request the allocator accepted
 
     n = int(round(duration_s / period_s))
     sub = max(1, int(round(period_s / plant_dt_s)))
@@ -260,9 +292,10 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
         frame = RawTelemetry(stamp_s=st.t_s, seq=seq, uno_time_ms=int(st.t_s * 1000),
                              pressure_adc=counts, pressure_adc_samples=scn.oversample,
                              flow_pulses=st.flow_pulses,
-                             pump_pwm=0, pump_direction=outputs[0],
+                             pump_pwm=255 if outputs[0] else 0, pump_direction=outputs[0],
                              fill_valve_open=outputs[1], drain_valve_open=outputs[2],
-                             failsafe_active=False, rejected_commands=0)
+                             failsafe_active=False, rejected_commands=0,
+                             pulse_state=int(bool(pulse_queue)))
         seq += 1
         pressure, tank = conv.convert(frame)
         # the graph's order: the driver publishes a frame's depth, then its tank count; the
@@ -279,10 +312,23 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
                                      step_id=command.step_id)
         else:
             request = BallastRequest(Mode.RATE, rate_kg_s=command.rate_kg_s)
-        reading = TankReading(tank.water_mass_kg, pressure.absolute_pa, tank.air_pressure_pa)
-        cmd, _ = alloc.allocate(request, reading, st.t_s)
+        # the driver's proof as vbs_drivers.driver_core runs it: the frame, the allowance,
+        # a hold while wanted or running, its pulse started once the valves have settled
+        proof.on_frame(frame, flow, pressure.absolute_pa, tank.air_pressure_pa)
+        reading = TankReading(tank.water_mass_kg, pressure.absolute_pa, tank.air_pressure_pa,
+                              proof_allowance_kg=proof.allowance_kg(st.t_s,
+                                                                    tank.water_mass_kg))
+        if not alloc.submit(request):
+            accepted = request
+        alloc.force(PROOF_HOLD if proof.forcing else accepted)
+        cmd, limited = alloc.update(reading, st.t_s)
+        if limited == PUMP_UNPROVEN:
+            proof.want(st.t_s)
+        elif proof.forcing:
+            proof.start(st.t_s, reading, flow, pressure.depth_m, request)
         pulse = alloc.take_pulse()
         if pulse is not None:                  # the Uno times it in ms (vbs_drivers.pulses)
+            proof.on_pulse(pulse, st.t_s, reading, flow, pressure.depth_m)
             pulse_queue = list(pulse_phases(pulse))
         if cmd.pump_direction or cmd.fill_valve_open or cmd.drain_valve_open:
             pulse_queue = []                   # a non-idle command cancels a running pulse

@@ -56,6 +56,12 @@ class ControllerConfig:
     economy_speed_mps: float = param(0.2, "m/s", 0.05, 2.0,
                                      doc="cruise speed of the economy energy mode (slower is "
                                          "within the speed estimate's noise: no coast)")
+    start_max_sd_kg: float = param(0.05, "kg", 1e-3, 10.0,
+                                   doc="submerged at rest, a transit starts once the dB "
+                                       "estimate's standard deviation is below this (a "
+                                       "fresh filter at depth starts from a 0.5 kg prior)")
+    start_max_wait_s: float = param(20.0, "s", 0.0, 600.0,
+                                    doc="... or after this long, whatever the estimate")
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     hold: HoldConfig = field(default_factory=HoldConfig)
 

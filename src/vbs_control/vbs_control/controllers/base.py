@@ -26,6 +26,12 @@ the same for every strategy:
   past neutral a pump proof); the start and the brake are the normal law's, or, for a
   cruise on no more dB than the hold's own steps (with mass steps), ONE mass step each
   sized from eq. 17 (the cruise's dB; vbs_control.brake_step) with the valves closed after;
+- a start on a fresh estimate: submerged and at rest, a transit moves no ballast until
+  the dB estimate's standard deviation is below ``start_max_sd_kg`` (or ``start_max_wait_s``
+  has passed): a controller started or respawned at depth fuses its first seconds of depth
+  noise into a 0.5 kg-wide bias prior (+-0.2 kg of dB estimate, which the transit's
+  feedback would act on; with the driver's pump proof at the start of the dive, overshoots
+  of 1-4 m at the goal);
 - ``stopping_depth_m``: where braking at the reference's braking rate from the present
   state stops (a canceled goal holds there);
 - the hold (hold.py): once the reference has stopped at the setpoint and the vehicle is
@@ -55,6 +61,7 @@ PHASE_SAFE = "safe"
 HOLD_EXIT_SPEED_HYSTERESIS = 1.5
 HELD_RATE_KGPS = 0.01     # [kg/s] a transit command this large must be applied ...
 HELD_AFTER_S = 0.3        # [s] ... within this long (the sequencer, one frame's lag)
+START_MOVED_M = 0.3       # [m] a start waits for the dB estimate only while it moves less
 
 
 @dataclass(frozen=True)
@@ -124,6 +131,7 @@ class DepthController(EconomyMixin, ABC):
         self.hold.reset()
         self._reset_strategy()
         self._asked_kgps, self._held_s = 0.0, 0.0
+        self._started, self._start_wait_t_s, self._start_z_m = False, math.nan, math.nan
         self._reset_economy()
 
     def set_safe_mode(self, enabled: bool) -> None:
@@ -160,6 +168,11 @@ class DepthController(EconomyMixin, ABC):
         if (self.light_cap is not None and not self._holding
                 and -b >= self.light_cap(z)):
             drain_max = 0.0                      # as light as the envelope allows here
+        if not self._holding and not self._start_ready(t_s, estimate):
+            self.reference.reset(z, w, b)        # waits with the vehicle
+            self._reset_strategy()
+            self._pump_dir, self._asked_kgps = 0, 0.0
+            return ControlOutput(0.0, z, w, False, PHASE_TRANSIT, 0.0)
         lo, hi = self.setpoint_limits_m()
         target = min(max(setpoint_m, lo), hi)
         w_max = self.cfg.hold.max_speed_factor * self.hold.stoppable_speed_mps(
@@ -204,6 +217,23 @@ class DepthController(EconomyMixin, ABC):
         u = self._output_stage(t_s, u, z, m_w)
         self._asked_kgps = u
         return ControlOutput(u, ref.depth_m, ref.velocity_mps, saturated, PHASE_TRANSIT, u_raw)
+
+    def _start_ready(self, t_s: float, estimate) -> bool:
+        """False while a transit from rest (the depth within START_MOVED_M of where the wait
+        began), submerged, waits for the dB estimate (module docstring); once True, True
+        until ``reset`` (the next goal or setpoint)."""
+        if self._started:
+            return True
+        if math.isnan(self._start_wait_t_s):
+            self._start_wait_t_s, self._start_z_m = t_s, estimate.depth_m
+        sd = math.sqrt(getattr(estimate, "net_buoyancy_var_kg2", 0.0))
+        # (the velocity estimate of such a filter is as noisy as its dB: the depth moved
+        # tells a vehicle already under way)
+        self._started = (bool(getattr(estimate, "pinned", False))
+                         or sd <= self.cfg.start_max_sd_kg
+                         or abs(estimate.depth_m - self._start_z_m) > START_MOVED_M
+                         or t_s - self._start_wait_t_s >= self.cfg.start_max_wait_s)
+        return self._started
 
     def _ballast_held(self, dt: float) -> bool:
         """True while the driver has not applied the direction of the last transit command
