@@ -128,13 +128,76 @@ class MissionScript:
 
 
 _MODEL = {}
+RATE_TABLE_STEP_PA = 100.0     # [Pa] the bound's rate table: ~1 cm of depth a cell
+
+
+@dataclass(frozen=True)
+class _TabulatedRates(VehicleModel):
+    """The bound's model with ``max_rate_exact_kgps`` tabulated: a path's flow is a function
+    of the sea - tank pressure difference alone (pump curve and orifice, vbs_sim.valves), so
+    one table per direction over it, linear in a 100 Pa cell (the pump head limit applied
+    exactly). The bound's RK4 asks ~160 000 times a mission: with the exact rate the
+    bounds were ~45 % of the Monte Carlo's time. Within 1e-4 of the exact rate (checked at
+    build time over the table's midpoints)."""
+
+    @classmethod
+    def of(cls, m: VehicleModel) -> _TabulatedRates:
+        fast = cls(**{f: getattr(m, f) for f in m.__dataclass_fields__})
+        lo = m.sea_pressure_pa(0.0) - m.tank_pressure_pa(m.water_max_kg) - 1e4
+        hi = m.sea_pressure_pa(2.0 * m.rated_depth_m) - m.tank_pressure_pa(m.water_min_kg) + 1e4
+        dp = np.arange(lo, hi + RATE_TABLE_STEP_PA, RATE_TABLE_STEP_PA)
+        tables = {d: np.array([fast._rate_at_dp(d, x) for x in dp]) for d in (1, -1)}
+        object.__setattr__(fast, "_dp0", float(dp[0]))
+        object.__setattr__(fast, "_tables", {d: t.tolist() for d, t in tables.items()})
+        t = m.tank                              # eq. 4 and the hydrostatic sea, inlined
+        object.__setattr__(fast, "_hydro", (
+            m.atmospheric_pressure_pa, m.density_kgpm3 * m.gravity_mps2, m.density_kgpm3,
+            t.max_water_volume_m3, t.inner_volume_m3, t.min_air_volume_m3,
+            t.sealed_air_content, t.polytropic_index))
+        mid = dp[:-1] + 0.5 * RATE_TABLE_STEP_PA
+        for d in (1, -1):
+            exact = np.array([fast._rate_at_dp(d, x) for x in mid[::50]])
+            table = np.array([fast._lookup(d, x) for x in mid[::50]])
+            assert np.all(np.abs(table - exact) <= 1e-4 * max(np.max(exact), 1e-9) + 1e-7)
+        return fast
+
+    def _rate_at_dp(self, direction: int, dp_pa: float) -> float:
+        p_tank = self.atmospheric_pressure_pa + 1e6            # any pair with this difference
+        p_sea = p_tank + dp_pa
+        q_in, _, _ = self.circuit.flows(self.pump.max_voltage_v, direction, direction > 0,
+                                        direction < 0, p_sea, p_tank, self.density_kgpm3)
+        return max(direction * q_in, 0.0) * self.density_kgpm3
+
+    def _lookup(self, direction: int, dp_pa: float) -> float:
+        table = self._tables[direction]
+        x = (dp_pa - self._dp0) / RATE_TABLE_STEP_PA
+        i = min(max(int(x), 0), len(table) - 2)
+        f = x - i
+        return table[i] + f * (table[i + 1] - table[i])
+
+    def max_rate_exact_kgps(self, direction: int, depth_m: float, water_mass_kg: float) -> float:
+        p_atm, rho_g, rho, v_max, v_in, v_air_min, k, n = self._hydro
+        v_air = v_in - min(max(water_mass_kg, 0.0) / rho, v_max)
+        v_air = v_air if v_air > v_air_min else v_air_min
+        p_tank = k / v_air if n == 1.0 else k / v_air ** n
+        dp = p_atm + rho_g * (depth_m if depth_m > 0.0 else 0.0) - p_tank
+        head = -dp if direction > 0 else dp
+        if head > self.pump_max_pressure_pa:
+            return 0.0
+        return self._lookup(direction, dp)
 
 
 def _model() -> VehicleModel:
     if "m" not in _MODEL:
         _MODEL["m"] = VehicleModel.from_profile(load_profile(PROFILE_NAME))
         _MODEL["e"] = LegEnergy.from_profile(load_profile(PROFILE_NAME))
+        _MODEL["bound"] = _TabulatedRates.of(_MODEL["m"])
     return _MODEL["m"]
+
+
+def _bound_model() -> VehicleModel:
+    _model()
+    return _MODEL["bound"]
 
 
 _BOUNDS: dict = {}
@@ -153,7 +216,7 @@ def _bound_entry_s(z0, target, w0=0.0, b0=0.0) -> float:
 def _bound_entry_exact_s(z0, target, w0=0.0, b0=0.0) -> float:
     for dt in (0.5,):
         try:
-            b = min_time_between_depths(_model(), max(z0, 0.0), target, dt_s=dt,
+            b = min_time_between_depths(_bound_model(), max(z0, 0.0), target, dt_s=dt,
                                         start_velocity_mps=w0, start_buoyancy_kg=b0)
             break
         except RuntimeError:       # the shooting did not converge: a finer step

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from driver_rig import FRAME_S, PROFILE, LoopController, Rig
 from vbs_bringup.closed_loop import Action, Scenario, run_scenario, simulate
 from vbs_control.bounds import min_time_between_depths
 from vbs_control.depth_loop import CMD_RATE, MODE_DEPTH, MODE_IDLE, DepthLoop
@@ -299,22 +300,24 @@ def test_slow_economy_brakes_at_depth_with_one_mass_step():
     driver's MODE_MASS_STEP) of the cruise's dB and half its drag (base.ECONOMY_STEP_LIGHTNESS),
     not rate pulses of the 9 V flow and their trims (which drained 16.5 g for 8.2 g at 60 m);
     it stops at the target without passing it and the hold moves the half back (the open
-    fill valve)."""
+    fill valve). The window is the transit's below 55 m: the hold's own steps, ~30 s after
+    the arrival, are not the brake."""
     run = run_scenario(Scenario("e", 50.0, 59.5, hold_s=0.0,
                                 energy_mode=ge.ENERGY_MODE_ECONOMY),
                        controller_overrides={"economy_speed_mps": 0.05}, duration_s=400.0)
     res = run.results["goal"]
     t_arr = res.arrival_time_s
-    brake = (run.depth_m > 55.0) & (run.t_s < t_arr + 30.0)
+    window = (run.depth_m > 55.0) & (run.t_s < t_arr + 30.0)
+    brake = window & np.array([p == "transit" for p in run.phase])
     drains = np.diff(np.r_[0.0, run.drain_valve[brake]]) > 0      # drain valve openings
     water = run.water_mass_kg[brake]
     cruise_db = run.net_buoyancy_kg[np.argmax(run.depth_m > 55.0)]
     print(f"brake: {drains.sum()} drain(s), {1e3 * (water.max() - water.min()):.1f} g for a "
           f"cruise of {1e3 * cruise_db:.1f} g; arrival {t_arr:.1f} s, deepest "
-          f"{run.depth_m[brake].max():.2f} m")
+          f"{run.depth_m[window].max():.2f} m")
     assert drains.sum() == 1
     assert water.max() - water.min() < 1.6 * cruise_db       # 1.5 + the flow's rounding
-    assert run.depth_m[brake].max() < 59.5 + 0.1   # the hold's band (hold.band_m)
+    assert run.depth_m[window].max() < 59.5 + 0.1   # the hold's band (hold.band_m)
 
 
 def test_slow_economy_starts_with_one_mass_step_to_the_cruise_db(model):
@@ -443,3 +446,46 @@ def test_the_closed_loop_runs_the_drivers_drain_proof_before_a_fill_past_neutral
           f"{run.t_s[i_fill]:.1f} s")
     assert drained >= 8 * model.flow_pulse_mass_kg
     assert not drain[i_fill:].any()            # one proof, then the dive's fill
+
+
+def test_the_estimator_learns_a_drag_error_instead_of_a_bias():
+    """The controller's model with 0.8 x the true drag coefficient (the scenario table's
+    "drag -20 %"), 0 -> 30 m: the EKF's drag state (estimator.py, epsilon) takes the
+    difference, +0.25 (1 / 0.8 - 1), so the buoyancy bias stays near zero at cruise and the
+    dB estimate is the tank's: without it the bias read -0.3 to -0.44 kg at 0.65-0.77 m/s
+    and dB was that much lighter than the water made the vehicle."""
+    runs = {sd: run_scenario(Scenario("drag", 0.0, 30.0, hold_s=0.0, drag_scale=0.8),
+                             "cascaded_pid", duration_s=45.0,
+                             estimator_overrides={"drag_error_sd": sd})
+            for sd in (0.0, 0.2)}
+    fast = runs[0.2].true_velocity_mps > 0.6
+    assert fast.any()
+    err = {sd: np.max(np.abs(r.est_net_buoyancy_kg - r.net_buoyancy_kg)[fast])
+           for sd, r in runs.items()}
+    print(f"dB error at > 0.6 m/s: without the drag state {err[0.0]:.3f} kg, with "
+          f"{err[0.2]:.3f} kg")
+    assert err[0.0] > 0.2                     # the old filter's bias took the drag error
+    assert err[0.2] < 0.03
+
+
+def test_a_drag_error_does_not_cost_the_drop_weight_on_a_60_m_dive():
+    """On the real DriverCore (tests/driver_rig.py): a 0 -> 60 m dive by a controller whose
+    model has 0.8 x the true drag. Before the drag state and the hard heaviness cap (the
+    controller drains whenever its dB exceeds the no-return cap of the present depth,
+    controllers/base.py) the vehicle went on 2.45 kg heavy at 0.77 m/s past 30 m and the
+    driver released the drop weight at 33.5-34.6 m (no-return margin gone; two seeds):
+    safe, but the mission lost. Now it arrives, never past the rated depth."""
+    rig = Rig(0.0, None, {"initial_water_at": "driver_start"}, 27)
+    ctl = LoopController()
+    ctl.loop = DepthLoop(PROFILE, "cascaded_pid",
+                         model=VehicleModel.from_profile(PROFILE, drag_scale=0.8))
+    ctl.goal(60.0)
+    deepest = 0.0
+    for _ in range(int(150.0 / FRAME_S)):
+        rig.step(controller=ctl)
+        deepest = max(deepest, rig.plant.state.depth_m)
+    print(f"deepest {deepest:.2f} m, drop weight {rig.plant.drop_weight_released}, "
+          f"final {rig.plant.state.depth_m:.2f} m")
+    assert not rig.plant.drop_weight_released, rig.core.drop_weight.reason
+    assert deepest < PROFILE.limits.rated_depth_m
+    assert abs(rig.plant.state.depth_m - 59.5) < 0.5

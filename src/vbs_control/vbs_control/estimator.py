@@ -1,16 +1,21 @@
 """Depth / heave-velocity / net-buoyancy estimator: an extended Kalman filter.
 
-State x = [z, w, m_w, delta]:
+State x = [z, w, m_w, delta, epsilon]:
   z      depth [m], + down            w      heave velocity [m/s], + down
   m_w    ballast water in the tank [kg] (what the flow sensor counts)
   delta  buoyancy bias [kg]: everything the nominal model does not know about the net
          buoyancy (density different from the profile's, mass error, a vertical current or
          other steady force / g). Random walk.
+  epsilon drag error [-]: the true drag is (1 + epsilon) x the model's k |w| w (eq. 15).
+         Without it a drag the model underrates by 20 % read as -0.3 to -0.4 kg of bias at
+         0.7 m/s: the dB estimate was that much lighter than the tank's water made the
+         vehicle, and the brake had that much more to drain than it believed. It is seen
+         only through the speed (w^2): frozen at rest, learnt while the speed changes.
 Net buoyancy dB = m_w - m_w_neutral + delta (eq. 14 with the nominal neutral water mass).
 
 Process model (eq. 17-18, nominal parameters of the controller's VehicleModel):
-  dw/dt = (g dB - k |w| w) / (m + m_a),   dz/dt = w,   dm_w/dt = rate (commanded or
-  measured flow), d(delta)/dt = noise.
+  dw/dt = (g dB - (1 + epsilon) k |w| w) / (m + m_a),   dz/dt = w,   dm_w/dt = rate
+  (commanded or measured flow), d(delta)/dt = noise, d(epsilon)/dt = noise.
 Measurements: depth from the pressure sensor (eq. 8-11, quantised), water mass from the
 flow-sensor count (m_w follows the count; the count's offset is carried by delta, see
 update_water_mass).
@@ -44,7 +49,8 @@ from vbs_sim.parameters import ParameterError, check_fields, param
 
 from .model import VehicleModel
 
-_Z, _W, _MW, _DELTA = range(4)
+_Z, _W, _MW, _DELTA, _EPS = range(5)
+N_STATES = 5
 _MIN_WATER_VAR_KG2 = 1.0e-8   # [kg^2] floor of a water-mass reading's variance (0.1 g)
 STEP_RELATIVE_SD = 0.1          # a mass step's water is uncertain by this fraction of it
 
@@ -72,6 +78,11 @@ class EstimatorConfig:
     initial_water_var_kg2: float = 1.0e-4
     initial_bias_var_kg2: float = param(0.25, "kg^2", 0.0, 10.0, lo_open=True,
                                         doc="prior variance of the buoyancy bias")
+    drag_error_sd: float = param(0.2, "-", 0.0, 2.0,
+                                 doc="prior sd of the drag error epsilon (true drag / "
+                                     "model's - 1); 0 = the model's drag taken as exact")
+    drag_walk_per_sqrt_s: float = param(0.0, "1/sqrt(s)", 0.0, 1.0,
+                                        doc="random walk of the drag error (0: a constant of the hull, learnt once)")
     surface_depth_m: float = 0.0             # depth at which the body floats [m]
     surface_band_m: float = param(0.15, "m", 0.0, 2.0,
                                   doc="a reading shallower than this is the sensor at its "
@@ -104,6 +115,8 @@ class EstimatorState:
     velocity_var_m2ps2: float
     net_buoyancy_var_kg2: float
     pinned: bool = False           # floating at the surface, bias frozen
+    drag_scale: float = 1.0        # the drag estimate / the model's: 1 + epsilon [-]
+    drag_scale_sd: float = 0.0     # its standard deviation [-]
 
 
 class DepthEstimator:
@@ -125,10 +138,11 @@ class DepthEstimator:
         m_w = self.model.neutral_water_mass_kg if water_mass_kg is None else water_mass_kg
         self._water_var_last: float | None = None
         self._water_last: float | None = None
-        self.x = np.array([depth_m, 0.0, m_w, bias_kg], dtype=float)
+        self.x = np.array([depth_m, 0.0, m_w, bias_kg, 0.0], dtype=float)
         c = self.cfg
         self.P = np.diag([c.initial_depth_var_m2, c.initial_velocity_var_m2ps2,
-                          c.initial_water_var_kg2, c.initial_bias_var_kg2])
+                          c.initial_water_var_kg2, c.initial_bias_var_kg2,
+                          max(c.drag_error_sd, 1e-6) ** 2])
         self.started = False               # a valid depth sample has been fused
         self._steps_pending = False        # mass steps the flow count has not resolved
         self._count_dir = 0                # +1 / -1: the way the count last moved
@@ -181,34 +195,40 @@ class DepthEstimator:
         m = self.model
         x = self.x
         inertia = m.inertia_at_kg(x[_MW])           # the tank's water is part of m (eq. 15)
-        k = m.drag_k_kgpm
+        k0 = m.drag_k_kgpm
+        k = k0 * max(1.0 + x[_EPS], 0.1)
         w = x[_W]
         b = self._net_buoyancy(x)
         accel = eq17_acceleration_mps2(w, b, m.gravity_mps2, k, inertia)   # eq. 17
         on_surface = x[_Z] <= self.cfg.surface_depth_m and accel <= 0.0 and w <= 0.0
         dadw = -2.0 * k * abs(w) / inertia
         dadb = m.gravity_mps2 / inertia
+        dade = -k0 * abs(w) * w / inertia
         if on_surface:
-            accel, dadw, dadb = 0.0, 0.0, 0.0
+            accel, dadw, dadb, dade = 0.0, 0.0, 0.0, 0.0
         x_new = x.copy()
         x_new[_Z] = x[_Z] + dt_s * w + 0.5 * dt_s**2 * accel                # eq. 18
         x_new[_W] = w + dt_s * accel
         x_new[_MW] = x[_MW] + dt_s * rate_kg_s
-        F = np.eye(4)
+        F = np.eye(N_STATES)
         F[_Z, _W] = dt_s + 0.5 * dt_s**2 * dadw
         F[_Z, _MW] = F[_Z, _DELTA] = 0.5 * dt_s**2 * dadb
+        F[_Z, _EPS] = 0.5 * dt_s**2 * dade
         F[_W, _W] = 1.0 + dt_s * dadw
         F[_W, _MW] = F[_W, _DELTA] = dt_s * dadb
+        F[_W, _EPS] = dt_s * dade
         c = self.cfg
         q_a = c.accel_noise_mps2**2 * dt_s
         # white acceleration noise mapped to (z, w)
-        Q = np.zeros((4, 4))
+        Q = np.zeros((N_STATES, N_STATES))
         Q[_Z, _Z] = q_a * dt_s**2 / 3.0
         Q[_Z, _W] = Q[_W, _Z] = q_a * dt_s / 2.0
         Q[_W, _W] = q_a
         rate_sd = c.rate_noise_frac * abs(rate_kg_s) + c.rate_noise_kgps
         Q[_MW, _MW] = (rate_sd * dt_s) ** 2
         Q[_DELTA, _DELTA] = c.bias_walk_kg_per_sqrt_s**2 * dt_s
+        if c.drag_error_sd > 0.0:
+            Q[_EPS, _EPS] = c.drag_walk_per_sqrt_s**2 * dt_s
         if x_new[_Z] < self.cfg.surface_depth_m:
             x_new[_Z] = self.cfg.surface_depth_m
             x_new[_W] = max(x_new[_W], 0.0)
@@ -242,12 +262,12 @@ class DepthEstimator:
             raise ValueError(f"estimator: {name} variance must be > 0, got {variance}")
         if not np.isfinite(value):
             return
-        h = np.zeros(4)
+        h = np.zeros(N_STATES)
         h[index] = 1.0
         s = float(h @ self.P @ h) + variance
         gain = self.P @ h / s
         self.x = self.x + gain * (value - self.x[index])
-        i_kh = np.eye(4) - np.outer(gain, h)
+        i_kh = np.eye(N_STATES) - np.outer(gain, h)
         self.P = i_kh @ self.P @ i_kh.T + variance * np.outer(gain, gain)   # Joseph form
 
     def update_depth(self, depth_m: float, variance_m2: float) -> None:
@@ -380,4 +400,6 @@ class DepthEstimator:
             water_mass_kg=float(self.x[_MW]), buoyancy_bias_kg=float(self.x[_DELTA]),
             depth_var_m2=float(P[_Z, _Z]), velocity_var_m2ps2=float(P[_W, _W]),
             net_buoyancy_var_kg2=float(var_b), pinned=self.pinned,
+            drag_scale=float(max(1.0 + self.x[_EPS], 0.1)),
+            drag_scale_sd=float(np.sqrt(max(P[_EPS, _EPS], 0.0))),
         )

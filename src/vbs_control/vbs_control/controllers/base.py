@@ -17,6 +17,11 @@ the same for every strategy:
 - no-return: with a heaviness cap (``set_heavy_cap``, vbs_control.recovery) the reference
   and the fill are never heavier than an emergency drain from the present depth can stop
   above the rated depth, and the deepest setpoint is the rated depth less ``rated_margin_m``;
+  descending above the cap (it falls with depth) the transit drains, whatever its speed
+  loop wants: a drag the model underrates keeps the vehicle behind the reference's speed,
+  whose dB is the model's and below the cap, while the tank holds more (a 0 -> 60 m dive
+  with 0.8 x the true drag went on 2.45 kg heavy past 30 m, and the driver dropped its
+  weight at 34 m);
 - stopping-distance envelope (``set_light_cap`` with a tighter heaviness cap,
   vbs_control.recovery.StopEnvelope): nor lighter than a full-rate fill stops within it;
 - energy mode (``set_energy_mode``, controllers/economy.py): economy caps the reference's
@@ -26,6 +31,12 @@ the same for every strategy:
   past neutral a pump proof); the start and the brake are the normal law's, or, for a
   cruise on no more dB than the hold's own steps (with mass steps), ONE mass step each
   sized from eq. 17 (the cruise's dB; vbs_control.brake_step) with the valves closed after;
+- the drag the estimator learns (``follow_drag``; vbs_control.estimator's epsilon): once
+  the filter is sure the hull's drag is off the model's by more than DRAG_MIN_ERROR, the
+  controller, its reference and its hold plan with the learnt C_D (the feed-forward dB of a
+  speed, the braking curve, eq. 17's accelerations): with the controller's C_D 20 % low a
+  0 -> 30 m dive overshot 4.0 m and a 0 -> 60 m one cost the drop weight (the driver's
+  no-return margin gone at 34 m); now 0.10 m and no release;
 - a start on a fresh estimate: submerged and at rest, a transit moves no ballast until
   the dB estimate's standard deviation is below ``start_max_sd_kg`` (or ``start_max_wait_s``
   has passed): a controller started or respawned at depth fuses its first seconds of depth
@@ -62,6 +73,9 @@ HOLD_EXIT_SPEED_HYSTERESIS = 1.5
 HELD_RATE_KGPS = 0.01     # [kg/s] a transit command this large must be applied ...
 HELD_AFTER_S = 0.3        # [s] ... within this long (the sequencer, one frame's lag)
 START_MOVED_M = 0.3       # [m] a start waits for the dB estimate only while it moves less
+CAP_DRAIN_TIME_S = 1.0    # [s] an excess over the heaviness cap is drained in about this
+DRAG_STEP = 0.02          # [-] the controller's model follows the drag estimate in these steps
+DRAG_MIN_ERROR = 0.1      # [-] ... once it is off the model's by more than this (and 3 sd)
 
 
 @dataclass(frozen=True)
@@ -85,6 +99,7 @@ class DepthController(EconomyMixin, ABC):
 
     def __init__(self, model: VehicleModel, config: ControllerConfig):
         self.model = model
+        self._nominal_model, self._drag_scale = model, 1.0
         self.cfg = config
         self.reference = ReferenceTrajectory(model, config.reference)
         self.hold = HoldRegulator(model, config.hold)
@@ -148,7 +163,23 @@ class DepthController(EconomyMixin, ABC):
             deepest = min(deepest, floor - self.cfg.floor_margin_m)
         return self.cfg.min_depth_m, deepest
 
+    def follow_drag(self, drag_scale: float) -> None:
+        """Plan with the drag the estimator has learnt (EstimatorState.drag_scale, its
+        1 + epsilon): the model of the controller, its reference and its hold becomes the
+        nominal one with C_D x ``drag_scale``, re-made when that moves by DRAG_STEP (the
+        estimate's dB is the tank's once the filter has the drag; with the model's drag the
+        speed loop, the braking curve and the accelerations would all be off by it)."""
+        if abs(drag_scale - self._drag_scale) <= DRAG_STEP:
+            return
+        self._drag_scale = drag_scale
+        model = self._nominal_model.scaled(drag_scale=drag_scale)
+        self.model = self.reference.model = self.hold.model = model
+
     def update(self, t_s: float, estimate, setpoint_m: float) -> ControlOutput:
+        scale = getattr(estimate, "drag_scale", 1.0)
+        sd = getattr(estimate, "drag_scale_sd", 0.0)
+        # only a drag error the filter is sure of (its early transients reach +-0.08)
+        self.follow_drag(scale if abs(scale - 1.0) > max(DRAG_MIN_ERROR, 3.0 * sd) else 1.0)
         dt = self.cfg.period_s if self._t_last is None else t_s - self._t_last
         self._t_last = t_s
         if dt <= 0.0:
@@ -211,6 +242,11 @@ class DepthController(EconomyMixin, ABC):
             return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
                                      math.sqrt(getattr(estimate, "net_buoyancy_var_kg2", 0.0)))
         u_raw = self._feedback(dt, estimate, ref, drain_max, fill_max)
+        if self.heavy_cap is not None and w > 0.0 and b > self.heavy_cap(z):
+            # heavier than a drain can undo from here (the cap falls with depth): drain,
+            # whatever the speed loop wants (a drag the model underrates keeps the vehicle
+            # behind the reference's speed, whose dB is the model's, below the cap)
+            u_raw = min(u_raw, -(b - self.heavy_cap(z)) / CAP_DRAIN_TIME_S)
         u = min(max(u_raw, -drain_max), fill_max)
         saturated = u != u_raw
         self._after_limits(u_raw, u)
