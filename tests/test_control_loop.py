@@ -489,3 +489,7 @@ def test_a_drag_error_does_not_cost_the_drop_weight_on_a_60_m_dive():
     assert not rig.plant.drop_weight_released, rig.core.drop_weight.reason
     assert deepest < PROFILE.limits.rated_depth_m
     assert abs(rig.plant.state.depth_m - 59.5) < 0.5
+    # what /diagnostics publishes: the learnt drag (1 / 0.8) and the one planned with
+    est = ctl.loop.estimator.state
+    assert est.drag_scale == pytest.approx(1.25, abs=0.03) and est.drag_scale_sd < 0.02
+    assert ctl.loop.controller.drag_scale == pytest.approx(est.drag_scale, abs=0.03)

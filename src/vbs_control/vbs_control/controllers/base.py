@@ -163,6 +163,11 @@ class DepthController(EconomyMixin, ABC):
             deepest = min(deepest, floor - self.cfg.floor_margin_m)
         return self.cfg.min_depth_m, deepest
 
+    @property
+    def drag_scale(self) -> float:
+        """The C_D the controller plans with / the nominal model's [-] (follow_drag)."""
+        return self._drag_scale
+
     def follow_drag(self, drag_scale: float) -> None:
         """Plan with the drag the estimator has learnt (EstimatorState.drag_scale, its
         1 + epsilon): the model of the controller, its reference and its hold becomes the
