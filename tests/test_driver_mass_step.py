@@ -288,8 +288,11 @@ def test_a_mass_step_moves_the_plants_water_through_the_uno_twin(ros, start_pyth
         done = next(s for s in reversed(states) if s.last_step_id == step_id)
         results.append((mass_kg, moved, done.last_step_mass_kg))
     print("mass steps through the twin (asked, moved, reported) [kg]:", results)
+    # (one fresh-clone run with the 2 cores loaded saw the truth move -47 / -83 g for the
+    # two fills while the driver reported them done: the nodes' output says why next time)
+    why = (results, plant.output()[-4000:], driver.output()[-4000:])
     for mass_kg, moved, reported in results:
         # the model error of the sizing test (2 %) + 1 ms of flow (~0.1 g) + the tank
         # moving meanwhile (the vehicle drifts a few cm: the passive rate changes little)
-        assert moved == pytest.approx(mass_kg, abs=0.03 * abs(mass_kg) + 2e-4), results
-        assert reported == pytest.approx(moved, abs=0.03 * abs(mass_kg) + 2e-4), results
+        assert moved == pytest.approx(mass_kg, abs=0.03 * abs(mass_kg) + 2e-4), why
+        assert reported == pytest.approx(moved, abs=0.03 * abs(mass_kg) + 2e-4), why
