@@ -149,11 +149,6 @@ class _TabulatedRates(VehicleModel):
         tables = {d: np.array([fast._rate_at_dp(d, x) for x in dp]) for d in (1, -1)}
         object.__setattr__(fast, "_dp0", float(dp[0]))
         object.__setattr__(fast, "_tables", {d: t.tolist() for d, t in tables.items()})
-        t = m.tank                              # eq. 4 and the hydrostatic sea, inlined
-        object.__setattr__(fast, "_hydro", (
-            m.atmospheric_pressure_pa, m.density_kgpm3 * m.gravity_mps2, m.density_kgpm3,
-            t.max_water_volume_m3, t.inner_volume_m3, t.min_air_volume_m3,
-            t.sealed_air_content, t.polytropic_index))
         mid = dp[:-1] + 0.5 * RATE_TABLE_STEP_PA
         for d in (1, -1):
             exact = np.array([fast._rate_at_dp(d, x) for x in mid[::50]])
@@ -176,11 +171,7 @@ class _TabulatedRates(VehicleModel):
         return table[i] + f * (table[i + 1] - table[i])
 
     def max_rate_exact_kgps(self, direction: int, depth_m: float, water_mass_kg: float) -> float:
-        p_atm, rho_g, rho, v_max, v_in, v_air_min, k, n = self._hydro
-        v_air = v_in - min(max(water_mass_kg, 0.0) / rho, v_max)
-        v_air = v_air if v_air > v_air_min else v_air_min
-        p_tank = k / v_air if n == 1.0 else k / v_air ** n
-        dp = p_atm + rho_g * (depth_m if depth_m > 0.0 else 0.0) - p_tank
+        dp = self.sea_pressure_pa(depth_m) - self.tank_pressure_pa(water_mass_kg)
         head = -dp if direction > 0 else dp
         if head > self.pump_max_pressure_pa:
             return 0.0

@@ -82,7 +82,8 @@ class EstimatorConfig:
                                  doc="prior sd of the drag error epsilon (true drag / "
                                      "model's - 1); 0 = the model's drag taken as exact")
     drag_walk_per_sqrt_s: float = param(0.0, "1/sqrt(s)", 0.0, 1.0,
-                                        doc="random walk of the drag error (0: a constant of the hull, learnt once)")
+                                        doc="random walk of the drag error (0: a constant "
+                                            "of the hull, learnt once)")
     surface_depth_m: float = 0.0             # depth at which the body floats [m]
     surface_band_m: float = param(0.15, "m", 0.0, 2.0,
                                   doc="a reading shallower than this is the sensor at its "
@@ -174,6 +175,11 @@ class DepthEstimator:
         self.x[_Z] = max(self.x[_Z], self.cfg.surface_depth_m)
 
     # -- model ------------------------------------------------------------------------
+    @staticmethod
+    def _drag_scale(x: np.ndarray) -> float:
+        """1 + epsilon, kept positive (true drag / the model's)."""
+        return max(1.0 + float(x[_EPS]), 0.1)
+
     def _net_buoyancy(self, x: np.ndarray) -> float:
         return x[_MW] - self.model.neutral_water_mass_kg + x[_DELTA]   # eq. 14
 
@@ -196,7 +202,7 @@ class DepthEstimator:
         x = self.x
         inertia = m.inertia_at_kg(x[_MW])           # the tank's water is part of m (eq. 15)
         k0 = m.drag_k_kgpm
-        k = k0 * max(1.0 + x[_EPS], 0.1)
+        k = k0 * self._drag_scale(x)
         w = x[_W]
         b = self._net_buoyancy(x)
         accel = eq17_acceleration_mps2(w, b, m.gravity_mps2, k, inertia)   # eq. 17
@@ -400,6 +406,6 @@ class DepthEstimator:
             water_mass_kg=float(self.x[_MW]), buoyancy_bias_kg=float(self.x[_DELTA]),
             depth_var_m2=float(P[_Z, _Z]), velocity_var_m2ps2=float(P[_W, _W]),
             net_buoyancy_var_kg2=float(var_b), pinned=self.pinned,
-            drag_scale=float(max(1.0 + self.x[_EPS], 0.1)),
+            drag_scale=self._drag_scale(self.x),
             drag_scale_sd=float(np.sqrt(max(P[_EPS, _EPS], 0.0))),
         )

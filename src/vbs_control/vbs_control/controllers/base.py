@@ -247,11 +247,12 @@ class DepthController(EconomyMixin, ABC):
             return self._hold_output(dt, z, w, b, m_w, bias, ref, drain_max, fill_max,
                                      math.sqrt(getattr(estimate, "net_buoyancy_var_kg2", 0.0)))
         u_raw = self._feedback(dt, estimate, ref, drain_max, fill_max)
-        if self.heavy_cap is not None and w > 0.0 and b > self.heavy_cap(z):
+        excess = b - self.heavy_cap(z) if self.heavy_cap is not None and w > 0.0 else 0.0
+        if excess > 0.0:
             # heavier than a drain can undo from here (the cap falls with depth): drain,
             # whatever the speed loop wants (a drag the model underrates keeps the vehicle
             # behind the reference's speed, whose dB is the model's, below the cap)
-            u_raw = min(u_raw, -(b - self.heavy_cap(z)) / CAP_DRAIN_TIME_S)
+            u_raw = min(u_raw, -excess / CAP_DRAIN_TIME_S)
         u = min(max(u_raw, -drain_max), fill_max)
         saturated = u != u_raw
         self._after_limits(u_raw, u)
