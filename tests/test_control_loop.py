@@ -493,3 +493,19 @@ def test_a_drag_error_does_not_cost_the_drop_weight_on_a_60_m_dive():
     est = ctl.loop.estimator.state
     assert est.drag_scale == pytest.approx(1.25, abs=0.03) and est.drag_scale_sd < 0.02
     assert ctl.loop.controller.drag_scale == pytest.approx(est.drag_scale, abs=0.03)
+
+
+@pytest.mark.parametrize("strategy", ["cascaded_pid", "sliding_mode"])
+def test_a_density_step_mid_descent_does_not_carry_the_vehicle_past_the_goal(strategy):
+    """15 -> 35 m with the sea 10 kg/m^3 denser from 6 s into the goal (the Monte Carlo's
+    mission 30: ~0.37 kg more buoyancy than the estimate knew, then a bias that catches up
+    over ~20 s). sliding_mode chased its reference from behind, filled on to 2.1 kg at 0.7
+    m/s a few metres short and went on to 50-54 m; now the transit brakes once the speed
+    needs the braking curve's whole distance (controllers/base.py)."""
+    scn = Scenario("density", 15.0, 35.0, density_change_kgpm3=10.0,
+                   density_change_time_s=6.0, seed=1, hold_s=30.0)
+    run = run_scenario(scn, strategy)
+    overshoot = float(np.max(run.depth_m) - 35.0)
+    print(f"{strategy}: overshoot {overshoot:.2f} m, arrival {run.metrics.arrival_time_s:.1f} s")
+    assert overshoot < 0.5                  # the issue's overshoot bound
+    assert abs(run.depth_m[-1] - 35.0) < 0.5

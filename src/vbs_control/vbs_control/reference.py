@@ -122,7 +122,7 @@ class ReferenceTrajectory:
         for i in range(n):
             b_mid = b_v * (1.0 - (i + 0.5) / n)   # >= 0 (b_v - (i + 0.5) db rounds below 0
                                                   # at a denormal speed: a complex sqrt)
-            u = self._brake_rate_at(z, mw, brake_dir)
+            u = self.brake_rate_kgps(z, mw, brake_dir)
             if u <= 0.0:
                 return 0.0
             dt = db / u
@@ -131,7 +131,7 @@ class ReferenceTrajectory:
             z += direction * dz
             mw += brake_dir * db
         if distance <= 0.0:
-            return self._brake_rate_at(depth_m, water_mass_kg, brake_dir)
+            return self.brake_rate_kgps(depth_m, water_mass_kg, brake_dir)
         return 2.0 * k * v**3 / (3.0 * g * distance)
 
     def braking_distance_m(self, depth_m: float, speed_mps: float, water_mass_kg: float,
@@ -145,13 +145,49 @@ class ReferenceTrajectory:
             return math.inf
         return 2.0 * m.drag_k_kgpm * v**3 / (3.0 * u_b * m.gravity_mps2)
 
-    def _brake_rate_at(self, depth_m: float, water_mass_kg: float, brake_dir: int) -> float:
+    def brake_rate_kgps(self, depth_m: float, water_mass_kg: float, brake_dir: int) -> float:
+        """The braking rate here [kg/s]: the derated fill (brake_dir +1) or drain (-1)."""
         # filling is forbidden below the rated depth: an ascent brakes (fills) above it
         z = min(depth_m, self.model.rated_depth_m - 0.01) if brake_dir > 0 else depth_m
         drain, fill = self.rate_limits_kgps(z, water_mass_kg)
         return (fill if brake_dir > 0 else drain) * self.cfg.braking_fraction
 
     # -- the law ----------------------------------------------------------------------
+    def past_braking_curve(self, depth_m: float, velocity_mps: float, water_mass_kg: float,
+                           target_m: float, min_distance_m: float = 0.0) -> int:
+        """+1 (-1): descending (ascending) towards target_m, more than min_distance_m away,
+        at a speed whose braking distance at the braking rate already reaches it (brake now:
+        controllers/base.py); 0: not."""
+        to_go = target_m - depth_m
+        if velocity_mps * to_go <= 0.0 or abs(to_go) <= min_distance_m:
+            return 0
+        s = 1 if to_go > 0.0 else -1
+        d = self.braking_distance_m(depth_m, abs(velocity_mps), water_mass_kg, s)
+        return s if d >= abs(to_go) else 0
+
+    def stopping_depth_m(self, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
+                         water_mass_kg: float, limits_m: tuple[float, float],
+                         dt_s: float = 0.1, max_time_s: float = 600.0) -> float:
+        """Depth where braking from this state stops [m], within limits_m (lo, hi): eq.
+        17-18 with the net buoyancy moved against the motion at the braking rate (drain to
+        stop a descent, fill to stop an ascent) until the velocity changes sign. At rest:
+        the present depth."""
+        m = self.model
+        z, w, b, mw = depth_m, velocity_mps, net_buoyancy_kg, water_mass_kg
+        s = 1.0 if w > 0.0 else -1.0
+        lo, hi = limits_m
+        t = 0.0
+        while w * s > 0.0 and t < max_time_s:
+            u = self.brake_rate_kgps(z, mw, -int(s))
+            b -= s * u * dt_s
+            mw -= s * u * dt_s
+            w += m.acceleration_mps2(w, b) * dt_s
+            z += w * dt_s
+            t += dt_s
+            if z <= lo and s < 0.0:
+                break
+        return min(max(z, lo), hi)
+
     def velocity_command_mps(self, error_m: float, omega: float, b_max_kg: float,
                              lag_s: float = 0.0) -> float:
         """Velocity towards the target for a signed depth error (target - depth).

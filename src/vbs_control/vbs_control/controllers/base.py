@@ -21,7 +21,11 @@ the same for every strategy:
   loop wants: a drag the model underrates keeps the vehicle behind the reference's speed,
   whose dB is the model's and below the cap, while the tank holds more (a 0 -> 60 m dive
   with 0.8 x the true drag went on 2.45 kg heavy past 30 m, and the driver dropped its
-  weight at 34 m);
+  weight at 34 m); and once the vehicle's speed towards the target needs the braking
+  curve's distance to stop (at the reference's braking rate), no more ballast in the
+  direction of motion, whatever the feedback wants (a reference chased from behind after
+  a force the estimate had not seen, a density step: sliding_mode filled on to 2.1 kg at
+  0.7 m/s 6 m short of a 35 m goal and went on to 54 m);
 - stopping-distance envelope (``set_light_cap`` with a tighter heaviness cap,
   vbs_control.recovery.StopEnvelope): nor lighter than a full-rate fill stops within it;
 - energy mode (``set_energy_mode``, controllers/economy.py): economy caps the reference's
@@ -253,6 +257,11 @@ class DepthController(EconomyMixin, ABC):
             # whatever the speed loop wants (a drag the model underrates keeps the vehicle
             # behind the reference's speed, whose dB is the model's, below the cap)
             u_raw = min(u_raw, -excess / CAP_DRAIN_TIME_S)
+        # (not in the landing's last metre: the braked approach lands with its own step)
+        past = self.reference.past_braking_curve(z, w, m_w, target, self.cfg.hold.exit_error_m)
+        if past:                                 # brake now, at the reference's rate
+            u_brake = self.reference.brake_rate_kgps(z, m_w, -past)
+            u_raw = min(u_raw, -u_brake) if past > 0 else max(u_raw, u_brake)
         u = min(max(u_raw, -drain_max), fill_max)
         saturated = u != u_raw
         self._after_limits(u_raw, u)
@@ -363,27 +372,12 @@ class DepthController(EconomyMixin, ABC):
                              cmd.step_kg)
 
     def stopping_depth_m(self, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
-                         water_mass_kg: float, dt_s: float = 0.1,
-                         max_time_s: float = 600.0) -> float:
-        """Depth where braking from this state stops [m]: eq. 17-18 with the net buoyancy
-        moved against the motion at the reference's braking rate (drain to stop a descent,
-        fill to stop an ascent) until the velocity changes sign (a canceled goal holds
+                         water_mass_kg: float) -> float:
+        """Depth where braking from this state at the reference's braking rate stops, within
+        the setpoint limits (ReferenceTrajectory.stopping_depth_m; a canceled goal holds
         there). At rest: the present depth."""
-        m = self.model
-        z, w, b, mw = depth_m, velocity_mps, net_buoyancy_kg, water_mass_kg
-        s = 1.0 if w > 0.0 else -1.0
-        lo, hi = self.setpoint_limits_m()
-        t = 0.0
-        while w * s > 0.0 and t < max_time_s:
-            u = self.reference._brake_rate_at(z, mw, -int(s))
-            b -= s * u * dt_s
-            mw -= s * u * dt_s
-            w += m.acceleration_mps2(w, b) * dt_s
-            z += w * dt_s
-            t += dt_s
-            if z <= lo and s < 0.0:
-                break
-        return min(max(z, lo), hi)
+        return self.reference.stopping_depth_m(depth_m, velocity_mps, net_buoyancy_kg,
+                                               water_mass_kg, self.setpoint_limits_m())
 
     # -- shared pieces ------------------------------------------------------------------
     def _rate_limits(self, depth_m: float, water_mass_kg: float) -> tuple[float, float]:
