@@ -65,18 +65,20 @@ def test_a_schedule_file_fires_in_the_plant(ros, start_python, tmp_path):
 
     mission = tmp_path / "m.yaml"
     mission.write_text("legs:\n  - {depth_m: 5.0, hold_s: 1.0}\nfaults:\n"
-                       "  - {kind: sensor_freeze, at_s: 2.0, duration_s: 3.0}\n")
+                       "  - {kind: sensor_freeze, at_s: 15.0, duration_s: 3.0}\n")
     ns = f"/ps{os.getpid()}"
     telemetry = ros.collect(UnoTelemetry, f"{ns}/uno/telemetry")
     node = start_python("-m", PLANT, "--ros-args", "-r", f"__ns:={ns}",
                         "-p", "publish_clock:=true", "-p", "real_time_factor:=5.0",
                         "-p", f"faults_file:={mission}", name="plant")
-    assert node.wait_for_output("fault scheduled: sensor_freeze for 3 s at t = 2 s", 30)
-    assert node.wait_for_output("fault sensor_freeze for 3 s scheduled at t = 2 s", 30)
+    # (at 15 s simulated, 3 s wall at x5: the subscription has discovered the plant by then
+    # even on a loaded machine; at 2 s it once had not, and saw no frame of the freeze)
+    assert node.wait_for_output("fault scheduled: sensor_freeze for 3 s at t = 15 s", 30)
+    assert node.wait_for_output("fault sensor_freeze for 3 s scheduled at t = 15 s", 30)
     assert node.wait_for_output("fault sensor_freeze ended", 30), node.output()
     frames = [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.pressure_adc)
               for m in telemetry]
-    frozen = {adc for t, adc in frames if 2.2 <= t <= 4.9}
+    frozen = {adc for t, adc in frames if 15.2 <= t <= 17.9}
     assert len(frozen) == 1, f"a frozen transducer gives one reading: {sorted(frozen)[:5]}"
 
 

@@ -110,6 +110,36 @@ def test_a_fill_step_past_neutral_waits_for_the_proof_and_is_then_done_whole(dep
     assert moved == pytest.approx(0.005, abs=1.2 * PULSE_KG)   # the proof's refill: a count
 
 
+@pytest.mark.parametrize("depth_m", [30.0, 59.5])
+def test_a_hold_step_a_few_grams_past_neutral_goes_on_a_recent_drain(depth_m):
+    """pump_proof's "few grams on an older proof": a hold's drain step proves the path; 15 s
+    later (past validity_s) a fill step that ends 4 g past neutral goes at once at 30 m (the
+    drain is within small_validity_s; no proof: two valve edges and ~15 J fewer), while at
+    59.5 m (within small_excess_margin_m of the rated depth) it waits for the proof as
+    before; past small_validity_s it waits at 30 m too."""
+    rig = Rig(depth_m, NEUTRAL_KG - 0.001)
+    rig.step(IDLE)
+    rig.run(3.0, step_request(-0.01, 1))                # the hold's drain: a refresh
+    proof = rig.core.proof
+    assert proof.stats.refreshed >= 1 and proof.stats.proofs == 0
+    rig.run(15.0, IDLE)
+    assert not proof.proven(rig.t_s)
+    before = rig.plant.state.water_mass_kg
+    rig.run(4.0, step_request(0.015, 2))                # to ~4 g past neutral
+    act = rig.core.allocator.status
+    assert act.last_step_id == 2 and act.last_step_mass_kg == pytest.approx(0.015, rel=0.05)
+    if depth_m < 55.0:
+        assert proof.stats.proofs == 0 and rig.pulses_sent == 2     # the two steps only
+    else:
+        assert (proof.stats.proofs, proof.stats.passed) == (1, 1)   # as before
+    assert rig.plant.state.water_mass_kg - before == pytest.approx(0.015, abs=1.2 * PULSE_KG)
+    if depth_m < 55.0:                                  # 120 s on: the drain is too old
+        rig.run(3.0, step_request(-0.015, 3))
+        rig.run(125.0, IDLE)
+        rig.run(4.0, step_request(0.015, 4))
+        assert proof.stats.proofs == 1
+
+
 def test_at_the_rated_depth_the_proof_passes_and_leaves_its_grams_out():
     rig = Rig(60.0, NEUTRAL_KG)
     rig.step(IDLE)
@@ -240,3 +270,23 @@ def test_a_dead_drain_path_in_a_settled_hold_strands_the_vehicle_near_neutral(fa
     assert rig.plant.state.water_mass_kg <= water_at_fault + 0.005   # no fill went through
     # near neutral: the grams it had at the fault drift it metres in the 90 s, not 130 m
     assert rig.max_depth_m < 40.0, (rig.max_depth_m, water_at_fault)
+
+
+def test_a_drain_path_dead_under_the_few_grams_costs_about_a_metre_then_the_weight():
+    """What the few grams give away (pump_proof's docstring): the pump dies in a 50 m hold
+    (the deepest the allowance is given: rated 60 m less 5 m); the hold's next fill goes a
+    couple of grams past neutral without a proof, the vehicle sinks out of the hold and the
+    transit's drain finds the path dead: the drop weight goes about a metre below the hold
+    (with a proof for every fill past neutral: 0.1-0.2 m), never near the rated depth."""
+    rig, ctl = Rig(50.0, NEUTRAL_KG), LoopController()
+    ctl.goal(50.0, "g")
+    deepest = 0.0
+    for _ in range(int(250.0 / FRAME_S)):
+        if abs(rig.t_s - 40.0) < FRAME_S / 2:
+            rig.fault(PUMP_FAILURE)
+        rig.step(controller=ctl)
+        deepest = max(deepest, rig.plant.state.depth_m)
+    print(f"deepest {deepest:.2f} m, released: {rig.core.drop_weight.reason}")
+    assert rig.plant.drop_weight_released and rig.core.drop_weight.reason == "dead_drain"
+    assert deepest < 50.0 + 1.5 and deepest < PROFILE.limits.rated_depth_m - 5.0 + 1.5
+    assert rig.plant.state.depth_m < 45.0                 # on its way up

@@ -316,8 +316,8 @@ def simulate(actions: list[Action], duration_s: float, scn: Scenario | None = No
         # a hold while wanted or running, its pulse started once the valves have settled
         proof.on_frame(frame, flow, pressure.absolute_pa, tank.air_pressure_pa)
         reading = TankReading(tank.water_mass_kg, pressure.absolute_pa, tank.air_pressure_pa,
-                              proof_allowance_kg=proof.allowance_kg(st.t_s,
-                                                                    tank.water_mass_kg))
+                              proof_allowance_kg=proof.allowance_kg(
+                                  st.t_s, tank.water_mass_kg, pressure.depth_m))
         if not alloc.submit(request):
             accepted = request
         alloc.force(PROOF_HOLD if proof.forcing else accepted)

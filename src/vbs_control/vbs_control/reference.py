@@ -26,6 +26,9 @@ from vbs_sim.parameters import check_fields, param
 
 from .model import VehicleModel
 
+# a vehicle braking on this curve needs up to ~1.1 x the distance left (the reference's
+# lag); one past 1.2 x (6 % faster) was pushed there by a force the estimate had not seen
+PAST_CURVE_FACTOR = 1.2
 
 @dataclass(frozen=True)
 class ReferenceConfig:
@@ -156,14 +159,14 @@ class ReferenceTrajectory:
     def past_braking_curve(self, depth_m: float, velocity_mps: float, water_mass_kg: float,
                            target_m: float, min_distance_m: float = 0.0) -> int:
         """+1 (-1): descending (ascending) towards target_m, more than min_distance_m away,
-        at a speed whose braking distance at the braking rate already reaches it (brake now:
-        controllers/base.py); 0: not."""
+        at a speed whose braking distance at the braking rate is PAST_CURVE_FACTOR x the
+        distance left (brake now: controllers/base.py); 0: not."""
         to_go = target_m - depth_m
         if velocity_mps * to_go <= 0.0 or abs(to_go) <= min_distance_m:
             return 0
         s = 1 if to_go > 0.0 else -1
         d = self.braking_distance_m(depth_m, abs(velocity_mps), water_mass_kg, s)
-        return s if d >= abs(to_go) else 0
+        return s if d >= PAST_CURVE_FACTOR * abs(to_go) else 0
 
     def stopping_depth_m(self, depth_m: float, velocity_mps: float, net_buoyancy_kg: float,
                          water_mass_kg: float, limits_m: tuple[float, float],

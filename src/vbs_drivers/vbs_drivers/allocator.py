@@ -418,7 +418,10 @@ class BallastAllocator:
         if mass_kg == 0.0:
             return 0.0, ""
         d = 1 if mass_kg > 0.0 else -1
-        others = {k: v for k, v in active.items() if k != PUMP_PRESSURE_LIMIT}
+        # a timed step is clipped to the proof's room exactly below (no frame's fill runs
+        # on past it, interlocks.PROOF_FRAME_FILL_KG): it blocks only once there is none
+        others = {k: v for k, v in active.items() if k != PUMP_PRESSURE_LIMIT and not (
+            k == PUMP_UNPROVEN and reading.proof_allowance_kg > 0.0)}
         blocked = first_blocking(others, d)
         if blocked:
             return 0.0, blocked

@@ -1,7 +1,6 @@
 """The driver's logic without ROS: ballast commands and telemetry in, actuator commands,
-engineering-unit estimates and diagnostics out. The node only adapts messages to this.
-Stamps: integer ns on the node's clock (sim or wall time); which stamp a command carries and
-which frames are answered: src/vbs_drivers/README.md, "Stamps and lockstep".
+engineering-unit estimates and diagnostics out (the node only adapts messages). Stamps:
+integer ns on the node's clock (README, "Stamps and lockstep").
 
 Which request is in force (``_forced``), most important first:
 1. a calibration procedure runs: its commands;
@@ -17,8 +16,8 @@ Which request is in force (``_forced``), most important first:
    ``stale_commands``, the ``failsafe_action`` (drain or hold), ownership released; clears
    when commands come back;  6. the drain path's proof (vbs_drivers.pump_proof) wanted or
    running: hold (``pump_proof``);  7. the owner's last accepted request.
-Command authority (vbs_drivers.authority) decides whose commands are accepted; the no-return
-interlock (vbs_drivers.recovery) and the proof give the allocator its fill allowances.
+Whose commands count: vbs_drivers.authority; the fill allowances: the no-return interlock
+(vbs_drivers.recovery) and the proof.
 """
 from __future__ import annotations
 
@@ -346,13 +345,15 @@ class DriverCore(CalibrationRunner):
             sea_pa = (pressure.absolute_pa if valid else self._last_reading.sea_pressure_pa)
             if not math.isfinite(sea_pa):      # never a valid reading yet: assume the
                 sea_pa = self.limits.atmospheric_pressure_pa   # surface (drains the most)
+            depth_m = pressure.depth_m if valid else math.nan
             if valid:
-                self.recovery.update(frame.stamp_s, pressure.depth_m, tank.water_mass_kg,
+                self.recovery.update(frame.stamp_s, depth_m, tank.water_mass_kg,
                                      math.sqrt(pressure.depth_variance_m2))
             self.proof.on_frame(frame, self.converter.flow, sea_pa, tank.air_pressure_pa)
             reading = TankReading(tank.water_mass_kg, sea_pa, tank.air_pressure_pa,
                                   self.recovery.state.fill_allowance_kg,
-                                  self.proof.allowance_kg(frame.stamp_s, tank.water_mass_kg))
+                                  self.proof.allowance_kg(frame.stamp_s,
+                                                          tank.water_mass_kg, depth_m))
             if self._last_frame is not None:   # energy of the interval under the last command
                 dt_s = max(0.0, frame.stamp_s - self._last_frame.stamp_s)
                 self.pump_energy_j += self._pump_power_w(self._last_cmd, reading) * dt_s

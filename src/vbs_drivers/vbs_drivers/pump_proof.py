@@ -12,6 +12,18 @@ heavy; then nothing can bring it back (README, "The fault matrix"). So:
   one frame's fill of it (interlocks.PROOF_FRAME_FILL_KG); a mass step past it waits for the
   proof and is then done whole, in the proof's refill pulse (vbs_drivers.allocator). The surface's first dive fills from a
   light vehicle up to neutral unproven; an empty tank is never asked to prove anything.
+- **A few grams on an older proof.** Above the rated depth less ``small_excess_margin_m``
+  a fill may also end up to ``small_excess_kg`` (10 g) past the ceiling while the last
+  proof or pump drain is at most ``small_validity_s`` (120 s) old and no pulse has been
+  judged failed or dry since: a depth hold's limit cycle fills past neutral by a few grams
+  about once a minute, 20-40 s after its last drain, and a proof for each cost two valve
+  edges (a third of the 30 m hold's) and a pump run against the head. What it gives away:
+  a drain path that died since leaves the vehicle at most 10 g heavy (0.05 m/s at most,
+  eq. 15): it sinks out of the hold (``hold.exit_error_m``, 1 m, ~30 s), the transit's
+  drain finds the path dead (``pump_no_flow``) and the drop weight goes ~1.1 m below the
+  hold (31.1 / 51.1 m from 30 / 50 m; a proof for each fill: 30.1-30.2 m): the margin
+  keeps that above the rated depth (the 59.5 m hold proves every fill past neutral, as
+  before). Rate fills still stop a frame's fill below that ceiling.
 - **Validity.** A proof holds ``validity_s`` (10 s). Any drain with the pump running that
   moved more flow pulses than the passive flow alone would have (``passive_rate_kg_s`` of
   the open drain path, which at the surface pushes water out without the pump) refreshes
@@ -101,6 +113,15 @@ class PumpProofConfig:
     pass_fraction: float = param(0.5, "-", 0.05, 1.0,
                                  doc="it passes with the passive expectation + this x pulses "
                                      "counted")
+    small_excess_kg: float = param(0.01, "kg", 0.0, 0.1,
+                                   doc="fills may end this far past the ceiling on an older "
+                                       "proof (0: off)")
+    small_validity_s: float = param(120.0, "s", 1.0, 3600.0,
+                                    doc="... while the last proof or pump drain is at most "
+                                        "this old")
+    small_excess_margin_m: float = param(5.0, "m", 0.0, 1000.0,
+                                         doc="... and the depth is above the rated depth "
+                                             "less this")
     dry_min_pulses: float = param(3.0, "pulses", 1.0, 200.0,
                                   doc="a timed drain pump pulse expected to move this many "
                                       "(no passive flow) that moves none is dry")
@@ -175,6 +196,7 @@ class DrainProof:
     empty_water_mass_kg: float
     events: MutableSequence[str] = field(default_factory=list)
     proven_until_s: float = -math.inf
+    small_until_s: float = -math.inf   # [s] the few grams' allowance (docstring) until then
     state: str = IDLE
     failures: int = 0           # failed proofs / dry pulses in a row
     dead: str = ""              # why the drain path is judged dead ('' = it is not)
@@ -194,11 +216,15 @@ class DrainProof:
     def proven(self, t_s: float) -> bool:
         return t_s < self.proven_until_s
 
-    def allowance_kg(self, t_s: float, water_mass_kg: float) -> float:
-        """[kg] water still allowed in (TankReading.proof_allowance_kg; inf: no limit)."""
+    def allowance_kg(self, t_s: float, water_mass_kg: float,
+                     depth_m: float = math.nan) -> float:
+        """[kg] water still allowed in (TankReading.proof_allowance_kg; inf: no limit);
+        ``depth_m``: the valid depth reading (nan: none, no small excess)."""
         if not self.config.enabled or self.proven(t_s):
             return math.inf
-        return self.ceiling_kg - water_mass_kg
+        deepest = self.allocator.sizer.limits.rated_depth_m - self.config.small_excess_margin_m
+        small = t_s < self.small_until_s and depth_m <= deepest
+        return self.ceiling_kg + (self.config.small_excess_kg if small else 0.0) - water_mass_kg
 
     @property
     def forcing(self) -> bool:
@@ -362,6 +388,7 @@ class DrainProof:
 
     def _refresh(self, t_s: float, why: str) -> str:
         self.proven_until_s = t_s + self.config.validity_s
+        self.small_until_s = t_s + self.config.small_validity_s
         self.stats.refreshed += 1
         was_dead, self.dead, self.failures = self.dead, "", 0
         return f"drain path proven again: {why}" if was_dead else ""
@@ -387,7 +414,7 @@ class DrainProof:
         else:
             self.stats.dry += 1
         self.failures += 1
-        self.proven_until_s = -math.inf
+        self.proven_until_s = self.small_until_s = -math.inf
         self.stats.last_verdict = f"{'failed' if w.proof else 'dry'}: {what}"
         if self.failures >= self.config.dry_pulses and not self.dead:
             self.dead = (f"drain path dead: {self.failures} drain pulses in a row moved "
@@ -399,6 +426,7 @@ class DrainProof:
         """(0 OK / 1 WARN / 2 ERROR, message, values) for /diagnostics."""
         left = self.proven_until_s - t_s
         values = {"proven_for_s": f"{max(left, 0.0):.1f}", "state": self.state,
+                  "small_excess_for_s": f"{max(self.small_until_s - t_s, 0.0):.1f}",
                   "ceiling_kg": f"{self.ceiling_kg:.4f}",
                   "allowance_kg": f"{self.allowance_kg(t_s, water_mass_kg):.4f}",
                   "failures_in_a_row": str(self.failures), "proofs": str(self.stats.proofs),

@@ -21,11 +21,12 @@ the same for every strategy:
   loop wants: a drag the model underrates keeps the vehicle behind the reference's speed,
   whose dB is the model's and below the cap, while the tank holds more (a 0 -> 60 m dive
   with 0.8 x the true drag went on 2.45 kg heavy past 30 m, and the driver dropped its
-  weight at 34 m); and once the vehicle's speed towards the target needs the braking
-  curve's distance to stop (at the reference's braking rate), no more ballast in the
-  direction of motion, whatever the feedback wants (a reference chased from behind after
-  a force the estimate had not seen, a density step: sliding_mode filled on to 2.1 kg at
-  0.7 m/s 6 m short of a 35 m goal and went on to 54 m);
+  weight at 34 m); and once the vehicle's speed towards a target more than
+  ``hold.exit_error_m`` away needs 1.2 x the distance left on the braking curve
+  (reference.PAST_CURVE_FACTOR; a vehicle braking on it needs up to 1.1 x), it brakes at
+  the full rate, whatever the feedback wants (a reference chased from behind after a force
+  the estimate had not seen, a density step: sliding_mode filled on to 2.1 kg at 0.7 m/s
+  6 m short of a 35 m goal and went on to 54 m);
 - stopping-distance envelope (``set_light_cap`` with a tighter heaviness cap,
   vbs_control.recovery.StopEnvelope): nor lighter than a full-rate fill stops within it;
 - energy mode (``set_energy_mode``, controllers/economy.py): economy caps the reference's
@@ -259,9 +260,8 @@ class DepthController(EconomyMixin, ABC):
             u_raw = min(u_raw, -excess / CAP_DRAIN_TIME_S)
         # (not in the landing's last metre: the braked approach lands with its own step)
         past = self.reference.past_braking_curve(z, w, m_w, target, self.cfg.hold.exit_error_m)
-        if past:                                 # brake now, at the reference's rate
-            u_brake = self.reference.brake_rate_kgps(z, m_w, -past)
-            u_raw = min(u_raw, -u_brake) if past > 0 else max(u_raw, u_brake)
+        if past:                                 # brake now, at the full rate
+            u_raw = -drain_max if past > 0 else fill_max
         u = min(max(u_raw, -drain_max), fill_max)
         saturated = u != u_raw
         self._after_limits(u_raw, u)
