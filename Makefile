@@ -9,7 +9,7 @@ BAG ?=
 FAULTS ?= kill,fault,split,hil
 ONLY ?=
 
-.PHONY: venv demo test faults lint report firmware analyze bench bench-control bench-stop bench-hold colcon lock clean
+.PHONY: venv demo test test-long faults lint report firmware analyze bench bench-control bench-stop bench-hold colcon lock clean
 
 venv:
 	@scripts/setup_venv.sh
@@ -19,6 +19,12 @@ demo: venv
 
 test: venv
 	scripts/run_tests.sh
+
+# the tests marked long (pytest -m long): the HIL mission through the firmware in simavr, the
+# colcon workspace, the killed node's shared memory, a replay at double rate, two launchers
+# side by side; `make test` leaves them out to keep under 10 minutes on 2 cores
+test-long: venv
+	scripts/run_tests.sh -m long
 
 # the fault matrix (issue 10): every case on its own ROS domain (203-232, clear of the test suite's 100-202), local traffic only;
 # runs/faults/fault_matrix.md is the table. The HIL case needs the firmware (and simavr).

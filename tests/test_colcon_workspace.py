@@ -18,7 +18,7 @@ import pytest
 
 from vbs_sim import topics
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "build" / "colcon" / "install"

@@ -48,6 +48,7 @@ def _dds_shm_files(pid: int) -> set[str]:
 
 
 @pytest.mark.ros
+@pytest.mark.long
 @pytest.mark.parametrize("transport", ["shm", "udp"])
 def test_a_killed_node_leaves_shared_memory_behind_only_with_fast_dds_defaults(
         start_process, tmp_path, ros, transport):

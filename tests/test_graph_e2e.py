@@ -145,6 +145,7 @@ def test_the_bag_holds_the_run_from_its_first_frame(recorded_run):
         assert lag_s.min() >= -0.5, (topic, lag_s.min())
 
 
+@pytest.mark.long
 def test_two_launchers_side_by_side_share_one_domain(start_process, tmp_path):
     """The vehicle computer runs controller + mission + recorder, the board computer runs the
     driver + plant; they meet over DDS in one domain (the shortest mission: a dive, a hold

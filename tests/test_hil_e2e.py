@@ -350,6 +350,7 @@ def _last_status(run: HilRun, name: str) -> dict:
 @pytest.mark.ros
 @pytest.mark.firmware
 @pytest.mark.slow
+@pytest.mark.long
 def test_hil_mission_completes_through_the_firmware(hil_run):
     assert hil_run.code == 0, hil_run.log[-4000:]
     legs = hil_run.result["legs"]
@@ -367,6 +368,7 @@ def test_hil_mission_completes_through_the_firmware(hil_run):
 @pytest.mark.ros
 @pytest.mark.firmware
 @pytest.mark.slow
+@pytest.mark.long
 def test_plant_ground_truth_reaches_each_goal_within_tolerance(hil_run):
     mission = load_mission(MISSION)
     states = hil_run.series[f"{NS}/{topics.PLANT_STATE}"]
@@ -401,6 +403,7 @@ def test_plant_ground_truth_reaches_each_goal_within_tolerance(hil_run):
 @pytest.mark.ros
 @pytest.mark.firmware
 @pytest.mark.slow
+@pytest.mark.long
 def test_telemetry_topic_carries_the_firmware_frames(hil_run):
     frames = hil_run.series[f"{NS}/{topics.UNO_TELEMETRY}"]
     assert len(frames) > 100
@@ -454,6 +457,7 @@ def test_telemetry_topic_carries_the_firmware_frames(hil_run):
 @pytest.mark.ros
 @pytest.mark.firmware
 @pytest.mark.slow
+@pytest.mark.long
 def test_pump_commands_within_limits_at_driver_and_firmware(hil_run):
     pump = PROFILE.pump
     cmds = hil_run.series[f"{NS}/{topics.PUMP_COMMAND}"]
@@ -475,6 +479,7 @@ def test_pump_commands_within_limits_at_driver_and_firmware(hil_run):
 @pytest.mark.ros
 @pytest.mark.firmware
 @pytest.mark.slow
+@pytest.mark.long
 def test_emulator_keeps_wall_time_with_the_graph_running(hil_run):
     emu = _last_status(hil_run, "vbs: uno emulator")
     ratio, worst = float(emu["sim_wall_ratio"]), float(emu["sim_wall_ratio_min_window"])
@@ -493,6 +498,7 @@ def test_emulator_keeps_wall_time_with_the_graph_running(hil_run):
 @pytest.mark.ros
 @pytest.mark.firmware
 @pytest.mark.slow
+@pytest.mark.long
 def test_plant_meets_the_board_every_tick_and_publishes_once_a_frame(hil_run):
     """The HIL plant ticks at cosim_rate_hz (the pins' timing in, A0 and the flow pulses
     out) but publishes its ground truth at telemetry_rate_hz, as the simulated plant does."""
@@ -508,6 +514,7 @@ def test_plant_meets_the_board_every_tick_and_publishes_once_a_frame(hil_run):
 @pytest.mark.ros
 @pytest.mark.firmware
 @pytest.mark.slow
+@pytest.mark.long
 def test_pty_link_removed_after_the_run(hil_run):
     link = hil_run.run_dir / HIL_PTY_LINK
     assert not link.is_symlink() and not link.exists()

@@ -92,6 +92,7 @@ def test_replay_as_fast_as_possible_reproduces_count_order_and_content(start_pyt
         assert [m for _, m, _ in replayed[dst_topic]] == [m for _, m, _ in source[src_topic]], dst_topic
 
 
+@pytest.mark.long
 def test_replay_at_double_rate_from_offset_publishes_bag_clock(start_python, tmp_path):
     pytest.importorskip("rclpy")
     source, replayed, log = _record_replay(

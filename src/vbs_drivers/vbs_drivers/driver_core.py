@@ -16,8 +16,7 @@ Which request is in force (``_forced``), most important first:
    ``stale_commands``, the ``failsafe_action`` (drain or hold), ownership released; clears
    when commands come back;  6. the drain path's proof (vbs_drivers.pump_proof) wanted or
    running: hold (``pump_proof``);  7. the owner's last accepted request.
-Whose commands count: vbs_drivers.authority; the fill allowances: the no-return interlock
-(vbs_drivers.recovery) and the proof.
+Whose commands count: vbs_drivers.authority; fill allowances: vbs_drivers.recovery, the proof.
 """
 from __future__ import annotations
 
