@@ -23,8 +23,9 @@ fi
 req_hash=$(hash_of requirements/venv.txt requirements/constraints.txt)
 if ! step_done requirements "$req_hash"; then
   echo "[setup] installing pinned requirements (ROS 2 Jazzy wheels, numpy, scipy, mcap, rosbags ...)"
-  # --no-compile: ~20 s less; Python compiles what is imported, once, on first use
-  "$venv/bin/pip" install --quiet --disable-pip-version-check --no-compile \
+  # (not --no-compile: with PYTHONDONTWRITEBYTECODE set, as on CI machines here, every node
+  # process would then compile rclpy, numpy and scipy from source at each start)
+  "$venv/bin/pip" install --quiet --disable-pip-version-check \
     -r requirements/venv.txt -c requirements/constraints.txt 2> >(grep -v "is ignored: it is neither" >&2)
   mark requirements "$req_hash"
 fi
