@@ -21,8 +21,8 @@ test: venv
 	scripts/run_tests.sh
 
 # the tests marked long (pytest -m long): the HIL mission through the firmware in simavr, the
-# colcon workspace, the killed node's shared memory, a replay at double rate, two launchers
-# side by side; `make test` leaves them out to keep under 10 minutes on 2 cores
+# fault matrix's quick case, the colcon workspace, the killed node's shared memory, a replay
+# at double rate, two launchers side by side; `make test` leaves them out (10 minutes, 2 cores)
 test-long: venv
 	scripts/run_tests.sh -m long
 

@@ -122,8 +122,11 @@ def test_the_table_says_how_it_was_measured(tmp_path):
     assert "**no**: passed the rated 60 m" in text
 
 
+# `make test-long` (and `make faults`, the whole matrix); `make test` keeps the kills of
+# tests/test_supervision.py, test_driver_recovery.py and test_recorder_record.py
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.parametrize("case", quick_cases(), ids=lambda c: c.name)
 def test_quick_fault_matrix_case(case, tmp_path, worker_domain):
     r = result_dict(run_case(case, tmp_path, worker_domain, rtf=5.0))
