@@ -28,6 +28,7 @@ if ! step_done requirements "$req_hash"; then
   "$venv/bin/pip" install --quiet --disable-pip-version-check \
     -r requirements/venv.txt -c requirements/constraints.txt 2> >(grep -v "is ignored: it is neither" >&2)
   mark requirements "$req_hash"
+  echo "[setup]   requirements: $(( $(date +%s) - t0 )) s"
 fi
 
 if_hash=$(hash_of $(find src/vbs_interfaces -type f \( -name '*.msg' -o -name '*.srv' -o -name '*.action' -o -name CMakeLists.txt -o -name package.xml \) | sort))
@@ -46,6 +47,7 @@ if ! step_done interfaces "$if_hash" || ! "$venv/bin/python" -c "import vbs_inte
     exit 1
   fi
   mark interfaces "$if_hash"
+  echo "[setup]   interfaces built: $(( $(date +%s) - t0 )) s"
 fi
 
 py_hash=$(hash_of $(ls src/*/setup.py src/*/setup.cfg src/*/package.xml 2>/dev/null | grep -v vbs_interfaces | sort))
