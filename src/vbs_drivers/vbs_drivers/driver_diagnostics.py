@@ -186,7 +186,8 @@ def safety_statuses(core: Any) -> list[DiagStatus]:
          "delay_s": f"{guard.cfg.delay_s:.1f}"}))
     frame, tank = core._last_frame, core._last_tank
     if frame is not None and tank is not None:
-        level, msg, values = core.proof.status(frame.stamp_s, tank.water_mass_kg)
+        level, msg, values = core.proof.status(frame.stamp_s, tank.water_mass_kg,
+                                               core._last_reading.proof_allowance_kg)
         out.append(DiagStatus("vbs_driver: pump_proof", level, msg, values))
     out.append(drop_weight_status(core))
     return out

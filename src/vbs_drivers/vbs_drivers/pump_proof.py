@@ -422,13 +422,17 @@ class DrainProof:
             return self.dead
         return f"pump proof: {self.stats.last_verdict}; fills past the ceiling refused"
 
-    def status(self, t_s: float, water_mass_kg: float) -> tuple[int, str, dict[str, str]]:
-        """(0 OK / 1 WARN / 2 ERROR, message, values) for /diagnostics."""
+    def status(self, t_s: float, water_mass_kg: float, allowance_kg: float | None = None
+               ) -> tuple[int, str, dict[str, str]]:
+        """(0 OK / 1 WARN / 2 ERROR, message, values) for /diagnostics; ``allowance_kg``: the
+        frame's (its depth decides the few grams), else the ceiling's alone."""
         left = self.proven_until_s - t_s
+        if allowance_kg is None:
+            allowance_kg = self.allowance_kg(t_s, water_mass_kg)
         values = {"proven_for_s": f"{max(left, 0.0):.1f}", "state": self.state,
                   "small_excess_for_s": f"{max(self.small_until_s - t_s, 0.0):.1f}",
                   "ceiling_kg": f"{self.ceiling_kg:.4f}",
-                  "allowance_kg": f"{self.allowance_kg(t_s, water_mass_kg):.4f}",
+                  "allowance_kg": f"{allowance_kg:.4f}",
                   "failures_in_a_row": str(self.failures), "proofs": str(self.stats.proofs),
                   "passed": str(self.stats.passed), "failed": str(self.stats.failed),
                   "dry_pulses": str(self.stats.dry), "refreshed": str(self.stats.refreshed),
@@ -439,6 +443,6 @@ class DrainProof:
             return 0, "disabled", values
         if self.proven(t_s):
             return 0, f"drain path proven for {left:.0f} s more", values
-        if water_mass_kg >= self.ceiling_kg:
+        if allowance_kg <= 0.0:
             return 1, "drain path unproven: fills past neutral wait for a proof", values
         return 0, "drain path unproven (below the ceiling: fills allowed)", values
