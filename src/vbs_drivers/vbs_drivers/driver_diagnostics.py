@@ -10,7 +10,7 @@ No ROS in here (the node turns DiagStatus into diagnostic_msgs).
 | `vbs_driver: failsafes` | ERROR any latched | each latched reason with its detail and whether its condition is gone (clearable) |
 | `vbs_driver: interlocks` | WARN any active | active interlocks and the directions they block |
 | `vbs_driver: no_return` | WARN when the present state would stop deeper than the limit | margin to the no-return depth, fill allowance, stop depth, excess, velocity |
-| `vbs_driver: pump_proof` | ERROR drain path dead (`pump_no_flow`); WARN unproven with the water at the ceiling (fills past neutral wait for a proof) | proven for [s], ceiling, allowance, proofs passed/failed, dry pulses, refreshes, the last verdict |
+| `vbs_driver: pump_proof` | ERROR drain path dead (`pump_no_flow`); WARN unproven with no allowance left (fills past the ceiling, and past its few grams, wait for a proof) | proven for [s], ceiling, allowance, proofs passed/failed, dry pulses, refreshes, the last verdict |
 | `vbs_driver: drop_weight` | ERROR released (the mission is over: ascending) | attached/released, reason, time, detail, the Uno's latch, the flooding check (inflow vs the pump's drain), thresholds |
 | `vbs_driver: calibration` | WARN no file | the calibration record in use |
 | `vbs_driver: estimates` | OK | depth, water, percent, recovered water |
